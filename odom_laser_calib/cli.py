@@ -1,0 +1,94 @@
+"""The ``odom-laser-calib`` command line.
+
+``odom-laser-calib solve SAMPLES [--outlier-iterations N] [--outlier-fraction F] [--json]
+[--refine | --no-refine] [--both]`` solves a sample file and prints the result table, or one
+JSON object (SI units, radians) with ``--json``. Exit status: 0 solved, 1 the data cannot be
+calibrated (the message says what to drive), 2 unusable input.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from typing import Sequence
+
+from .config import EstimatorConfig
+from .errors import CalibrationError, DegenerateDataError, ImplausibleResultError
+from .estimator import calibrate
+from .likelihood import PARAM_NAMES
+from .persistence import read_samples
+from .report import format_result
+
+EXIT_OK, EXIT_UNSOLVABLE, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _fraction(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value < 0.5:
+        raise argparse.ArgumentTypeError(f'must be in [0, 0.5), got {value}')
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'must be >= 0, got {value}')
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    defaults = EstimatorConfig()
+    parser = argparse.ArgumentParser(
+        prog='odom-laser-calib',
+        description='Calibrate differential-drive odometry and 2D laser pose (Censi et al. 2013).')
+    verbs = parser.add_subparsers(dest='verb', required=True)
+    solve = verbs.add_parser('solve', help='solve a motion sample file (JSON Lines)')
+    solve.add_argument('samples', help='sample file: reference format or this package\'s own')
+    solve.add_argument('--outlier-iterations', type=_non_negative_int,
+                       default=defaults.outlier_iterations,
+                       help=f'outlier rejection rounds (default {defaults.outlier_iterations})')
+    solve.add_argument('--outlier-fraction', type=_fraction, default=defaults.outlier_fraction,
+                       help='fraction of the inliers dropped per round, by largest chi^2 '
+                            f'(default {defaults.outlier_fraction})')
+    solve.add_argument('--refine', action=argparse.BooleanOptionalAction,
+                       default=defaults.refine,
+                       help='maximum-likelihood refinement after the closed form '
+                            f'(default {"on" if defaults.refine else "off"})')
+    solve.add_argument('--both', action='store_true',
+                       help='refine and report the closed-form estimate as well')
+    solve.add_argument('--json', action='store_true', help='print one JSON object')
+    return parser
+
+
+def _solve(args: argparse.Namespace) -> int:
+    samples, meta = read_samples(args.samples)
+    config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,
+                                 outlier_fraction=args.outlier_fraction,
+                                 refine=args.refine or args.both)
+    result = calibrate(samples, config)
+    truth = meta.get('truth')
+    truth_list = None if truth is None else [float(truth[n]) for n in PARAM_NAMES]
+    if args.json:
+        print(json.dumps(result.to_dict(include_closed_form=args.both)))
+    else:
+        print(format_result(result, truth=truth_list, show_closed_form=args.both))
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.verb == 'solve':
+            return _solve(args)
+    except (DegenerateDataError, ImplausibleResultError) as exc:
+        print(f'odom-laser-calib: cannot calibrate: {exc}', file=sys.stderr)
+        return EXIT_UNSOLVABLE
+    except CalibrationError as exc:
+        print(f'odom-laser-calib: {exc}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_BAD_INPUT
+
+
+if __name__ == '__main__':
+    sys.exit(main())

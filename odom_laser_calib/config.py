@@ -1,0 +1,114 @@
+"""The one place defaults live: frozen dataclasses, one per component.
+
+The ROS node declares its parameters from these (with descriptions and ranges), the command
+line reads them from a ROS 2 params file, and the core takes them as plain arguments.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Settings of the closed-form solver (Censi et al. 2013, Sec. IV–V).
+
+    Outlier rejection: ``outlier_iterations`` rounds, each dropping the ``outlier_fraction`` of
+    the current inliers with the largest χ² residual. The defaults (4 × 2 %, 7.8 % of the
+    samples in all) cover the few percent of wheel-slip and mis-matched intervals typical of
+    teleop logs while costing a clean data set only about 4 % of its information; the noise
+    estimate is corrected for the trimming (consistency factor of a truncated χ²₃).
+    """
+
+    #: Rounds of outlier rejection (0 disables it).
+    outlier_iterations: int = 4
+    #: Fraction of the current inliers dropped per round, by largest χ² [0..0.5).
+    outlier_fraction: float = 0.02
+    #: After the trimming rounds, samples whose χ² is below this quantile of χ²₃ are
+    #: re-admitted (one-step reweighting) so that the covariance matches the actual spread.
+    inlier_chi2_quantile: float = 0.999
+    #: Fewest samples accepted; below it the solve raises TooFewSamplesError.
+    min_samples: int = 10
+    #: Run the maximum-likelihood refinement after the closed form. Off by default: on our
+    #: Monte Carlo runs the closed form already reaches the Cramér–Rao bound within 1 %
+    #: and the refinement costs about 2.5 times the solve (benchmarks/bench_solver.py).
+    refine: bool = False
+    #: Largest condition number of the (whitened) linear step for J21, J22 before the wheel
+    #: motions are called a single curvature.
+    max_linear_condition: float = 1.0e3
+    #: A sample "turns" when its rotation exceeds this [rad].
+    min_sample_rotation_rad: float = 0.02
+    #: A sample "translates" when its wheel travel exceeds this [rad of wheel rotation × r].
+    min_sample_travel_m: float = 0.01
+    #: Floor on the estimated scan-matching noise, per component [m, m, rad].
+    min_noise_std_m: float = 1.0e-5
+    min_noise_std_rad: float = 1.0e-6
+
+
+@dataclass(frozen=True)
+class ScanConfig:
+    """Settings of scan preprocessing (``scan.preprocess``).
+
+    The sensor's own ``range_min`` / ``range_max`` always apply (REP 117: a reading is valid
+    when ``range_min <= r <= range_max``); these settings can only tighten them, e.g. to drop
+    returns from the robot's own body or drivers that report ``range_max`` for "no return".
+    """
+
+    #: Readings below ``max(range_min, min_range_m)`` are rejected as 'below_min' [m].
+    min_range_m: float = 0.0
+    #: Readings above ``min(range_max, max_range_m)`` are rejected as 'above_max' [m].
+    max_range_m: float = float('inf')
+    #: Readings within this margin below the sensor's ``range_max`` count as 'above_max' [m]
+    #: (0 keeps readings equal to range_max, as REP 117 says).
+    range_max_margin_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class IcpConfig:
+    """Settings of the PL-ICP scan matcher (Censi, ICRA 2008; ``plicp.match``).
+
+    Gating, per iteration: a correspondence is kept when its point-to-line distance is below
+    ``max_correspondence_dist_m``, below the ``1 - trim_fraction`` quantile of all distances
+    and below ``adaptive_mult`` times the ``adaptive_quantile`` quantile (csm's
+    "outliers_adaptive_order/mult"), whichever is smallest.
+    """
+
+    #: Largest point-to-line distance of a correspondence [m].
+    max_correspondence_dist_m: float = 0.5
+    #: Fraction of the worst correspondences dropped each iteration [0..0.5).
+    trim_fraction: float = 0.05
+    #: Quantile of the distances used by the adaptive gate (0 disables it) [0..1].
+    adaptive_quantile: float = 0.7
+    #: The adaptive gate is this many times the ``adaptive_quantile`` distance [-].
+    adaptive_mult: float = 3.0
+    #: Converged when the step changes the translation by less than this [m] ...
+    epsilon_xy_m: float = 1.0e-4
+    #: ... and the rotation by less than this [rad].
+    epsilon_theta_rad: float = 3.0e-5
+    #: Iterations before giving up with failure 'max_iterations'.
+    max_iterations: int = 40
+    #: Fewest valid correspondences for a match; fewer fails 'too_few_correspondences'.
+    min_correspondences: int = 30
+    #: Fewest correspondences as a fraction of the current scan's points [0..1]; below it
+    #: the scans do not overlap enough ('too_few_correspondences').
+    min_correspondence_fraction: float = 0.25
+    #: Reference segments longer than this are not lines but jumps (occlusions, gaps) [m].
+    max_segment_length_m: float = 0.5
+    #: Lines of the metric: the total-least-squares line of the reference points within
+    #: this arc length around the segment between the two bracketing points, and at least of
+    #: those two (0 = always the line through the two points, Censi 2008). Dense scans need a
+    #: few centimetres: with 1 cm range noise, two points 1 cm apart give a random line [m].
+    line_fit_length_m: float = 0.2
+    #: Arc length of the smoother line fits that the degeneracy test uses [m].
+    degeneracy_fit_length_m: float = 0.5
+    #: Standard deviation of the range noise, for the covariance [m].
+    range_noise_std_m: float = 0.01
+    #: The match is degenerate when the weakest direction of the translation information,
+    #: relative to the strongest (from the smooth normals of the matched reference surface),
+    #: is below this: a corridor, all normals parallel [-].
+    min_normal_spread: float = 0.02
+    #: The solution may not move farther than this from the initial guess ('diverged') [m] ...
+    max_deviation_xy_m: float = 1.0
+    #: ... nor turn more than this away from it [rad].
+    max_deviation_theta_rad: float = 0.7
+    #: RMS point-to-line residual above which the match fails as 'poor_fit' [m].
+    max_residual_m: float = 0.1
