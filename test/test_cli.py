@@ -71,9 +71,10 @@ def test_bad_option_value_is_rejected(sample_file):
 
 
 def test_console_script_runs_the_shipped_demo_file():
-    exe = Path(sys.executable).with_name('odom-laser-calib')
+    """The console script sits where `ros2 run` finds it: <prefix>/lib/odom_laser_calib/."""
+    exe = Path(sys.prefix) / 'lib' / 'odom_laser_calib' / 'odom-laser-calib'
     if not exe.exists():
-        pytest.skip('package not installed in this interpreter (run scripts/test)')
+        pytest.skip(f'package not installed into {sys.prefix} (scripts/test installs it)')
     proc = subprocess.run([str(exe), 'solve', str(ROOT / 'data' / 'demo_samples.jsonl'),
                            '--json'], capture_output=True, text=True, timeout=120, check=True)
     out = json.loads(proc.stdout)
