@@ -93,12 +93,12 @@ class IcpConfig:
     min_correspondence_fraction: float = 0.25
     #: Reference segments longer than this are not lines but jumps (occlusions, gaps) [m].
     max_segment_length_m: float = 0.5
-    #: Lines of the metric: the total-least-squares line of the reference points within
-    #: this arc length around the segment between the two bracketing points, and at least of
-    #: those two (0 = always the line through the two points, Censi 2008). Dense scans need a
-    #: few centimetres: with 1 cm range noise, two points 1 cm apart give a random line [m].
+    #: Lines of the metric: the total-least-squares line of the 2k contiguous reference points
+    #: around the segment between the two bracketing points, k = this length / (2 × the
+    #: segment's length), at least 1 (0 = always the line through the two points, Censi 2008).
+    #: Dense scans need it: with 1 cm range noise, two points 1 cm apart give a random line [m].
     line_fit_length_m: float = 0.2
-    #: Arc length of the smoother line fits that the degeneracy test uses [m].
+    #: The same length for the smoother line fits that the degeneracy test uses [m].
     degeneracy_fit_length_m: float = 0.5
     #: Standard deviation of the range noise, for the covariance [m].
     range_noise_std_m: float = 0.01
