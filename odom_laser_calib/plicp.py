@@ -23,6 +23,7 @@ but wrong motion.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -98,11 +99,12 @@ class ReferenceScan:
     """
 
     scan: PreparedScan
-    segment_normal: NDArray[np.complex128]
-    segment_offset_m: NDArray[np.float64]
-    #: Complex squares n² of the normals of longer line fits (0 where there is none), for
-    #: the degeneracy test.
-    segment_smooth_normal_sq: NDArray[np.complex128]
+    #: Per segment, its part of a row of the Gram matrix of :func:`_iterate`: ``[n_s, 0, c_s]``
+    #: (complex), the middle term ``n_s · conj(p)`` being the current point's, shape (S + 1, 3).
+    segment_rows: NDArray[np.complex128]
+    #: Per segment, ``[Re n², Im n², |n²|]`` of the normal n of a longer line fit (all 0 where
+    #: there is none), for the degeneracy test, shape (S + 1, 3).
+    segment_smooth: NDArray[np.float64]
     bin_to_segment: NDArray[np.intp]
     bins_per_rad: float
     #: The current-frame terms of this scan, when it is matched as the *current* scan.
@@ -110,26 +112,38 @@ class ReferenceScan:
 
     @classmethod
     def build(cls, scan: PreparedScan, config: IcpConfig = IcpConfig()) -> ReferenceScan:
-        z = scan.points_xy_m[:, 0] + 1j * scan.points_xy_m[:, 1]
-        bearing = np.angle(z)
+        z = _as_complex(scan.points_xy_m)
+        bearing = np.arctan2(z.imag, z.real)
         order = np.argsort(bearing, kind='stable')
-        zs, bs = z[order], bearing[order]
-        normal, offset, smooth = _segment_lines(zs, full_circle=scan.full_circle, config=config)
+        rows, smooth = _segment_lines(z.take(order), full_circle=scan.full_circle, config=config)
         spacing_rad = abs(scan.angle_increment_rad) or 2.0 * np.pi / max(scan.n_beams, 1)
         bins_per_rad = _BINS_PER_BEAM / spacing_rad
-        table = _bearing_table(bs, len(normal) - 1, full_circle=scan.full_circle,
-                               bins_per_rad=bins_per_rad)
-        return cls(scan=scan, segment_normal=normal, segment_offset_m=offset,
-                   segment_smooth_normal_sq=smooth, bin_to_segment=table,
+        table = _bearing_table(bearing.take(order), bins_per_rad=bins_per_rad)
+        return cls(scan=scan, segment_rows=rows, segment_smooth=smooth, bin_to_segment=table,
                    bins_per_rad=bins_per_rad, points_c=z)
 
     @property
     def n_points(self) -> int:
         return self.scan.n_points
 
+    @property
+    def segment_normal(self) -> NDArray[np.complex128]:
+        """Unit normal ``n_s`` of each segment's line, (S + 1,) complex."""
+        return self.segment_rows[:, 0]
+
+    @property
+    def segment_offset_m(self) -> NDArray[np.float64]:
+        """Offset ``c_s = n_s · π_s`` of each segment's line [m], (S + 1,)."""
+        return self.segment_rows[:, 2].real
+
+
+def _as_complex(points_xy: NDArray[np.float64]) -> NDArray[np.complex128]:
+    """(N, 2) points as N complex numbers x + i y (a view when the array is C-contiguous)."""
+    return np.ascontiguousarray(points_xy, dtype=np.float64).view(np.complex128).reshape(-1)
+
 
 def _segment_lines(zs: NDArray[np.complex128], *, full_circle: bool, config: IcpConfig
-                   ) -> tuple[NDArray[np.complex128], NDArray[np.float64], NDArray[np.complex128]]:
+                   ) -> tuple[NDArray[np.complex128], NDArray[np.float64]]:
     """The lines of the segments between bearing-consecutive reference points.
 
     Segment s joins sorted points s and s + 1. Its line for the metric is the
@@ -137,84 +151,104 @@ def _segment_lines(zs: NDArray[np.complex128], *, full_circle: bool, config: Icp
     length around the segment's middle, and always of its two end points: with length 0 it is
     the line through the two points (Censi 2008). A second, longer fit
     (``degeneracy_fit_length_m``) gives normals smooth enough to tell a featureless wall from
-    range noise, for the degeneracy test. Segments longer than ``max_segment_length_m`` are
-    jumps: invalid, and no fit crosses them.
+    range noise, for the degeneracy test; both fits are computed at once, as the two rows of
+    (2, S) arrays. Segments longer than ``max_segment_length_m`` are jumps: invalid, and no fit
+    crosses them.
 
-    Returns (normal, offset, squared smooth normal), each of length ``S + 1``: S segments (M
-    for a full circle, else M - 1) and a last, invalid one for bearings outside the field of
-    view. The smooth normals are returned as complex squares n² (0 where invalid), which is
-    all :func:`_normal_spread` needs.
+    Returns the rows ``[n, 0, c]`` (S + 1, 3) and the smooth ``[Re n², Im n², |n²|]`` (S + 1, 3)
+    of :class:`ReferenceScan`: S segments (M for a full circle, else M - 1) and a last, invalid
+    one for bearings outside the field of view.
     """
     m = zs.shape[0]
     n_seg = m if full_circle else max(m - 1, 0)
+    rows = np.zeros((n_seg + 1, 3), dtype=np.complex128)
+    rows[:, 0] = 1.0
+    rows[:, 2] = _INVALID_OFFSET_M
+    smooth = np.zeros((n_seg + 1, 3))
     if n_seg == 0:
-        return np.ones(1, complex), np.full(1, _INVALID_OFFSET_M), np.zeros(1, complex)
+        return rows, smooth
     # A full circle is padded with the points of the other end, so that windows wrap around.
     pad = min(m, _WRAP_PAD) if full_circle else 0
     ze = np.concatenate([zs[m - pad:], zs, zs[:pad]]) if pad else zs
-    n_pts = ze.shape[0]
-    step = np.abs(np.diff(ze))
-    jump = ~((step > 0.0) & (step <= config.max_segment_length_m))
-    # Runs of contiguous points: first and one-past-last point of each point's run.
-    idx = np.arange(n_pts - 1)
-    run_start = np.concatenate([[0], np.maximum.accumulate(np.where(jump, idx, -1)) + 1])
-    run_end = np.concatenate([np.minimum.accumulate(np.where(jump, idx, n_pts - 1)[::-1])[::-1] + 1,
-                              [n_pts]])
-    sum1 = np.concatenate([[0.0], np.cumsum(ze)])
-    sum2 = np.concatenate([[0.0], np.cumsum(ze * ze)])
-    seg = np.arange(pad, pad + n_seg)
-    lo_limit, hi_limit = run_start[seg], run_end[seg + 1]
-    spacing = np.maximum(step[seg], 1e-6)
-
-    def scatter(length_m: float) -> tuple[NDArray, NDArray]:
-        """Centroid and Σ (z - z̄)² of the 2k points s-k+1 .. s+k, k = length / (2 × the segment's
-        length), within the run: the angle of Σ (z - z̄)² is twice the line's."""
-        k = np.clip(np.ceil(0.5 * length_m / spacing), 1, pad or _WRAP_PAD).astype(np.intp)
-        lo = np.maximum(seg + 1 - k, lo_limit)
-        hi = np.minimum(seg + 1 + k, hi_limit)
-        s1 = sum1[hi] - sum1[lo]
-        centroid = s1 / (hi - lo)
-        return centroid, (sum2[hi] - sum2[lo]) - s1 * centroid
-
-    centroid, w = scatter(config.line_fit_length_m)
-    _, w_smooth = scatter(config.degeneracy_fit_length_m)
-    with np.errstate(invalid='ignore', divide='ignore'):
-        normal = _half_angle_normal(w)
-        normal_sq = -w_smooth / np.abs(w_smooth)      # (i t)² = -t², t² = w/|w|
-    ok = ~jump[seg] & np.isfinite(normal)
-    normal = np.where(ok, normal, 1.0 + 0j)
-    offset = np.where(ok, (np.conj(normal) * centroid).real, _INVALID_OFFSET_M)
-    normal_sq = np.where(ok & np.isfinite(normal_sq), normal_sq, 0j)
-    return np.append(normal, 1.0 + 0j), np.append(offset, _INVALID_OFFSET_M), np.append(normal_sq, 0j)
+    step = np.abs(ze[1:] - ze[:-1])
+    contiguous = (step > 0.0) & (step <= config.max_segment_length_m)
+    segs = slice(pad, pad + n_seg)                # the segments of zs among those of ze
+    lo_limit, hi_limit = _run_limits(contiguous, segs)
+    # Window half-widths k (in points) of both fits: row 0 the metric's, row 1 the smooth one;
+    # the floor on the length makes k >= 1.
+    half_length = np.array(((max(0.5 * config.line_fit_length_m, 1e-9),),
+                            (max(0.5 * config.degeneracy_fit_length_m, 1e-9),)))
+    k = np.ceil(half_length / np.maximum(step[segs], 1e-6))
+    np.minimum(k, pad or _WRAP_PAD, out=k)
+    k = k.astype(np.intp)
+    seg_end = np.arange(pad + 1, pad + n_seg + 1)  # the second point of each segment
+    lo = np.maximum(seg_end - k, lo_limit)
+    hi = np.minimum(seg_end + k, hi_limit)
+    centroid, minus_scatter = _window_scatter(ze, lo, hi)
+    magnitude = np.abs(minus_scatter)
+    fitted = magnitude > 0.0
+    np.maximum(magnitude, 1e-300, out=magnitude)
+    normal_sq = minus_scatter / magnitude          # n² = (i t)² = -t², t² = scatter / |scatter|
+    ok = contiguous[segs] & fitted[0]
+    normal = np.sqrt(normal_sq[0])                 # either sign is a normal
+    np.copyto(rows[:n_seg, 0], normal, where=ok)
+    np.copyto(rows[:n_seg, 2], normal.real * centroid.real + normal.imag * centroid.imag, where=ok)
+    smooth_ok = (ok & fitted[1])[:, None]
+    np.copyto(smooth[:n_seg, :2], normal_sq[1].view(np.float64).reshape(-1, 2), where=smooth_ok)
+    np.copyto(smooth[:n_seg, 2:], 1.0, where=smooth_ok)
+    return rows, smooth
 
 
-def _half_angle_normal(w: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """i·sqrt(w/|w|): the unit normal of a line whose direction has twice the angle of w.
+def _run_limits(contiguous: NDArray[np.bool_], segs: slice) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """For the contiguous ones among the segments ``segs`` (segment s joins points s and s + 1;
+    ``contiguous[s]`` is False for a jump): the first point of the segment's run of contiguous
+    points and one past its last point (the values for jumps are meaningless)."""
+    n_pts = contiguous.shape[0] + 1
+    jumps = np.flatnonzero(~contiguous)
+    # Runs start at 0 and after each jump, and end at each jump and at the last point.
+    edges = np.empty(jumps.shape[0] + 2, dtype=np.intp)
+    edges[0], edges[-1] = 0, n_pts
+    np.add(jumps, 1, out=edges[1:-1])
+    run = jumps.searchsorted(np.arange(segs.start, segs.stop))   # jumps before each segment
+    return edges.take(run), edges.take(run + 1)
 
-    With cos 2φ = Re w/|w|: cos φ = sqrt((1 + cos 2φ)/2), sin φ = ±sqrt((1 - cos 2φ)/2) with
-    the sign of Im w; real square roots are several times cheaper than a complex one.
-    """
-    cos2 = w.real / np.abs(w)
-    normal = np.empty(w.shape, dtype=np.complex128)
-    normal.real = -np.copysign(np.sqrt(np.maximum(0.5 - 0.5 * cos2, 0.0)), w.imag)
-    normal.imag = np.sqrt(np.maximum(0.5 + 0.5 * cos2, 0.0))
-    return normal
+
+def _window_scatter(ze: NDArray[np.complex128], lo: NDArray[np.intp], hi: NDArray[np.intp]
+                    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Centroid z̄ (of the first row of windows) and -Σ (z - z̄)² of the points ``lo .. hi - 1``
+    of each window, from cumulative sums of z and z²: the angle of Σ (z - z̄)² is twice the
+    angle of the window's total-least-squares line."""
+    moments = np.empty((ze.shape[0] + 1, 2), dtype=np.complex128)
+    moments[0] = 0.0
+    moments[1:, 0] = ze
+    np.multiply(ze, ze, out=moments[1:, 1])
+    np.add.accumulate(moments, axis=0, out=moments)
+    window = moments.take(hi, axis=0)               # (2, S, 2): Σ z and Σ z² per window
+    window -= moments.take(lo, axis=0)
+    s1 = window[..., 0]
+    mean = s1 / (hi - lo)
+    s1 *= mean                                      # (Σ z)² / n ...
+    s1 -= window[..., 1]                            # ... - Σ z² = -Σ (z - z̄)²
+    return mean[0], s1
 
 
-def _bearing_table(sorted_bearing: NDArray[np.float64], sentinel: int, *, full_circle: bool,
-                   bins_per_rad: float) -> NDArray[np.intp]:
+def _bearing_table(sorted_bearing: NDArray[np.float64], *, bins_per_rad: float) -> NDArray[np.intp]:
     """Bin of ``(bearing + π) · bins_per_rad`` -> the segment from the last point at or before
     the bin to the next, i.e. the bracketing segment to within a bin (1/4 of the beam spacing,
-    where either segment has the reference point in the query's direction on its line)."""
+    where either segment has the reference point in the query's direction on its line).
+
+    Bins before the first point and from the last point on map to segment M - 1: for a full
+    circle that is the one from the last point to the first, otherwise the invalid sentinel.
+    """
     n_bins = int(math.ceil(2.0 * np.pi * bins_per_rad)) + 2
     m = sorted_bearing.shape[0]
     if m == 0:
-        return np.full(n_bins, sentinel, dtype=np.intp)
+        return np.zeros(n_bins, dtype=np.intp)
     point_bin = ((sorted_bearing + np.pi) * bins_per_rad).astype(np.intp)
-    k = np.cumsum(np.bincount(point_bin, minlength=n_bins)[:n_bins]) - 1   # last point in bins <= b
-    outside = (k < 0) | (k >= m - 1)
-    # A full circle wraps around (the segment from the last point to the first).
-    return np.where(outside, m - 1 if full_circle else sentinel, k).astype(np.intp)
+    table = np.add.accumulate(np.bincount(point_bin, minlength=n_bins)[:n_bins])
+    table -= 1                                  # the last point in bins <= b
+    table[:point_bin[0]] = m - 1
+    return table
 
 
 def solve_point_to_line(gram: list[list[float]]) -> tuple[float, float, float, float] | None:
@@ -229,14 +263,16 @@ def solve_point_to_line(gram: list[list[float]]) -> tuple[float, float, float, f
     ``(S + λI) r = h``, ``|r| = 1`` is Censi's 4th-order polynomial in λ,
     ``det(S + λI)² = |adj(S + λI) h|²``; its largest real root is the global minimum (the one
     with ``S + λI ⪰ 0``). In S's eigenbasis it reads ``h₁²/(μ₁+λ)² + h₂²/(μ₂+λ)² = 1``, solved by
-    Newton's method on ``1 - 1/|r(λ)|``, which is concave and nearly linear, from a point left of
-    the root, so it converges monotonically in a few steps.
+    Newton's method on ``1 - 1/|r(λ)|``, which is nearly linear, from a lower bound of the
+    root, in a few steps.
 
     Returns ``(t_x, t_y, cos θ, sin θ)``, or None when the translation is unobservable (A
     singular) or the rotation is (h = 0).
     """
-    (m00, m01, m02, m03, m0b), (_, m11, m12, m13, m1b), (_, _, m22, m23, m2b), \
-        (_, _, _, m33, m3b) = (row[:5] for row in gram[:4])
+    r0, r1, r2, r3 = gram[0], gram[1], gram[2], gram[3]
+    m00, m01, m02, m03, m0b = r0[0], r0[1], r0[2], r0[3], r0[4]
+    m11, m12, m13, m1b = r1[1], r1[2], r1[3], r1[4]
+    m22, m23, m2b, m33, m3b = r2[2], r2[3], r2[4], r3[3], r3[4]
     det_a = m00 * m11 - m01 * m01
     if not det_a > 1e-12 * (m00 + m11) ** 2:
         return None
@@ -251,47 +287,51 @@ def solve_point_to_line(gram: list[list[float]]) -> tuple[float, float, float, f
     h0 = m2b - (m02 * u0 + m12 * u1)
     h1 = m3b - (m03 * u0 + m13 * u1)
     # Eigen-decomposition of the 2x2 symmetric S: μ1 <= μ2, eigenvectors v1 ⟂ v2.
-    half_diff, mean = 0.5 * (s00 - s11), 0.5 * (s00 + s11)
+    half_diff = 0.5 * (s00 - s11)
     radius = math.hypot(half_diff, s01)
     phi = 0.5 * math.atan2(s01, half_diff)          # direction of the largest eigenvalue
     v2x, v2y = math.cos(phi), math.sin(phi)
-    v1x, v1y = -v2y, v2x
     delta = 2.0 * radius                              # μ2 - μ1
-    g1, g2 = v1x * h0 + v1y * h1, v2x * h0 + v2y * h1
+    g1, g2 = v2x * h1 - v2y * h0, v2x * h0 + v2y * h1    # h in the eigenbasis (v1 = (-v2y, v2x))
     if g1 == 0.0 and g2 == 0.0:
         return None
-    # y = λ + μ1 > 0; |r(y)|² = g1²/y² + g2²/(y + δ)²; root in [|g1|, |h|].
-    y = max(abs(g1), 1e-300)
+    # y = λ + μ1 > 0; |r(y)|² = g1²/y² + g2²/(y + δ)² is decreasing, and >= 1 at both |g1| and
+    # |h| - δ (as (y + δ)² >= y²): the root lies in [max(|g1|, |h| - δ), |h|].
+    y = max(abs(g1), math.hypot(g1, g2) - delta, 1e-300)
     for _ in range(50):
         a, b = g1 / y, g2 / (y + delta)
         norm2 = a * a + b * b
         norm = math.sqrt(norm2)
         # f(y) = 1 - 1/|r|, f' = |r|'/|r|² = -(a²/y + b²/(y+δ)) / |r|³
-        f = 1.0 - 1.0 / norm
-        df = (a * a / y + b * b / (y + delta)) / (norm2 * norm)
-        step = f / df
+        step = (1.0 - 1.0 / norm) * (norm2 * norm) / (a * a / y + b * b / (y + delta))
         y += step
         if abs(step) <= 1e-13 * y:
             break
     a, b = g1 / y, g2 / (y + delta)
-    rx, ry = a * v1x + b * v2x, a * v1y + b * v2y
+    rx, ry = b * v2x - a * v2y, a * v2x + b * v2y
     rn = math.hypot(rx, ry)
     c, s = rx / rn, ry / rn
-    tx = u0 - (p00 * c + p01 * s)
-    ty = u1 - (p10 * c + p11 * s)
-    return tx, ty, c, s
+    return u0 - (p00 * c + p01 * s), u1 - (p10 * c + p11 * s), c, s
 
 
-def _covariance(gram: NDArray[np.float64], c: float, s: float, sigma2: float) -> NDArray[np.float64]:
+def _covariance(gram: list[list[float]], c: float, s: float, sigma2: float) -> NDArray[np.float64] | None:
     """σ² H⁻¹ with H the Gauss-Newton Hessian of the point-to-line cost in (x, y, θ) at the optimum.
 
-    ``∂(n·(Rp + t))/∂θ = -s (n·p) + c (n×p)`` so ``H = Tᵀ M T`` with ``T = [[I₂, 0], [0, (-s, c)ᵀ]]``.
+    ``∂(n·(Rp + t))/∂θ = -s (n·p) + c (n×p)`` so ``H = Tᵀ M T`` with ``T = [[I₂, 0], [0, (-s, c)ᵀ]]``;
+    inverted in closed form (adjugate over determinant). None when H is singular.
     """
-    t = np.zeros((4, 3))
-    t[0, 0] = t[1, 1] = 1.0
-    t[2, 2], t[3, 2] = -s, c
-    h = t.T @ gram[:4, :4] @ t
-    return sigma2 * np.linalg.inv(h)
+    (m00, m01, m02, m03), (_, m11, m12, m13), (_, _, m22, m23), (_, _, _, m33) = \
+        (row[:4] for row in gram[:4])
+    h00, h01, h11 = m00, m01, m11
+    h02, h12 = c * m03 - s * m02, c * m13 - s * m12
+    h22 = s * s * m22 - 2.0 * s * c * m23 + c * c * m33
+    a00, a01, a02 = h11 * h22 - h12 * h12, h02 * h12 - h01 * h22, h01 * h12 - h11 * h02
+    a11, a12, a22 = h00 * h22 - h02 * h02, h01 * h02 - h00 * h12, h00 * h11 - h01 * h01
+    det = h00 * a00 + h01 * a01 + h02 * a02
+    if not det > 0.0:
+        return None
+    f = sigma2 / det
+    return np.array([[f * a00, f * a01, f * a02], [f * a01, f * a11, f * a12], [f * a02, f * a12, f * a22]])
 
 
 def _as_reference(scan: PreparedScan | ReferenceScan, config: IcpConfig) -> ReferenceScan:
@@ -309,8 +349,7 @@ def match(reference: PreparedScan | ReferenceScan, current: PreparedScan | Refer
     the points' bearings, not beam indices.
     """
     ref = _as_reference(reference, config)
-    cur = current.points_c if isinstance(current, ReferenceScan) else \
-        current.points_xy_m[:, 0] + 1j * current.points_xy_m[:, 1]
+    cur = current.points_c if isinstance(current, ReferenceScan) else _as_complex(current.points_xy_m)
     guess = np.asarray(initial_guess, dtype=float).reshape(-1)
     if guess.shape != (3,) or not np.isfinite(guess).all():
         return MatchResult.failed('invalid_guess', f'initial guess must be 3 finite numbers, got {guess}')
@@ -324,23 +363,29 @@ def match(reference: PreparedScan | ReferenceScan, current: PreparedScan | Refer
 
 def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.float64],
              config: IcpConfig) -> MatchResult:
-    """The PL-ICP loop. Written for few numpy calls per iteration, on preallocated buffers."""
+    """The PL-ICP loop. Written for few numpy calls per iteration, on preallocated buffers.
+
+    At N = 360 an iteration is about 25 µs in some 20 numpy calls of 0.5-2 µs each (numpy's
+    per-call cost dominates) plus the closed-form step in plain Python (~4 µs); the Gram
+    matrix is one BLAS product of the gated rows, transposed, with the rows.
+    """
     n = cur.shape[0]
-    rows = np.empty((n, 3), dtype=np.complex128)   # [n, n·conj(p), offset] per current point
-    rows_f = rows.view(np.float64)                 # [n_x, n_y, n·p, n×p, offset, 0]: a_i, b_i
     z = np.empty(n, dtype=np.complex128)           # current points in the reference frame
     bearing = np.empty(n)
     dist = np.empty(n)
+    keep = np.empty(n, dtype=bool)                 # the correspondences that pass the gate
+    kept_t = np.empty((6, n))                      # the rows, transposed, 0 where not kept
     conj_p = np.conj(cur)
-    table, seg_n, seg_c = ref.bin_to_segment, ref.segment_normal, ref.segment_offset_m
+    table, seg_rows = ref.bin_to_segment, ref.segment_rows
     shift, bins_per_rad = math.pi * ref.bins_per_rad, ref.bins_per_rad
-    max_dist = config.max_correspondence_dist_m
+    gate = (config.max_correspondence_dist_m, 1.0 - config.trim_fraction, config.adaptive_quantile,
+            config.adaptive_mult)
     # The gate's quantiles are estimated on every stride-th point: as good, and 3x cheaper.
     stride = max(1, n // _QUANTILE_SAMPLE)
     min_count = max(config.min_correspondences, int(config.min_correspondence_fraction * n))
     x, y, th = (float(v) for v in guess)
     c, s = math.cos(th), math.sin(th)
-    history = [(x, y, th)]
+    history = deque([(x, y, th)], maxlen=_CYCLE_MEMORY)
     eps_xy, eps_th = config.epsilon_xy_m, config.epsilon_theta_rad
     for iteration in range(1, config.max_iterations + 1):
         # 1. Projective correspondences: bearing of R p + t -> bracketing reference segment.
@@ -350,15 +395,15 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
         bearing *= bins_per_rad
         bearing += shift
         seg = table.take(bearing.astype(np.intp))
-        nrm = seg_n.take(seg)
-        rows[:, 0] = nrm
-        np.multiply(nrm, conj_p, out=rows[:, 1])
-        rows[:, 2] = seg_c.take(seg)
+        # Rows [n, n·conj(p), c] per current point; as floats [n_x, n_y, n·p, n×p, c, 0] = [a_i, b_i].
+        rows = seg_rows.take(seg, axis=0)
+        np.multiply(rows[:, 0], conj_p, out=rows[:, 1])
+        rows_f = rows.view(np.float64)
         # 2. Point-to-line distances n·(R p + t) - c = a·x - b (eq. 3) and the gate.
-        np.dot(rows_f, np.array([x, y, c, s, -1.0, 0.0]), out=dist)
+        np.dot(rows_f, np.array((x, y, c, s, -1.0, 0.0)), out=dist)
         np.abs(dist, out=dist)
-        threshold = _gate(dist[::stride], max_dist, config)
-        keep = dist <= threshold
+        threshold = _gate(dist[::stride], *gate)
+        np.less_equal(dist, threshold, out=keep)
         n_corr = int(np.count_nonzero(keep))
         if n_corr < min_count:
             return MatchResult.failed(
@@ -366,68 +411,76 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
                 f'iteration {iteration}, need {min_count}', n_correspondences=n_corr,
                 iterations=iteration)
         # 3. The closed-form step on the Gram matrix of the kept rows [a_i, b_i].
-        rows *= keep[:, None]
-        gram_np = rows_f.T @ rows_f
-        step = solve_point_to_line(gram_np.tolist())
+        np.multiply(rows_f.T, keep, out=kept_t)
+        gram_np = np.dot(kept_t, rows_f)
+        gram = gram_np.tolist()
+        step = solve_point_to_line(gram)
         if step is None:
             return MatchResult.failed('degenerate_geometry', 'the correspondences do not '
                                       'constrain the translation (all normals parallel)',
                                       n_correspondences=n_corr, iterations=iteration)
         nx, ny, nc, ns = step
         nth = th + math.atan2(ns * c - nc * s, nc * c + ns * s)
-        # Converged when the step is small, or when the estimate returns to one of the last
-        # few (the correspondences cycle between sets whose solutions are that close).
-        converged = any(abs(nx - hx) < eps_xy and abs(ny - hy) < eps_xy and abs(nth - hth) < eps_th
-                        for hx, hy, hth in history[-_CYCLE_MEMORY:])
         x, y, th, c, s = nx, ny, nth, nc, ns
-        if converged:
+        if _returned(history, x, y, th, eps_xy, eps_th):
             break
         history.append((x, y, th))
     else:
         return MatchResult.failed('max_iterations', f'no convergence in {config.max_iterations} '
                                   'iterations', n_correspondences=n_corr,
                                   iterations=config.max_iterations)
-    spread = _normal_spread(ref.segment_smooth_normal_sq.take(seg[keep]))
-    return _finish(np.array([x, y, math.atan2(s, c)]), guess, gram_np, spread, n_corr, iteration,
-                   config)
+    spread = _normal_spread(keep @ ref.segment_smooth.take(seg, axis=0))
+    return _finish((x, y, math.atan2(s, c)), guess, gram_np, spread, n_corr, iteration, config)
 
 
-def _gate(sample: NDArray[np.float64], max_dist: float, config: IcpConfig) -> float:
+def _returned(history: deque[tuple[float, float, float]], x: float, y: float, th: float,
+              eps_xy: float, eps_th: float) -> bool:
+    """Converged: the step is small, or the estimate returns to one of the last few (the
+    correspondences cycle between sets whose solutions are that close)."""
+    for hx, hy, hth in reversed(history):
+        if abs(x - hx) < eps_xy and abs(y - hy) < eps_xy and abs(th - hth) < eps_th:
+            return True
+    return False
+
+
+def _gate(sample: NDArray[np.float64], max_dist: float, trim_quantile: float,
+          adaptive_quantile: float, adaptive_mult: float) -> float:
     """This iteration's distance threshold: the smallest of the maximum distance, the
-    ``1 - trim_fraction`` quantile and ``adaptive_mult`` x the ``adaptive_quantile`` quantile of
-    the distances below the maximum (estimated on a sample of them)."""
-    within = sample[sample < max_dist]
-    m = within.shape[0]
+    ``trim_quantile`` quantile and ``adaptive_mult`` x the ``adaptive_quantile`` quantile (if
+    positive) of the distances below the maximum (estimated on a sample of them)."""
+    ordered = sample.copy()
+    ordered.sort()
+    m = int(ordered.searchsorted(max_dist))       # the distances below the maximum come first
     if m < 2:
         return max_dist
-    k_trim = int((1.0 - config.trim_fraction) * (m - 1))
-    if config.adaptive_quantile > 0.0:
-        k_adapt = int(config.adaptive_quantile * (m - 1))
-        part = np.partition(within, (k_adapt, k_trim))
-        return min(max_dist, float(part[k_trim]), config.adaptive_mult * float(part[k_adapt]))
-    return min(max_dist, float(np.partition(within, k_trim)[k_trim]))
+    threshold = min(max_dist, float(ordered[int(trim_quantile * (m - 1))]))
+    if adaptive_quantile > 0.0:
+        threshold = min(threshold, adaptive_mult * float(ordered[int(adaptive_quantile * (m - 1))]))
+    return threshold
 
 
-def _normal_spread(normal_sq: NDArray[np.complex128]) -> float:
-    """Smallest over largest eigenvalue of Σ n nᵀ, from the complex squares n² of unit normals.
+def _normal_spread(sums: NDArray[np.float64]) -> float:
+    """Smallest over largest eigenvalue of Σ n nᵀ, from ``sums`` = Σ [Re n², Im n², |n²|] of
+    unit normals n (invalid normals are 0 and count for nothing).
 
     For a unit normal n = e^{iφ}, n nᵀ = (I + [[cos 2φ, sin 2φ], [sin 2φ, -cos 2φ]]) / 2, so the
-    eigenvalues of the sum are (N ± |Σ n²|) / 2 (invalid normals are 0 and count for nothing).
+    eigenvalues of the sum are (N ± |Σ n²|) / 2.
     """
-    total = float(np.abs(normal_sq).sum())
-    anisotropy = abs(complex(normal_sq.sum()))
+    total, anisotropy = float(sums[2]), math.hypot(sums[0], sums[1])
     return (total - anisotropy) / (total + anisotropy) if total > 0.0 else 0.0
 
 
-def _finish(pose: NDArray[np.float64], guess: NDArray[np.float64], gram: NDArray[np.float64],
+def _finish(pose: tuple[float, float, float], guess: NDArray[np.float64], gram: NDArray[np.float64],
             spread: float, n_corr: int, iterations: int, config: IcpConfig) -> MatchResult:
     """Quality checks and the covariance at the converged solution."""
-    x4 = np.array([pose[0], pose[1], math.cos(pose[2]), math.sin(pose[2]), -1.0, 0.0])
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    x4 = np.array((x, y, c, s, -1.0, 0.0))
     cost = max(float(x4 @ gram @ x4), 0.0)
     residual = math.sqrt(cost / max(n_corr, 1))
     fail = dict(n_correspondences=n_corr, residual_m=residual, iterations=iterations)
-    dxy = math.hypot(pose[0] - guess[0], pose[1] - guess[1])
-    dth = abs(math.remainder(pose[2] - guess[2], 2.0 * math.pi))
+    dxy = math.hypot(x - guess[0], y - guess[1])
+    dth = abs(math.remainder(th - guess[2], 2.0 * math.pi))
     if dxy > config.max_deviation_xy_m or dth > config.max_deviation_theta_rad:
         return MatchResult.failed('diverged', f'solution is {dxy:.3f} m and {math.degrees(dth):.1f}° '
                                   'from the initial guess', **fail)
@@ -436,7 +489,9 @@ def _finish(pose: NDArray[np.float64], guess: NDArray[np.float64], gram: NDArray
                                   f'direction unconstrained (normal spread {spread:.2g})', **fail)
     if residual > config.max_residual_m:
         return MatchResult.failed('poor_fit', f'RMS point-to-line residual {residual:.3f} m', **fail)
-    sigma2 = 2.0 * config.range_noise_std_m ** 2
-    cov = _covariance(gram, math.cos(pose[2]), math.sin(pose[2]), sigma2)
+    cov = _covariance(gram[:4, :4].tolist(), c, s, 2.0 * config.range_noise_std_m ** 2)
+    if cov is None:
+        return MatchResult.failed('degenerate_geometry', 'the information matrix of the '
+                                  'solution is singular', **fail)
     return MatchResult(pose=pose, covariance=cov, n_correspondences=n_corr, residual_m=residual,
                        iterations=iterations, converged=True)

@@ -124,6 +124,90 @@ def test_closed_form_step_is_the_constrained_minimum():
         np.testing.assert_allclose([tx, ty], t_best, atol=SOLVER_TOL)
 
 
+def _sorted_points(scan: PreparedScan) -> tuple[np.ndarray, np.ndarray]:
+    z = scan.points_xy_m[:, 0] + 1j * scan.points_xy_m[:, 1]
+    order = np.argsort(np.angle(z), kind='stable')
+    return z[order], np.angle(z[order])
+
+
+def _tls_normal(points: np.ndarray) -> np.ndarray:
+    """Unit normal (x, y) of the total-least-squares line of complex points, by eigh."""
+    xy = np.column_stack([points.real, points.imag])
+    _, vectors = np.linalg.eigh(np.cov(xy.T, bias=True))
+    return vectors[:, 0]
+
+
+def _window(zs: np.ndarray, s: int, length_m: float, max_gap_m: float, full_circle: bool) -> np.ndarray:
+    """The points of segment s's fit, one point at a time: k = ceil(length / (2 × the segment's
+    length)) points on each side of the segment's middle, without crossing a jump."""
+    m = len(zs)
+    at = (lambda i: zs[i % m]) if full_circle else (lambda i: zs[i])
+    inside = (lambda i: True) if full_circle else (lambda i: 0 <= i < m)
+    k = max(1, math.ceil(0.5 * length_m / abs(at(s + 1) - at(s))))
+    picked = [at(s), at(s + 1)]
+    for lo in range(s, s - k + 1, -1):        # points s-1, s-2, ... while contiguous
+        if not inside(lo - 1) or not 0 < abs(at(lo) - at(lo - 1)) <= max_gap_m:
+            break
+        picked.append(at(lo - 1))
+    for hi in range(s + 1, s + k):            # points s+2, s+3, ...
+        if not inside(hi + 1) or not 0 < abs(at(hi + 1) - at(hi)) <= max_gap_m:
+            break
+        picked.append(at(hi + 1))
+    return np.array(picked)
+
+
+@pytest.mark.parametrize('scanner', [SCANNER_360, Scanner(n_beams=361, fov_rad=math.radians(200.0))],
+                         ids=['360-deg', '200-deg'])
+def test_segment_lines_are_the_total_least_squares_lines_of_their_windows(scanner):
+    """The vectorised line fits of ReferenceScan.build against a per-segment loop with eigh."""
+    rng = np.random.default_rng(31)
+    scan = preprocess(make_scan(room_world(), np.array([1.0, -1.0, 0.3]), rng, scanner=scanner))
+    ref = plicp.ReferenceScan.build(scan, CONFIG)
+    zs, _ = _sorted_points(scan)
+    n_seg = len(zs) if scan.full_circle else len(zs) - 1
+    assert len(ref.segment_normal) == n_seg + 1 and ref.segment_offset_m[-1] > 1e6
+    n_jumps = 0
+    for s in range(n_seg):
+        end = zs[(s + 1) % len(zs)]
+        if not 0.0 < abs(end - zs[s]) <= CONFIG.max_segment_length_m:
+            n_jumps += 1
+            assert ref.segment_offset_m[s] > 1e6 and ref.segment_smooth[s, 2] == 0.0
+            continue
+        window = _window(zs, s, CONFIG.line_fit_length_m, CONFIG.max_segment_length_m, scan.full_circle)
+        n = _tls_normal(window)
+        got = np.array([ref.segment_normal[s].real, ref.segment_normal[s].imag])
+        assert abs(abs(got @ n) - 1.0) < 1e-9
+        centroid = window.mean()
+        assert ref.segment_offset_m[s] == pytest.approx(got @ [centroid.real, centroid.imag], abs=1e-9)
+        smooth = _tls_normal(_window(zs, s, CONFIG.degeneracy_fit_length_m, CONFIG.max_segment_length_m,
+                                     scan.full_circle))
+        sq = complex(smooth[0], smooth[1]) ** 2
+        np.testing.assert_allclose(ref.segment_smooth[s], [sq.real, sq.imag, 1.0], atol=1e-9)
+    assert n_jumps > 0          # occlusions by the boxes: the fits must not cross them
+
+
+@pytest.mark.parametrize('scanner', [SCANNER_360, SCANNER_270], ids=['360-beams', '1081-beams'])
+def test_bearing_table_gives_the_bracketing_segment(scanner):
+    rng = np.random.default_rng(32)
+    scan = preprocess(make_scan(room_world(), np.array([0.5, 0.5, -0.4]), rng, scanner=scanner))
+    ref = plicp.ReferenceScan.build(scan, CONFIG)
+    _, bearing = _sorted_points(scan)
+    m, bin_rad = len(bearing), 1.0 / ref.bins_per_rad
+    query = rng.uniform(-np.pi, np.pi, 5000)
+    seg = ref.bin_to_segment[((query + np.pi) * ref.bins_per_rad).astype(int)]
+    inside = (query >= bearing[0] + bin_rad) & (query < bearing[-1] - bin_rad)
+    # Inside the points' span: segment s from point s to s + 1 brackets the query to within a bin.
+    s = seg[inside]
+    assert np.all(s < m - 1)
+    assert np.all(bearing[s] <= query[inside] + bin_rad)
+    assert np.all(bearing[s + 1] >= query[inside] - bin_rad)
+    # Outside it: the wrap-around segment of a full circle, else the invalid sentinel.
+    outside = (query < bearing[0] - bin_rad) | (query > bearing[-1] + bin_rad)
+    assert np.all(seg[outside] == m - 1)
+    if not scan.full_circle:
+        assert np.all(ref.segment_offset_m[seg[outside]] > 1e6)
+
+
 def test_featureless_corridor_is_degenerate():
     rng = np.random.default_rng(12)
     world = corridor_world()
