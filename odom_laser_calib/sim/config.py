@@ -1,0 +1,187 @@
+"""SimConfig: every setting of the simulated robot, its sensors and its driver, with defaults.
+
+Each field carries a description and an inclusive valid range in its metadata; the dataclass
+validates itself against them and the ROS node (``sim_node``) declares its parameters from
+them, so the numbers live in one place. The defaults model a small indoor robot whose
+odometry uses round nominal values while the true ones differ by a few percent, with a cheap
+360° laser (10 Hz, 360 beams, 12 m); :data:`LIDAR_270_40HZ` is a 1081-beam 270° 40 Hz scanner.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Mapping
+
+
+def _param(default: Any, description: str, *, lo: float | None = None,
+           hi: float | None = None) -> Any:
+    return field(default=default, metadata={'description': description, 'min': lo, 'max': hi})
+
+
+#: Fields that bound an interval from below and above.
+_MIN_MAX_PAIRS = (('slip_duration_min_s', 'slip_duration_max_s'), ('slip_excess_min', 'slip_excess_max'),
+                  ('command_min_s', 'command_max_s'), ('stop_min_s', 'stop_max_s'))
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimConfig:
+    """Ground truth, nominal values, sensors, driver and names of one simulated robot."""
+
+    # --- the true robot (what the calibration should find) ---
+    true_wheel_radius_left_m: float = _param(0.0485, 'True left wheel radius [m]', lo=0.005, hi=1.0)
+    true_wheel_radius_right_m: float = _param(0.0510, 'True right wheel radius [m]', lo=0.005, hi=1.0)
+    true_wheel_base_m: float = _param(0.331, 'True distance between the wheels [m]', lo=0.05, hi=3.0)
+    laser_x_m: float = _param(0.12, 'True laser position on the robot, forward [m]', lo=-2.0, hi=2.0)
+    laser_y_m: float = _param(-0.04, 'True laser position on the robot, left [m]', lo=-2.0, hi=2.0)
+    laser_yaw_rad: float = _param(math.radians(3.0), 'True laser yaw on the robot [rad]',
+                                  lo=-math.pi, hi=math.pi)
+    # --- what the robot's own odometry believes ---
+    nominal_wheel_radius_m: float = _param(0.05, 'Nominal wheel radius used by the odometry [m]',
+                                           lo=0.005, hi=1.0)
+    nominal_wheel_base_m: float = _param(0.30, 'Nominal wheel base used by the odometry [m]',
+                                         lo=0.05, hi=3.0)
+    # --- encoders and odometry ---
+    encoder_ticks_per_rev: int = _param(4096, 'Encoder ticks per wheel revolution', lo=1, hi=10_000_000)
+    odom_rate_hz: float = _param(50.0, 'Rate of odometry and joint states [Hz]', lo=1.0, hi=1000.0)
+    physics_substeps: int = _param(4, 'Physics steps per odometry period (wheel speeds are '
+                                      'constant within a step)', lo=1, hi=100)
+    # --- wheel slip ---
+    slip_episodes_per_minute: float = _param(2.0, 'Mean rate of wheel-slip episodes [1/min]',
+                                             lo=0.0, hi=600.0)
+    slip_duration_min_s: float = _param(0.3, 'Shortest slip episode [s]', lo=0.0, hi=60.0)
+    slip_duration_max_s: float = _param(1.0, 'Longest slip episode [s]', lo=0.0, hi=60.0)
+    slip_excess_min: float = _param(0.15, 'Least extra encoder rotation of the slipping wheel, '
+                                          'as a fraction of the ground motion', lo=0.0, hi=10.0)
+    slip_excess_max: float = _param(0.40, 'Most extra encoder rotation of the slipping wheel',
+                                    lo=0.0, hi=10.0)
+    # --- laser ---
+    scan_rate_hz: float = _param(10.0, 'Laser sweeps per second [Hz]', lo=0.5, hi=200.0)
+    scan_beams: int = _param(360, 'Beams per sweep', lo=2, hi=100_000)
+    scan_fov_rad: float = _param(2.0 * math.pi, 'Field of view of a sweep, centred forward [rad]',
+                                 lo=0.01, hi=2.0 * math.pi)
+    scan_start_offset_s: float = _param(0.0037, 'Delay of the first sweep after the first '
+                                                'odometry message [s]', lo=0.0, hi=10.0)
+    range_min_m: float = _param(0.05, 'Shortest valid range [m]', lo=0.0, hi=10.0)
+    range_max_m: float = _param(12.0, 'Longest valid range; farther walls give +inf [m]',
+                                lo=0.1, hi=1000.0)
+    range_noise_std_m: float = _param(0.01, 'Gaussian range noise, 1 sigma [m]', lo=0.0, hi=1.0)
+    invalid_beam_fraction: float = _param(0.03, 'Fraction of beams replaced by NaN, +inf or 0',
+                                          lo=0.0, hi=1.0)
+    # --- the teleop driver ---
+    max_linear_speed_m_s: float = _param(0.5, 'Fastest forward or backward speed [m/s]', lo=0.01, hi=5.0)
+    max_angular_speed_rad_s: float = _param(1.2, 'Fastest turn rate [rad/s]', lo=0.01, hi=10.0)
+    linear_accel_m_s2: float = _param(0.6, 'Acceleration limit [m/s^2]', lo=0.01, hi=20.0)
+    angular_accel_rad_s2: float = _param(2.0, 'Angular acceleration limit [rad/s^2]', lo=0.01, hi=50.0)
+    command_min_s: float = _param(1.0, 'Shortest time a motion command is held [s]', lo=0.05, hi=60.0)
+    command_max_s: float = _param(3.0, 'Longest time a motion command is held [s]', lo=0.05, hi=60.0)
+    stop_probability: float = _param(0.12, 'Probability that the next command is a stop',
+                                     lo=0.0, hi=1.0)
+    stop_min_s: float = _param(0.5, 'Shortest stop [s]', lo=0.05, hi=60.0)
+    stop_max_s: float = _param(1.5, 'Longest stop [s]', lo=0.05, hi=60.0)
+    robot_radius_m: float = _param(0.25, 'Radius of the circular footprint [m]', lo=0.01, hi=3.0)
+    safety_margin_m: float = _param(0.15, 'Extra clearance the driver keeps from walls [m]',
+                                    lo=0.0, hi=3.0)
+    lookahead_s: float = _param(1.5, 'How far ahead the driver checks a command before braking [s]',
+                                lo=0.1, hi=20.0)
+    start_x_m: float = _param(0.5, 'True start position in the world, x [m]', lo=-1e6, hi=1e6)
+    start_y_m: float = _param(-0.5, 'True start position in the world, y [m]', lo=-1e6, hi=1e6)
+    start_yaw_rad: float = _param(0.3, 'True start heading in the world [rad]', lo=-math.pi, hi=math.pi)
+    seed: int = _param(0, 'Seed of every random choice (driver, slip, noise)', lo=0, hi=2**63 - 1)
+    # --- names ---
+    odom_frame_id: str = _param('odom', 'Frame of the odometry poses')
+    base_frame_id: str = _param('base_link', 'Frame of the robot body')
+    laser_frame_id: str = _param('laser', 'Frame of the laser scans')
+    left_wheel_joint: str = _param('left_wheel_joint', 'Joint name of the left wheel')
+    right_wheel_joint: str = _param('right_wheel_joint', 'Joint name of the right wheel')
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type == 'str':
+                if not isinstance(value, str) or not value:
+                    raise ValueError(f'SimConfig.{f.name} must be a non-empty string, got {value!r}')
+                continue
+            expected = int if f.type == 'int' else (int, float)
+            if isinstance(value, bool) or not isinstance(value, expected):
+                raise ValueError(f'SimConfig.{f.name} must be {f.type}, got {value!r}')
+            if not math.isfinite(value):
+                raise ValueError(f'SimConfig.{f.name} must be finite, got {value!r}')
+            lo, hi = f.metadata['min'], f.metadata['max']
+            if (lo is not None and value < lo) or (hi is not None and value > hi):
+                raise ValueError(f'SimConfig.{f.name} = {value!r} is outside [{lo}, {hi}] '
+                                 f'({f.metadata["description"]})')
+        for short, long_ in _MIN_MAX_PAIRS:
+            if getattr(self, short) > getattr(self, long_):
+                raise ValueError(f'SimConfig.{short} = {getattr(self, short)} exceeds '
+                                 f'SimConfig.{long_} = {getattr(self, long_)}')
+        if self.range_min_m >= self.range_max_m:
+            raise ValueError(f'SimConfig.range_min_m = {self.range_min_m} must be below '
+                             f'range_max_m = {self.range_max_m}')
+        if self.scan_fov_rad < 2.0 * math.pi and self.scan_beams < 2:
+            raise ValueError('a partial field of view needs at least 2 beams')
+
+    # --- derived quantities ---
+    @property
+    def odom_period_ns(self) -> int:
+        """Odometry period [ns], a whole number of physics steps (within 1 ns per step of 1/rate)."""
+        return self.physics_step_ns * self.physics_substeps
+
+    @property
+    def physics_step_ns(self) -> int:
+        return int(round(1e9 / (self.odom_rate_hz * self.physics_substeps)))
+
+    @property
+    def scan_period_ns(self) -> int:
+        return int(round(1e9 / self.scan_rate_hz))
+
+    @property
+    def full_circle(self) -> bool:
+        """True when the beams cover 360° (then the last beam is one increment before the first)."""
+        return self.scan_fov_rad >= 2.0 * math.pi - 1e-9
+
+    @property
+    def angle_min_rad(self) -> float:
+        return -math.pi if self.full_circle else -self.scan_fov_rad / 2.0
+
+    @property
+    def angle_increment_rad(self) -> float:
+        return self.scan_fov_rad / (self.scan_beams if self.full_circle else self.scan_beams - 1)
+
+    @property
+    def time_increment_s(self) -> float:
+        """Time between beams [s]: a spinning mirror sweeps 2π per scan period whatever the FOV."""
+        return self.angle_increment_rad / (2.0 * math.pi) / self.scan_rate_hz
+
+    @property
+    def laser_pose(self) -> tuple[float, float, float]:
+        """True laser pose (x, y, yaw) on the robot [m, m, rad]."""
+        return (self.laser_x_m, self.laser_y_m, self.laser_yaw_rad)
+
+    @property
+    def start_pose(self) -> tuple[float, float, float]:
+        return (self.start_x_m, self.start_y_m, self.start_yaw_rad)
+
+    def truth(self) -> dict[str, float]:
+        """The six calibrated parameters' true values, keyed as in the solver's results."""
+        return {'wheel_radius_left': self.true_wheel_radius_left_m,
+                'wheel_radius_right': self.true_wheel_radius_right_m,
+                'wheel_base': self.true_wheel_base_m, 'laser_x': self.laser_x_m,
+                'laser_y': self.laser_y_m, 'laser_yaw': self.laser_yaw_rad}
+
+    def nominal(self) -> dict[str, float]:
+        return {'wheel_radius': self.nominal_wheel_radius_m, 'wheel_base': self.nominal_wheel_base_m}
+
+    def replace(self, **changes: Any) -> 'SimConfig':
+        """A copy with some fields changed (validated)."""
+        return replace(self, **changes)
+
+
+def parameter_table() -> Mapping[str, tuple[Any, str, float | None, float | None]]:
+    """``name -> (default, description, min, max)`` of every SimConfig field."""
+    return {f.name: (f.default, f.metadata['description'], f.metadata['min'], f.metadata['max'])
+            for f in fields(SimConfig)}
+
+
+#: A 270° scanner with 1081 beams (0.25°) at 40 Hz and 30 m range, e.g. a Hokuyo UTM-30LX.
+LIDAR_270_40HZ: Mapping[str, Any] = {'scan_rate_hz': 40.0, 'scan_beams': 1081,
+                                     'scan_fov_rad': math.radians(270.0), 'range_max_m': 30.0}
