@@ -13,6 +13,8 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
+        ('share/' + PACKAGE + '/data', glob('data/*.jsonl')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -24,6 +26,8 @@ setup(
     entry_points={
         'console_scripts': [
             'odom-laser-calib = odom_laser_calib.cli:main',
+            'simulated_robot = odom_laser_calib.sim_node:main',
+            'calibration_node = odom_laser_calib.node:main',
         ],
     },
 )

@@ -112,3 +112,73 @@ class IcpConfig:
     max_deviation_theta_rad: float = 0.7
     #: RMS point-to-line residual above which the match fails as 'poor_fit' [m].
     max_residual_m: float = 0.1
+
+
+@dataclass(frozen=True)
+class OdometryConfig:
+    """Where wheel rotations come from, and how odometry is buffered (node ``odometry.*``)."""
+
+    #: 'odom' (nav_msgs/Odometry poses, turned into wheel rotations with the nominal values)
+    #: or 'joint_states' (sensor_msgs/JointState wheel positions).
+    source: str = 'odom'
+    #: Wheel radius the robot's own odometry uses [m].
+    nominal_wheel_radius_m: float = 0.05
+    #: Wheel base the robot's own odometry uses [m].
+    nominal_wheel_base_m: float = 0.30
+    #: JointState names of the wheel joints (source 'joint_states').
+    left_wheel_joint: str = 'left_wheel_joint'
+    right_wheel_joint: str = 'right_wheel_joint'
+    #: Consecutive odometry messages farther apart than this are a gap; an interval that spans
+    #: one is dropped [s].
+    max_gap_s: float = 0.25
+    #: A scan waits for odometry to cover its sweep until newer scans are this much later;
+    #: then it is dropped and counted [s]. Generous, so that data played faster than real
+    #: time survives a busy moment (messages then arrive in bursts, odometry behind scans).
+    max_wait_s: float = 5.0
+    #: Odometry kept in the buffer [s].
+    buffer_s: float = 10.0
+
+
+@dataclass(frozen=True)
+class KeyframeConfig:
+    """Keyframe selection (node ``keyframes.*``): a scan becomes a keyframe when the robot
+    moved or turned enough since the last one, predicted with the current estimate."""
+
+    #: Travel since the last keyframe that makes a keyframe [m].
+    min_translation_m: float = 0.2
+    #: Rotation since the last keyframe that makes a keyframe [rad] (15°).
+    min_rotation_rad: float = 0.26
+    #: A keyframe is taken at the latest this long after the last one, if the robot moved [s].
+    max_interval_s: float = 2.0
+    #: Below this wheel rotation since the last keyframe the robot is stationary: the
+    #: reference is renewed without producing a sample [rad].
+    stationary_wheel_rad: float = 0.02
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """Everything else the node needs (node parameters without a prefix, and ``estimator.*``
+    beyond :class:`EstimatorConfig`, ``output.*``, ``worker.*``, ``initial.*``)."""
+
+    #: The robot's base frame: the laser pose is given in it; Odometry child_frame_id.
+    base_frame: str = 'base_link'
+    #: Expected LaserScan frame_id ('' accepts any).
+    laser_frame: str = ''
+    #: Re-run the estimator after this much data time [s].
+    update_period_s: float = 2.0
+    #: At most this many motion samples are kept (oldest dropped first).
+    max_samples: int = 20000
+    #: Give the estimator PL-ICP's covariances instead of estimating the noise from residuals.
+    use_scan_covariance: bool = False
+    #: Run the maximum-likelihood refinement for the estimate that ~/save writes.
+    refine_on_save: bool = True
+    #: Motion-compensate each scan with the odometry over its sweep.
+    deskew: bool = True
+    #: Keyframes waiting for the ICP worker; more are dropped and counted.
+    queue_size: int = 16
+    #: Directory ~/save writes into ('~' is expanded).
+    output_directory: str = '~/.ros/odom_laser_calib'
+    #: Laser pose guess used for ICP predictions until the first estimate [m, m, rad].
+    initial_laser_x_m: float = 0.0
+    initial_laser_y_m: float = 0.0
+    initial_laser_yaw_rad: float = 0.0

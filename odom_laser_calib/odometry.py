@@ -102,3 +102,16 @@ def wheel_rotations_from_motion(motion: ArrayLike, *, radius_m: float,
     dphi_r = (ds + 0.5 * wheel_base_m * dth) / radius_m
     dphi_l = (ds - 0.5 * wheel_base_m * dth) / radius_m
     return np.stack([dphi_l, dphi_r], axis=-1)
+
+
+def integrate_path(steps: NDArray, *, radius_left_m: float, radius_right_m: float,
+                   wheel_base_m: float) -> NDArray[np.float64]:
+    """Robot poses ``(K + 1, 3)`` after each of ``steps (K, 3)`` [Δφ_L, Δφ_R, Δt], starting at
+    the identity: the path within one interval, e.g. over a laser sweep for deskewing."""
+    arcs = arc_motion(steps[:, 0], steps[:, 1], radius_left_m=radius_left_m,
+                      radius_right_m=radius_right_m, wheel_base_m=wheel_base_m)
+    poses = np.zeros((steps.shape[0] + 1, 3))
+    for k, arc in enumerate(arcs):
+        c, s = np.cos(poses[k, 2]), np.sin(poses[k, 2])
+        poses[k + 1] = poses[k] + [c * arc[0] - s * arc[1], s * arc[0] + c * arc[1], arc[2]]
+    return poses

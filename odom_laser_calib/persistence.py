@@ -20,12 +20,17 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
+import yaml
 
 from .errors import CalibrationError, SampleFormatError
+from .likelihood import PARAM_NAMES
 from .samples import MotionSample, MotionSamples, validate_sample
+
+if TYPE_CHECKING:
+    from .estimator import CalibrationResult
 
 FORMAT_NAME = 'odom_laser_calib/samples'
 FORMAT_VERSION = 1
@@ -165,3 +170,55 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise OutputPathError(f'cannot write {p}: {exc.strerror}') from exc
     return p
+
+
+CALIBRATION_FILE = 'calibration.yaml'
+SAMPLES_FILE = 'samples.jsonl'
+
+
+def calibration_document(result: 'CalibrationResult', *, nominal_wheel_radius_m: float,
+                         nominal_wheel_base_m: float, base_frame: str, laser_frame: str,
+                         samples_rejected: int) -> dict[str, Any]:
+    """The content of ``calibration.yaml``: SI units, radians; covariance in PARAM_NAMES
+    order; a ``diff_drive_controller`` block (nominal values with multipliers, as
+    ros2_control's diff_drive_controller takes them) and a ``static_transform`` block."""
+    est = result.estimate
+    p = {n: float(v) for n, v in zip(PARAM_NAMES, est.params)}
+    doc: dict[str, Any] = dict(p)
+    doc['covariance'] = [[float(v) for v in row] for row in est.covariance]
+    doc['std'] = {n: float(s) for n, s in zip(PARAM_NAMES, est.std)}
+    doc['samples_used'] = result.n_inliers
+    doc['samples_rejected'] = int(samples_rejected + result.n_samples - result.n_inliers)
+    doc['frames'] = {'base': base_frame, 'laser': laser_frame}
+    doc['nominal'] = {'wheel_radius': float(nominal_wheel_radius_m),
+                      'wheel_base': float(nominal_wheel_base_m)}
+    doc['diff_drive_controller'] = {
+        'wheel_separation': float(nominal_wheel_base_m),
+        'wheel_radius': float(nominal_wheel_radius_m),
+        'wheel_separation_multiplier': p['wheel_base'] / nominal_wheel_base_m,
+        'left_wheel_radius_multiplier': p['wheel_radius_left'] / nominal_wheel_radius_m,
+        'right_wheel_radius_multiplier': p['wheel_radius_right'] / nominal_wheel_radius_m,
+    }
+    x, y, yaw = p['laser_x'], p['laser_y'], p['laser_yaw']
+    doc['static_transform'] = {
+        'parent': base_frame, 'child': laser_frame, 'x': x, 'y': y, 'z': 0.0, 'yaw': yaw,
+        'note': 'z is not observable from planar motion: take it from your robot description',
+        'static_transform_publisher': (
+            f'ros2 run tf2_ros static_transform_publisher --x {x:.6f} --y {y:.6f} --z 0.0 '
+            f'--yaw {yaw:.6f} --frame-id {base_frame} --child-frame-id {laser_frame}'),
+    }
+    doc['observability'] = result.observability.summary()
+    doc['noise'] = result.noise.to_dict()
+    return doc
+
+
+def write_calibration(directory: str | os.PathLike[str], document: dict[str, Any],
+                      samples: Iterable[MotionSample], *, meta: dict[str, Any]) -> dict[str, Path]:
+    """Write ``calibration.yaml`` and ``samples.jsonl`` into ``directory``, each atomically.
+    Raises OutputPathError (nothing is lost: the caller keeps its samples)."""
+    out = Path(directory).expanduser()
+    sample_list = list(samples)
+    paths = {'samples': write_samples(out / SAMPLES_FILE, sample_list, meta=meta),
+             'calibration': write_text_atomic(out / CALIBRATION_FILE,
+                                              yaml.safe_dump(document, sort_keys=False))}
+    return paths

@@ -29,7 +29,6 @@ import rclpy
 import rclpy.logging
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.exceptions import ParameterException
@@ -39,6 +38,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, LaserScan
 
 from odom_laser_calib.scan import LaserScanData
+from odom_laser_calib.ros_params import descriptor
 from odom_laser_calib.sim import (DEFAULT_START_NS, Event, JointEvent, OdomEvent, ScanEvent,
                                   SimConfig, iter_events)
 
@@ -181,16 +181,6 @@ class StreamPublisher:
 
 
 # --- the node ---
-def _descriptor(name: str, description: str, lo: float | None, hi: float | None,
-                default: Any) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=name, description=description, read_only=True)
-    if lo is not None and isinstance(default, float):
-        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-    elif lo is not None and isinstance(default, int) and not isinstance(default, bool):
-        d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-    return d
-
-
 class SimulatedRobotNode(Node):
     """Publishes :func:`odom_laser_calib.sim.iter_events` paced by the wall clock.
 
@@ -201,7 +191,7 @@ class SimulatedRobotNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self.config = self._declare_sim_config()
-        p = {name: self.declare_parameter(name, default, _descriptor(name, desc, lo, hi, default)).value
+        p = {name: self.declare_parameter(name, default, descriptor(name, desc, default=default, lo=lo, hi=hi)).value
              for name, (default, desc, lo, hi) in NODE_PARAMETERS.items()}
         if p['odometry_source'] not in ODOMETRY_SOURCES:
             raise ValueError(f"parameter odometry_source must be one of {ODOMETRY_SOURCES}, "
@@ -230,7 +220,7 @@ class SimulatedRobotNode(Node):
         for f in fields(SimConfig):
             desc, lo, hi = f.metadata['description'], f.metadata['min'], f.metadata['max']
             values[f.name] = self.declare_parameter(
-                f.name, f.default, _descriptor(f.name, desc, lo, hi, f.default)).value
+                f.name, f.default, descriptor(f.name, desc, default=f.default, lo=lo, hi=hi)).value
         return SimConfig(**values)
 
     def _on_timer(self) -> None:

@@ -8,7 +8,10 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-CORE_MODULES = ['se2', 'odometry', 'samples', 'noise', 'closed_form', 'likelihood',
+CORE_MODULES = ['se2', 'odometry', 'samples', 'noise', 'closed_form', 'likelihood', 'scan',
+                'plicp', 'odom_buffer', 'keyframes', 'pipeline', 'worker', 'parameters',
+                'sim', 'sim.config', 'sim.world', 'sim.robot', 'sim.driver', 'sim.laser',
+                'sim.stream',
                 'observability', 'estimator', 'persistence', 'report', 'config', 'errors', 'cli']
 
 
@@ -40,3 +43,33 @@ def test_core_modules_do_not_import_rclpy_or_messages():
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           cwd=ROOT, check=True, timeout=60)
     assert proc.stdout.strip() == ''
+
+
+def test_every_parameter_is_documented_in_the_readme_and_the_params_file():
+    import math
+
+    import yaml
+
+    from odom_laser_calib.parameters import PARAMETERS, RESULT_PARAMETERS
+
+    readme = (ROOT / 'README.md').read_text()
+    params = yaml.safe_load((ROOT / 'config' / 'calibration.yaml').read_text())
+    values = params['odom_laser_calib']['ros__parameters']
+    assert set(values) == {p.name for p in PARAMETERS}
+    for p in PARAMETERS:
+        row = next((line for line in readme.splitlines() if line.startswith(f'| `{p.name}` |')),
+                   None)
+        assert row is not None, f'{p.name} missing from the README parameter table'
+        assert p.unit in row and p.description in row
+        default = values[p.name]
+        assert default == p.default or (isinstance(default, float) and math.isinf(default)
+                                        and math.isinf(p.default)), p.name
+    for name, _ in RESULT_PARAMETERS:
+        assert f'`{name}`' in readme
+
+
+def test_launch_file_and_node_entry_point_are_installed():
+    setup = (ROOT / 'setup.py').read_text()
+    assert "'calibration_node = odom_laser_calib.node:main'" in setup
+    assert "glob('launch/*.launch.py')" in setup
+    compile((ROOT / 'launch' / 'calibration.launch.py').read_text(), 'launch', 'exec')

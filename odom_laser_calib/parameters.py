@@ -1,0 +1,126 @@
+"""The node's ROS parameters: name, where its default lives, description, unit and range.
+
+Pure data (no rclpy): the node declares every entry with a descriptor built from it, the
+README documents every entry, and a test checks that the two agree. Defaults come from the
+dataclasses in :mod:`config`, the one place they live.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from .config import (EstimatorConfig, IcpConfig, KeyframeConfig, NodeConfig, OdometryConfig,
+                     ScanConfig)
+
+#: Section name → the dataclass holding that section's defaults.
+SECTIONS: dict[str, type] = {'odometry': OdometryConfig, 'keyframes': KeyframeConfig,
+                             'estimator': EstimatorConfig, 'icp': IcpConfig,
+                             'scan': ScanConfig, 'node': NodeConfig}
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One ROS parameter. ``section``/``field`` name the config dataclass attribute it sets."""
+
+    name: str
+    section: str
+    field: str
+    description: str
+    unit: str = ''
+    min_value: float | None = None
+    max_value: float | None = None
+    choices: tuple[str, ...] = ()
+
+    @property
+    def default(self) -> Any:
+        return getattr(SECTIONS[self.section](), self.field)
+
+
+def _p(name: str, section: str, field: str, description: str, unit: str = '',
+       lo: float | None = None, hi: float | None = None,
+       choices: tuple[str, ...] = ()) -> ParamSpec:
+    return ParamSpec(name, section, field, description, unit, lo, hi, choices)
+
+
+PARAMETERS: tuple[ParamSpec, ...] = (
+    _p('odometry.source', 'odometry', 'source',
+       "where wheel rotations come from: 'odom' or 'joint_states'", choices=('odom', 'joint_states')),
+    _p('odometry.nominal_wheel_radius', 'odometry', 'nominal_wheel_radius_m',
+       'wheel radius the robot odometry uses', 'm', 0.001, 10.0),
+    _p('odometry.nominal_wheel_base', 'odometry', 'nominal_wheel_base_m',
+       'wheel base the robot odometry uses', 'm', 0.01, 20.0),
+    _p('odometry.left_wheel_joint', 'odometry', 'left_wheel_joint',
+       'JointState name of the left wheel joint (source joint_states)'),
+    _p('odometry.right_wheel_joint', 'odometry', 'right_wheel_joint',
+       'JointState name of the right wheel joint (source joint_states)'),
+    _p('odometry.max_gap', 'odometry', 'max_gap_s',
+       'odometry messages farther apart are a gap; intervals spanning it are dropped', 's',
+       0.001, 10.0),
+    _p('odometry.max_wait', 'odometry', 'max_wait_s',
+       'a scan waits this long (data time) for odometry covering its sweep', 's', 0.0, 60.0),
+    _p('odometry.buffer', 'odometry', 'buffer_s', 'odometry kept in memory', 's', 1.0, 600.0),
+    _p('keyframes.min_translation', 'keyframes', 'min_translation_m',
+       'travel since the last keyframe that makes a new one', 'm', 0.01, 5.0),
+    _p('keyframes.min_rotation', 'keyframes', 'min_rotation_rad',
+       'rotation since the last keyframe that makes a new one', 'rad', 0.01, 3.0),
+    _p('keyframes.max_interval', 'keyframes', 'max_interval_s',
+       'a keyframe at the latest after this time, if the robot moved', 's', 0.05, 60.0),
+    _p('keyframes.stationary_wheel_rotation', 'keyframes', 'stationary_wheel_rad',
+       'below this wheel rotation within max_interval the robot is stationary', 'rad', 0.0, 10.0),
+    _p('estimator.update_period', 'node', 'update_period_s',
+       're-estimate after this much data time', 's', 0.1, 3600.0),
+    _p('estimator.max_samples', 'node', 'max_samples',
+       'motion samples kept (oldest dropped first)', 'samples', 10, 1000000),
+    _p('estimator.outlier_iterations', 'estimator', 'outlier_iterations',
+       'outlier rejection rounds', 'rounds', 0, 20),
+    _p('estimator.outlier_fraction', 'estimator', 'outlier_fraction',
+       'fraction of the inliers dropped per round, by largest chi2', '', 0.0, 0.49),
+    _p('estimator.min_samples', 'estimator', 'min_samples',
+       'fewest samples for an estimate', 'samples', 3, 100000),
+    _p('estimator.use_scan_covariance', 'node', 'use_scan_covariance',
+       'use PL-ICP covariances instead of estimating the noise from residuals'),
+    _p('estimator.refine_on_save', 'node', 'refine_on_save',
+       'maximum-likelihood refinement for the estimate ~/save writes'),
+    _p('icp.max_correspondence_dist', 'icp', 'max_correspondence_dist_m',
+       'largest point-to-line distance of a correspondence', 'm', 0.001, 5.0),
+    _p('icp.max_iterations', 'icp', 'max_iterations', 'PL-ICP iterations before giving up',
+       'iterations', 1, 1000),
+    _p('scan.deskew', 'node', 'deskew', 'motion-compensate scans with odometry over the sweep'),
+    _p('scan.min_range', 'scan', 'min_range_m',
+       'readings below max(range_min, this) are dropped', 'm', 0.0, 1000.0),
+    _p('scan.max_range', 'scan', 'max_range_m',
+       'readings above min(range_max, this) are dropped', 'm', 0.0, float('inf')),
+    _p('base_frame', 'node', 'base_frame', 'robot base frame; Odometry child_frame_id'),
+    _p('laser_frame', 'node', 'laser_frame', "expected LaserScan frame_id ('' accepts any)"),
+    _p('worker.queue_size', 'node', 'queue_size',
+       'keyframes waiting for the ICP worker; more are dropped and counted', 'keyframes', 1, 10000),
+    _p('output.directory', 'node', 'output_directory', '~/save writes into this directory'),
+    _p('initial.laser_x', 'node', 'initial_laser_x_m',
+       'laser x guess for ICP predictions until the first estimate', 'm', -100.0, 100.0),
+    _p('initial.laser_y', 'node', 'initial_laser_y_m',
+       'laser y guess for ICP predictions until the first estimate', 'm', -100.0, 100.0),
+    _p('initial.laser_yaw', 'node', 'initial_laser_yaw_rad',
+       'laser yaw guess for ICP predictions until the first estimate', 'rad', -3.1416, 3.1416),
+)
+
+#: Read-only parameters the node updates with every estimate.
+RESULT_PARAMETERS: tuple[tuple[str, str], ...] = (
+    ('calibration.wheel_radius_left', 'estimated left wheel radius [m]'),
+    ('calibration.wheel_radius_right', 'estimated right wheel radius [m]'),
+    ('calibration.wheel_base', 'estimated wheel base [m]'),
+    ('calibration.laser_x', 'estimated laser x in base_frame [m]'),
+    ('calibration.laser_y', 'estimated laser y in base_frame [m]'),
+    ('calibration.laser_yaw', 'estimated laser yaw in base_frame [rad]'),
+    ('calibration.covariance', 'covariance of the six, row-major 6x6 [SI units]'),
+    ('calibration.samples', 'motion samples used by the estimate'),
+)
+
+
+def build_configs(values: dict[str, Any]) -> dict[str, Any]:
+    """The config dataclasses with the given parameter values (by ROS name) applied."""
+    changes: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
+    for spec in PARAMETERS:
+        if spec.name in values:
+            changes[spec.section][spec.field] = values[spec.name]
+    return {s: dataclasses.replace(cls(), **changes[s]) for s, cls in SECTIONS.items()}

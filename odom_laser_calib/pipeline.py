@@ -1,0 +1,246 @@
+"""The calibration pipeline without ROS: odometry and scans in, motion samples out.
+
+:class:`Frontend` (cheap, runs in the subscription callbacks): buffers wheel angles, holds
+each scan until odometry covers its sweep, and selects keyframes, emitting
+:class:`KeyframeJob` s. :class:`SampleCollector` (the ICP worker's side): preprocesses and
+deskews each keyframe scan, matches it against the previous keyframe with PL-ICP from the
+odometry prediction ``⊖ℓ ⊕ r(wheels) ⊕ ℓ`` under the current estimate, and appends a
+:class:`~odom_laser_calib.samples.MotionSample`. Every rejection is counted by its reason.
+"""
+from __future__ import annotations
+
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import se2
+from .config import IcpConfig, KeyframeConfig, OdometryConfig, ScanConfig
+from .errors import DeskewError
+from .keyframes import Decision, KeyframeSelector
+from .odom_buffer import (OdometryCoverageError, OdometryGapError, WheelOdometryBuffer,
+                          path_steps)
+from .odometry import arc_motion, compose_segments, integrate_path
+from .plicp import ReferenceScan, match
+from .samples import MotionSample
+from .scan import LaserScanData, PreparedScan, beam_times_ns, deskew, preprocess
+
+#: Log callback: (severity 'info' | 'warn', message).
+Logger = Callable[[str, str], None]
+
+
+def _no_log(level: str, message: str) -> None:
+    del level, message
+
+
+@dataclass(frozen=True)
+class KeyframeJob:
+    """A keyframe scan for the ICP worker. ``steps`` (K, 3) are the wheel sub-steps since the
+    previous keyframe (empty when ``decision`` is not KEYFRAME: the scan only becomes the new
+    reference); ``sweep_times_ns`` (J + 1,) and ``sweep_steps`` (J, 3) the odometry from the
+    scan stamp to the end of its sweep, for deskewing."""
+
+    decision: Decision
+    scan: LaserScanData
+    steps: NDArray[np.float64]
+    sweep_times_ns: NDArray[np.int64]
+    sweep_steps: NDArray[np.float64]
+    wheels_rad: tuple[float, float]
+
+
+def sweep_end_ns(scan: LaserScanData) -> int:
+    """Time of the last beam, ``stamp + (n − 1) · time_increment`` (as :func:`beam_times_ns`)."""
+    return int(beam_times_ns(scan)[-1]) if scan.n_beams else scan.stamp_ns
+
+
+class Frontend:
+    """Odometry buffer, pending scans and keyframe selection. Not thread-safe: one caller."""
+
+    def __init__(self, odometry: OdometryConfig, keyframes: KeyframeConfig, *,
+                 log: Logger = _no_log) -> None:
+        self._odometry = odometry
+        self._buffer = WheelOdometryBuffer(max_gap_s=odometry.max_gap_s,
+                                           buffer_s=odometry.buffer_s)
+        self._selector = KeyframeSelector(keyframes)
+        self._pending: deque[LaserScanData] = deque()
+        self._last_scan_ns: int | None = None
+        self._beams: int | None = None
+        self._log = log
+        self.counts: Counter[str] = Counter()
+        self.wheel_params = (odometry.nominal_wheel_radius_m, odometry.nominal_wheel_radius_m,
+                             odometry.nominal_wheel_base_m)
+
+    def reset(self) -> None:
+        """Forget odometry, pending scans and the keyframe chain (not the counts)."""
+        self._buffer.clear()
+        self._selector.reset()
+        self._pending.clear()
+        self._last_scan_ns = None
+
+    def restart_chain(self) -> None:
+        """The next keyframe starts a new chain (after a freeze, a dropped job, a reset)."""
+        self._selector.reset()
+
+    def add_wheels(self, stamp_ns: int, left_rad: float, right_rad: float) -> list[KeyframeJob]:
+        result = self._buffer.append(stamp_ns, left_rad, right_rad)
+        if not result.accepted:
+            self.counts[f'odometry_{result.reason}'] += 1
+            if result.reason == 'time_backwards':
+                self._time_jump('odometry', result.jump_back_s)
+            return []
+        return self._drain()
+
+    def add_scan(self, scan: LaserScanData) -> list[KeyframeJob]:
+        if scan.n_beams == 0:
+            self.counts['scan_empty'] += 1
+            self._log('warn', 'empty LaserScan (no ranges) ignored')
+            return []
+        if self._last_scan_ns is not None and scan.stamp_ns <= self._last_scan_ns:
+            if scan.stamp_ns == self._last_scan_ns:
+                self.counts['scan_duplicate_stamp'] += 1
+                return []
+            self.counts['scan_time_backwards'] += 1
+            self._time_jump('scan', (self._last_scan_ns - scan.stamp_ns) * 1e-9)
+        if self._beams is not None and scan.n_beams != self._beams:
+            self.counts['scan_beam_count_changed'] += 1
+            self._log('warn', f'LaserScan beam count changed from {self._beams} to '
+                      f'{scan.n_beams}: the keyframe chain restarts with the new scans')
+            self._selector.reset()
+        self._beams = scan.n_beams
+        self._last_scan_ns = scan.stamp_ns
+        self._pending.append(scan)
+        return self._drain()
+
+    def accept(self, job: KeyframeJob) -> None:
+        """The job was queued: it is the reference of the next keyframe."""
+        self._selector.accept(job.scan.stamp_ns, job.wheels_rad)
+
+    def _time_jump(self, what: str, back_s: float) -> None:
+        self._log('warn', f'{what} time jumped back by {back_s:.3f} s (recorded data looping, '
+                  'or a clock reset): odometry and the keyframe chain are reset; the samples '
+                  'collected so far are kept (call ~/reset to drop them)')
+        self.reset()
+
+    def _drain(self) -> list[KeyframeJob]:
+        jobs = []
+        wait_ns = int(self._odometry.max_wait_s * 1e9)
+        newest = self._pending[-1].stamp_ns if self._pending else 0
+        while self._pending:
+            scan = self._pending[0]
+            end = sweep_end_ns(scan)
+            latest = self._buffer.latest_ns
+            if latest is None or latest < end:
+                if newest - scan.stamp_ns > wait_ns:
+                    self._pending.popleft()
+                    self.counts['scan_odometry_timeout'] += 1
+                    continue
+                break
+            self._pending.popleft()
+            job = self._select(scan, end)
+            if job is not None:
+                jobs.append(job)
+        return jobs
+
+    def _select(self, scan: LaserScanData, end_ns: int) -> KeyframeJob | None:
+        try:
+            wheels = self._buffer.at(scan.stamp_ns)
+            sweep_times, sweep_wheels = self._buffer.path(scan.stamp_ns, end_ns)
+        except OdometryCoverageError:
+            self.counts['scan_older_than_odometry'] += 1
+            return None
+        except OdometryGapError:
+            self.counts['scan_odometry_gap'] += 1
+            self._selector.reset()
+            return None
+        r_l, r_r, b = self.wheel_params
+        decision = self._selector.consider(scan.stamp_ns, wheels, radius_left_m=r_l,
+                                           radius_right_m=r_r, wheel_base_m=b)
+        if decision is Decision.SKIP:
+            return None
+        steps = np.zeros((0, 3))
+        if decision is Decision.KEYFRAME:
+            try:
+                steps = self._buffer.steps(self._selector.reference.stamp_ns, scan.stamp_ns)
+            except (OdometryGapError, OdometryCoverageError) as exc:
+                self.counts['interval_odometry_gap'] += 1
+                self._log('warn', f'keyframe interval dropped: {exc}')
+                decision = Decision.FIRST
+        return KeyframeJob(decision, scan, steps, sweep_times, path_steps(sweep_times, sweep_wheels),
+                           wheels)
+
+
+@dataclass
+class SampleCollector:
+    """PL-ICP between consecutive keyframes → motion samples (bounded, oldest dropped)."""
+
+    scan_config: ScanConfig = ScanConfig()
+    icp_config: IcpConfig = IcpConfig()
+    max_samples: int = 20000
+    deskew: bool = True
+    use_scan_covariance: bool = False
+    samples: deque[MotionSample] = field(default_factory=deque)
+    counts: Counter[str] = field(default_factory=Counter)
+    _reference: ReferenceScan | None = None
+    _reference_stamp_ns: int = 0
+
+    def reset(self, *, drop_samples: bool) -> None:
+        self._reference = None
+        if drop_samples:
+            self.samples.clear()
+
+    def restart_chain(self) -> None:
+        self._reference = None
+
+    def process(self, job: KeyframeJob, params: NDArray[np.float64]) -> str:
+        """Handle one keyframe with ``params`` = (r_L, r_R, b, ℓ_x, ℓ_y, ℓ_θ) for the
+        predictions; returns 'sample', 'reference' or the reason the keyframe gave nothing."""
+        prepared = preprocess(job.scan, self.scan_config)
+        for reason, n in prepared.rejected.items():
+            if n:
+                self.counts[f'beams_{reason}'] += n
+        if prepared.n_points < self.icp_config.min_correspondences:
+            return self._fail('scan_too_few_points')
+        if self.deskew and job.sweep_steps.shape[0] > 0:
+            try:
+                prepared = self._deskew(prepared, job, params)
+            except DeskewError:
+                return self._fail('scan_deskew_failed')
+        current = ReferenceScan.build(prepared, self.icp_config)
+        previous, previous_stamp = self._reference, self._reference_stamp_ns
+        self._reference, self._reference_stamp_ns = current, job.scan.stamp_ns
+        if job.decision is not Decision.KEYFRAME or previous is None or job.steps.shape[0] == 0:
+            return 'reference'
+        robot = compose_segments(
+            arc_motion(job.steps[:, 0], job.steps[:, 1], radius_left_m=params[0],
+                       radius_right_m=params[1], wheel_base_m=params[2]),
+            np.array([0, job.steps.shape[0]]))[0]
+        guess = se2.conjugate(params[3:6], robot)
+        result = match(previous, current, guess, self.icp_config)
+        if not result.ok:
+            self.counts[f'icp_{result.failure}'] += 1
+            return f'icp_{result.failure}'
+        cov = np.array(result.covariance) if self.use_scan_covariance else None
+        self.samples.append(MotionSample(job.steps.copy(), np.array(result.pose), cov,
+                                         start_ns=previous_stamp))
+        if len(self.samples) > self.max_samples:
+            self.samples.popleft()
+            self.counts['samples_evicted'] += 1
+        self.counts['samples_collected'] += 1
+        return 'sample'
+
+    def _fail(self, reason: str) -> str:
+        """Count the reason; the chain restarts at the next keyframe."""
+        self.counts[reason] += 1
+        self._reference = None
+        return reason
+
+    @staticmethod
+    def _deskew(prepared: PreparedScan, job: KeyframeJob, params: NDArray) -> PreparedScan:
+        """Sensor poses over the sweep from the wheels (in the robot frame at the stamp):
+        ``r(t) ⊕ ℓ``, then :func:`scan.deskew`."""
+        robot = integrate_path(job.sweep_steps, radius_left_m=params[0],
+                               radius_right_m=params[1], wheel_base_m=params[2])
+        sensor = se2.compose(robot, np.broadcast_to(params[3:6], robot.shape))
+        return deskew(prepared, job.sweep_times_ns, sensor)

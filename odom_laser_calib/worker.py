@@ -1,0 +1,165 @@
+"""The ICP worker: one thread owns matching and solving.
+
+Keyframe jobs arrive through a bounded queue (:meth:`CalibrationWorker.submit` returns False
+when it is full, and the caller counts the drop). For each job the thread runs the
+:class:`~odom_laser_calib.pipeline.SampleCollector`, and every ``update_period_s`` of data
+time it re-runs the estimator on all samples so far. Results are read with
+:meth:`CalibrationWorker.status`; nothing here publishes or calls out while holding a lock.
+"""
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import EstimatorConfig
+from .errors import CalibrationError
+from .estimator import CalibrationResult, calibrate
+from .pipeline import KeyframeJob, SampleCollector
+from .samples import MotionSample, MotionSamples
+
+_STOP = object()
+
+
+@dataclass(frozen=True)
+class WorkerStatus:
+    """A consistent snapshot. ``sequence`` increases with every estimator run."""
+
+    sequence: int
+    result: CalibrationResult | None
+    error: str
+    n_samples: int
+    counts: dict[str, int]
+    queued: int
+    last_stamp_ns: int
+
+
+class CalibrationWorker:
+    def __init__(self, collector: SampleCollector, estimator: EstimatorConfig, *,
+                 queue_size: int, update_period_s: float,
+                 initial_params: NDArray[np.float64]) -> None:
+        self._collector = collector
+        self._estimator = estimator
+        self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
+        self._update_period_ns = int(update_period_s * 1e9)
+        self._initial = np.asarray(initial_params, dtype=float)
+        self._lock = threading.Lock()
+        self._result: CalibrationResult | None = None
+        self._error = ''
+        self._sequence = 0
+        self._last_solve_ns: int | None = None
+        self._last_stamp_ns = 0
+        self._thread = threading.Thread(target=self._run, name='odom_laser_calib_icp',
+                                        daemon=True)
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        if not self._thread.is_alive():
+            return
+        self._queue.put(_STOP)
+        self._thread.join(timeout_s)
+
+    # -- producer side ---------------------------------------------------------------------
+    def submit(self, job: KeyframeJob) -> bool:
+        try:
+            self._queue.put_nowait(job)
+        except queue.Full:
+            return False
+        return True
+
+    def wait_idle(self, timeout_s: float) -> bool:
+        """Wait until every queued job is processed; False on timeout."""
+        deadline = time.monotonic() + timeout_s
+        with self._queue.all_tasks_done:
+            while self._queue.unfinished_tasks:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._queue.all_tasks_done.wait(remaining)
+        return True
+
+    # -- queries and commands (any thread) -------------------------------------------------
+    def prediction_params(self) -> NDArray[np.float64]:
+        """The current estimate if there is one, else the initial guess."""
+        with self._lock:
+            result = self._result
+        return self._initial if result is None else result.estimate.params
+
+    def samples(self) -> list[MotionSample]:
+        with self._lock:
+            return list(self._collector.samples)
+
+    def status(self) -> WorkerStatus:
+        with self._lock:
+            return WorkerStatus(self._sequence, self._result, self._error,
+                                len(self._collector.samples), dict(self._collector.counts),
+                                self._queue.qsize(), self._last_stamp_ns)
+
+    def reset(self) -> None:
+        """Drop all samples and the estimate; the keyframe chain restarts."""
+        with self._lock:
+            self._collector.reset(drop_samples=True)
+            self._collector.counts.clear()
+            self._result, self._error, self._last_solve_ns = None, '', None
+            self._sequence += 1
+
+    def restart_chain(self) -> None:
+        with self._lock:
+            self._collector.restart_chain()
+
+    def solve(self, config: EstimatorConfig | None = None) -> CalibrationResult:
+        """Estimate now on all samples (in the caller's thread). Raises CalibrationError."""
+        samples = self.samples()
+        result = calibrate(MotionSamples.pack(samples), config or self._estimator)
+        with self._lock:
+            self._result, self._error = result, ''
+            self._sequence += 1
+        return result
+
+    # -- the thread ------------------------------------------------------------------------
+    def _run(self) -> None:
+        while True:
+            job = self._queue.get()
+            try:
+                if job is _STOP:
+                    return
+                self._process(job)
+            finally:
+                self._queue.task_done()
+
+    def process(self, job: KeyframeJob) -> None:
+        """Process one job in the caller's thread (offline use: bags, tests; no start())."""
+        self._process(job)
+
+    def _process(self, job: KeyframeJob) -> None:
+        params = self.prediction_params()
+        with self._lock:
+            self._collector.process(job, params)
+            self._last_stamp_ns = job.scan.stamp_ns
+            due = (self._last_solve_ns is None
+                   or job.scan.stamp_ns - self._last_solve_ns >= self._update_period_ns)
+            if due:
+                self._last_solve_ns = job.scan.stamp_ns
+                samples = list(self._collector.samples)
+        if due and len(samples) >= self._estimator.min_samples:
+            self._estimate(samples)
+
+    def _estimate(self, samples: list[MotionSample]) -> None:
+        try:
+            result: CalibrationResult | None = calibrate(MotionSamples.pack(samples),
+                                                         self._estimator)
+            error = ''
+        except CalibrationError as exc:
+            result, error = None, str(exc)
+        with self._lock:
+            if result is not None:
+                self._result = result
+            self._error = error
+            self._sequence += 1

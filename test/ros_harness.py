@@ -1,0 +1,162 @@
+"""Test harness: the calibration node and a driver node in one private rclpy Context, over
+real DDS. The driver publishes a simulated stream, paced at ``rate`` × real time."""
+from __future__ import annotations
+
+import os
+import threading
+import time
+from typing import Any, Iterable
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import SetBool, Trigger
+
+from odom_laser_calib.node import NODE_NAME, CalibrationNode
+from odom_laser_calib.sim_node import StreamPublisher
+
+#: One DDS domain per test process, away from anything else running on the machine.
+DOMAIN_ID = 10 + os.getpid() % 100
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class Harness:
+    """``with Harness(overrides) as h: h.play(stream); h.save()`` …"""
+
+    def __init__(self, overrides: dict[str, Any], *, odometry_source: str = 'odom',
+                 scan_qos: QoSProfile | None = None) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
+        self.node = CalibrationNode(
+            context=self.context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.driver = Node('test_driver', context=self.context)
+        kw = {} if scan_qos is None else {'scan_qos': scan_qos}
+        self.publisher = StreamPublisher(self.driver, odometry_source=odometry_source, **kw)
+        self.received: dict[str, list] = {'calibration': [], 'laser_pose': [], 'diagnostics': []}
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        from std_msgs.msg import Float64MultiArray
+        self.driver.create_subscription(Float64MultiArray, f'/{NODE_NAME}/calibration',
+                                        self.received['calibration'].append, LATCHED)
+        self.driver.create_subscription(PoseWithCovarianceStamped, f'/{NODE_NAME}/laser_pose',
+                                        self.received['laser_pose'].append, LATCHED)
+        self.driver.create_subscription(DiagnosticArray, '/diagnostics',
+                                        self.received['diagnostics'].append, 10)
+        self.params = AsyncParameterClient(self.driver, NODE_NAME)
+        # As in main(): the node on its own SingleThreadedExecutor; the driver on another.
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.driver_executor = SingleThreadedExecutor(context=self.context)
+        self.driver_executor.add_node(self.driver)
+        self._spins = [threading.Thread(target=self._spin, args=(e,), daemon=True)
+                       for e in (self.executor, self.driver_executor)]
+        for t in self._spins:
+            t.start()
+        self._wait_for_discovery()
+
+    def _spin(self, executor) -> None:
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+
+    def _wait_for_discovery(self, timeout_s: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        topic = 'joint_states' if self.node._odom_cfg.source == 'joint_states' else 'odom'
+        while time.monotonic() < deadline:
+            if self.driver.count_subscribers(f'/{topic}') and \
+                    self.driver.count_subscribers('/scan'):
+                return
+            time.sleep(0.05)
+        raise TimeoutError('the calibration node never subscribed')
+
+    def __enter__(self) -> 'Harness':
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self.driver_executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        self.driver.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        for t in self._spins:
+            t.join(timeout=5.0)
+
+    # -- driving ---------------------------------------------------------------------------
+    def play(self, events: Iterable, *, rate: float) -> int:
+        """Publish events paced at ``rate`` × real time by their availability; returns count."""
+        t0_wall = time.monotonic()
+        t0_sim: int | None = None
+        n = 0
+        for event in events:
+            if t0_sim is None:
+                t0_sim = event.available_ns
+            due = t0_wall + (event.available_ns - t0_sim) * 1e-9 / rate
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            self.publisher.publish(event)
+            n += 1
+        return n
+
+    # -- services and parameters -----------------------------------------------------------
+    def call(self, name: str, srv_type: type, request: Any, timeout_s: float = 60.0) -> Any:
+        client = self.driver.create_client(srv_type, f'/{NODE_NAME}/{name}')
+        try:
+            if not client.wait_for_service(timeout_sec=10.0):
+                raise TimeoutError(f'service {name} not available')
+            future = client.call_async(request)
+            return self.wait(future, timeout_s)
+        finally:
+            self.driver.destroy_client(client)
+
+    def save(self) -> Trigger.Response:
+        return self.call('save', Trigger, Trigger.Request())
+
+    def freeze(self, on: bool) -> SetBool.Response:
+        return self.call('freeze', SetBool, SetBool.Request(data=on))
+
+    def reset(self) -> Trigger.Response:
+        return self.call('reset', Trigger, Trigger.Request())
+
+    def get_parameters(self, names: list[str]) -> dict[str, Any]:
+        assert self.params.wait_for_services(timeout_sec=10.0)
+        response = self.wait(self.params.get_parameters(names), 10.0)
+        return {n: Parameter.from_parameter_msg(
+            _named(n, v)).value for n, v in zip(names, response.values)}
+
+    def set_parameter(self, name: str, value: Any) -> bool:
+        assert self.params.wait_for_services(timeout_sec=10.0)
+        response = self.wait(self.params.set_parameters([Parameter(name, value=value)]), 10.0)
+        return bool(response.results[0].successful)
+
+    @staticmethod
+    def wait(future, timeout_s: float) -> Any:
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise TimeoutError('no answer')
+            time.sleep(0.01)
+        return future.result()
+
+    def wait_for(self, predicate, timeout_s: float = 10.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            time.sleep(0.05)
+        return False
+
+
+def _named(name: str, value):
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    return ParameterMsg(name=name, value=value)
