@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
+import importlib.util
 import json
 import sys
 from typing import Sequence
@@ -21,6 +23,11 @@ from .persistence import read_samples
 from .report import format_result
 
 EXIT_OK, EXIT_UNSOLVABLE, EXIT_BAD_INPUT = 0, 1, 2
+#: Modules that add verbs: each has ``add_arguments(subparsers)``, registering its verbs with
+#: ``set_defaults(run=function)``, where ``function(args) -> int`` returns the exit status.
+_VERB_MODULES: tuple[str, ...] = tuple(
+    m for m in ('odom_laser_calib.cli_bag', 'odom_laser_calib.cli_report', 'odom_laser_calib.demo')
+    if importlib.util.find_spec(m) is not None)
 
 
 def _fraction(text: str) -> float:
@@ -58,6 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument('--both', action='store_true',
                        help='refine and report the closed-form estimate as well')
     solve.add_argument('--json', action='store_true', help='print one JSON object')
+    for module in _VERB_MODULES:
+        importlib.import_module(module).add_arguments(verbs)
     return parser
 
 
@@ -81,13 +90,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.verb == 'solve':
             return _solve(args)
+        return int(args.run(args))
     except (DegenerateDataError, ImplausibleResultError) as exc:
         print(f'odom-laser-calib: cannot calibrate: {exc}', file=sys.stderr)
         return EXIT_UNSOLVABLE
     except CalibrationError as exc:
         print(f'odom-laser-calib: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
-    return EXIT_BAD_INPUT
 
 
 if __name__ == '__main__':

@@ -36,7 +36,8 @@ from .conversions import (MessageError, calibration_array, diagnostics_message,
 from .errors import CalibrationError
 from .estimator import CalibrationResult
 from .parameters import PARAMETERS, RESULT_PARAMETERS, ParamSpec, build_configs
-from .persistence import OutputPathError, calibration_document, write_calibration
+from .outputs import CalibrationContext, save_outputs
+from .persistence import OutputPathError
 from .calibrator import Calibrator
 from .ros_params import descriptor
 from .worker import WorkerStatus
@@ -262,15 +263,14 @@ class CalibrationNode(Node):
         status = self._worker.status()
         with self._lock:
             rejected = self._calibrator.rejected_intervals()
-        document = calibration_document(
-            result, nominal_wheel_radius_m=self._odom_cfg.nominal_wheel_radius_m,
+        context = CalibrationContext(
+            nominal_wheel_radius_m=self._odom_cfg.nominal_wheel_radius_m,
             nominal_wheel_base_m=self._odom_cfg.nominal_wheel_base_m,
             base_frame=self._node_cfg.base_frame,
-            laser_frame=self._laser_frame or self._laser_frame_seen, samples_rejected=rejected)
-        meta = {'nominal': document['nominal'], 'frames': document['frames'],
-                'source': f'{NODE_NAME} ~/save'}
+            laser_frame=self._laser_frame or self._laser_frame_seen, samples_rejected=rejected,
+            source=f'{NODE_NAME} ~/save')
         try:
-            paths = write_calibration(directory, document, samples, meta=meta)
+            paths = save_outputs(directory, result, samples, context)
         except OutputPathError as exc:
             response.success = False
             response.message = (f'not saved: {exc}. Set a writable output.directory '
