@@ -36,7 +36,7 @@ def main() -> None:
     print(f'{"samples":>8} {"config":<22} {"median ms":>10} {"best ms":>9}')
     for n in (1_000, 10_000, 100_000):
         samples = tile(base, n) if n > len(base) else base.subset(np.arange(n))
-        for label, cfg in (('outliers, refine', EstimatorConfig()),
+        for label, cfg in (('outliers, refine', EstimatorConfig(refine=True)),
                            ('outliers, closed form', EstimatorConfig(refine=False))):
             times = []
             for _ in range(args.repeats if n < 100_000 else 3):

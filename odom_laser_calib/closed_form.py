@@ -152,12 +152,14 @@ def _null_vector(s: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def solve_closed_form(samples: MotionSamples, noise: SampleNoise, inliers: NDArray[np.bool_],
-                      *, config: EstimatorConfig) -> ClosedFormSolution:
+                      *, config: EstimatorConfig, rotate_weights: bool = True
+                      ) -> ClosedFormSolution:
     """Both steps over the ``inliers`` (the others get zero weight), weighted by each sample's
     laser-motion noise.
 
-    Step 2 is solved twice: first with the translation weights in the laser frame, then with
-    them rotated by the first estimate of ℓ_θ, since the residual of ``L_k x`` is ``R(ℓ_θ) ε``.
+    With ``rotate_weights``, step 2 is solved twice: first with the translation weights in the
+    laser frame, then with them rotated by the first estimate of ℓ_θ, since the residual of
+    ``L_k x`` is ``R(ℓ_θ) ε`` (the outlier rounds, which only rank samples, skip this).
     """
     mask = inliers.astype(float)
     j21, j22, condition = solve_linear_step(samples, mask / noise.var_theta, config=config)
@@ -165,8 +167,9 @@ def solve_closed_form(samples: MotionSamples, noise: SampleNoise, inliers: NDArr
     w = (noise.info_xy[:, 0, 0] * mask, noise.info_xy[:, 0, 1] * mask,
          noise.info_xy[:, 1, 1] * mask)
     x, cost = solve_constrained(_step2_matrix(c, samples.laser_motion, *w))
-    w = _rotate_weights(*w, float(np.arctan2(x[4], x[3])))
-    x, cost = solve_constrained(_step2_matrix(c, samples.laser_motion, *w))
+    if rotate_weights:
+        w = _rotate_weights(*w, float(np.arctan2(x[4], x[3])))
+        x, cost = solve_constrained(_step2_matrix(c, samples.laser_motion, *w))
     b = float(x[0])
     params = np.array([-j21 * b, j22 * b, b, x[1], x[2], np.arctan2(x[4], x[3])])
     robot = np.column_stack([b * c[:, 0], b * c[:, 1], c[:, 2]])

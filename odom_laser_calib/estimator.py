@@ -133,7 +133,7 @@ def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(
     final = closed
     if config.refine:
         sub = samples.subset(inliers)
-        params = refine_maximum_likelihood(sol.params, sub, noise.subset(inliers).whitening)
+        params = refine_maximum_likelihood(sol.params, sub, noise.subset(inliers))
         _check_plausible(params)
         final, noise, summary, e = _with_uncertainty(params, samples, inliers, given, kept, config)
     report = assess_observability(samples, inliers, final.params, final.covariance,
@@ -149,7 +149,7 @@ def _fit_chi2(samples: MotionSamples, inliers: NDArray[np.bool_], noise: SampleN
               given: SampleNoise | None, config: EstimatorConfig
               ) -> tuple[NDArray[np.float64], SampleNoise]:
     """Closed form on the inliers; χ² of every sample and the (re-estimated) noise."""
-    sol = solve_closed_form(samples, noise, inliers, config=config)
+    sol = solve_closed_form(samples, noise, inliers, config=config, rotate_weights=False)
     e = residuals(sol.params, samples, sol.robot_motion)
     if given is None:
         noise = SampleNoise.diagonal(_noise_std(e[inliers], float(inliers.mean()), config),
@@ -191,7 +191,7 @@ def _with_uncertainty(params: NDArray, samples: MotionSamples, inliers: NDArray[
     chi2_per_dof = noise.chi2(e)[inliers].mean() / 3.0 / _trim_consistency(kept_fraction)
     summary = NoiseEstimate(given is None, (float(std[0]), float(std[1]), float(std[2])),
                             float(chi2_per_dof))
-    fisher = fisher_information(params, samples, noise.whitening * inliers[:, None, None])
+    fisher = fisher_information(params, samples, noise, inliers)
     try:
         covariance = np.linalg.inv(fisher)
     except np.linalg.LinAlgError as exc:

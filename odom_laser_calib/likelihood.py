@@ -16,6 +16,7 @@ from scipy.optimize import least_squares
 from . import se2
 from .odometry import (arc_factor_derivatives, arc_factors, arc_motion, compose_segments,
                        segment_exclusive_cumsum)
+from .noise import SampleNoise
 from .samples import MotionSamples
 
 PARAM_NAMES: tuple[str, ...] = ('wheel_radius_left', 'wheel_radius_right', 'wheel_base',
@@ -96,40 +97,43 @@ def jacobian(params: NDArray, samples: MotionSamples) -> NDArray[np.float64]:
     rot_inv = np.array([[cl, sl], [-sl, cl]])                        # R(−ℓ_θ)
     cr, sr = np.cos(robot[:, 2]), np.sin(robot[:, 2])
     n = robot.shape[0]
-    ds_dr = np.zeros((n, 3, 3))
-    ds_dr[:, :2, :2] = rot_inv
     rot_l_perp = np.stack([-(sr * lx + cr * ly), cr * lx - sr * ly], axis=-1)  # R(r_θ) ℓ_t^⊥
-    ds_dr[:, :2, 2] = rot_l_perp @ rot_inv.T
-    ds_dr[:, 2, 2] = 1.0
+    dst_dth = rot_l_perp @ rot_inv.T                                 # ∂s_t/∂r_θ, (N, 2)
     out = np.empty((n, 3, N_PARAMS))
-    out[:, :, :3] = np.matmul(ds_dr, d_robot)
-    rm_i = np.zeros((n, 2, 2))
-    rm_i[:, 0, 0], rm_i[:, 0, 1], rm_i[:, 1, 0], rm_i[:, 1, 1] = cr - 1.0, -sr, sr, cr - 1.0
-    out[:, :2, 3:5] = np.matmul(rot_inv, rm_i)
+    # ∂s/∂(r_L, r_R, b) = ∂s/∂r · ∂r/∂(r_L, r_R, b), written out (batched 3×3 products are slow).
+    out[:, 0, :3] = cl * d_robot[:, 0] + sl * d_robot[:, 1] + dst_dth[:, 0, None] * d_robot[:, 2]
+    out[:, 1, :3] = -sl * d_robot[:, 0] + cl * d_robot[:, 1] + dst_dth[:, 1, None] * d_robot[:, 2]
+    out[:, 2, :3] = d_robot[:, 2]
+    # ∂s_t/∂ℓ_t = R(−ℓ_θ)(R(r_θ) − I), entry by entry.
+    a, b = cl * (cr - 1.0) + sl * sr, sl * (cr - 1.0) - cl * sr
+    out[:, 0, 3], out[:, 0, 4], out[:, 1, 3], out[:, 1, 4] = a, b, -b, a
     s_t = se2.conjugate(p[3:6], robot)[:, :2]
     out[:, 0, 5], out[:, 1, 5] = s_t[:, 1], -s_t[:, 0]
     out[:, 2, 3:6] = 0.0
     return out
 
 
-def fisher_information(params: NDArray, samples: MotionSamples,
-                       whitening: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``Σ_k J_kᵀ Σ_k⁻¹ J_k`` (6×6, eq. 25) with ``whitening`` U_k, ``U_kᵀ U_k = Σ_k⁻¹``."""
-    jw = np.einsum('nij,njk->nik', whitening, jacobian(params, samples)).reshape(-1, N_PARAMS)
+def fisher_information(params: NDArray, samples: MotionSamples, noise: SampleNoise,
+                       inliers: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
+    """``Σ_k J_kᵀ Σ_k⁻¹ J_k`` (6×6, eq. 25) over the ``inliers`` (all when None)."""
+    jw = noise.whiten(jacobian(params, samples))
+    if inliers is not None:
+        jw = jw * inliers[:, None, None]
+    jw = jw.reshape(-1, N_PARAMS)
     return jw.T @ jw
 
 
 def refine_maximum_likelihood(params0: NDArray, samples: MotionSamples,
-                              whitening: NDArray[np.float64]) -> NDArray[np.float64]:
+                              noise: SampleNoise) -> NDArray[np.float64]:
     """Levenberg–Marquardt on ``Σ_k ε_kᵀ Σ_k⁻¹ ε_k`` from the closed form.
 
     At the optimum the estimate attains the Cramér–Rao bound asymptotically (Sec. VI).
     """
     def fun(p: NDArray) -> NDArray:
-        return np.einsum('nij,nj->ni', whitening, residuals(p, samples)).ravel()
+        return noise.whiten(residuals(p, samples)).ravel()
 
     def jac(p: NDArray) -> NDArray:
-        return -np.einsum('nij,njk->nik', whitening, jacobian(p, samples)).reshape(-1, N_PARAMS)
+        return -noise.whiten(jacobian(p, samples)).reshape(-1, N_PARAMS)
 
     p0 = np.asarray(params0, dtype=float)
     scale = np.maximum(np.abs(p0), 1e-3)

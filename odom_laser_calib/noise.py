@@ -20,6 +20,8 @@ class SampleNoise:
     whitening: NDArray[np.float64]
     info_xy: NDArray[np.float64]
     var_theta: NDArray[np.float64]
+    #: (3,) 1/σ when every sample has the same diagonal noise (fast paths), else None.
+    inverse_std: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return int(self.var_theta.shape[0])
@@ -38,15 +40,19 @@ class SampleNoise:
         return SampleNoise(np.broadcast_to(np.diag(s ** 2), (n, 3, 3)),
                            np.broadcast_to(np.diag(1.0 / s), (n, 3, 3)),
                            np.broadcast_to(np.diag(1.0 / s[:2] ** 2), (n, 2, 2)),
-                           np.full(n, s[2] ** 2))
+                           np.full(n, s[2] ** 2), 1.0 / s)
 
     def subset(self, mask: NDArray[np.bool_]) -> 'SampleNoise':
         return SampleNoise(self.covariance[mask], self.whitening[mask], self.info_xy[mask],
-                           self.var_theta[mask])
+                           self.var_theta[mask], self.inverse_std)
 
     def whiten(self, e: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``U_k e_k`` for residuals ``e`` (N, 3)."""
-        return np.einsum('nij,nj->ni', self.whitening, e)
+        """``U_k e_k`` for residuals ``e`` (N, 3), or Jacobians ``(N, 3, P)``."""
+        if self.inverse_std is not None:
+            return e * (self.inverse_std if e.ndim == 2 else self.inverse_std[:, None])
+        if e.ndim == 2:
+            return np.einsum('nij,nj->ni', self.whitening, e)
+        return np.einsum('nij,njk->nik', self.whitening, e)
 
     def chi2(self, e: NDArray[np.float64]) -> NDArray[np.float64]:
         """``e_kᵀ Σ_k⁻¹ e_k`` for residuals ``e`` (N, 3)."""

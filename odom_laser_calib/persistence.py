@@ -173,6 +173,18 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
 
 
 CALIBRATION_FILE = 'calibration.yaml'
+
+
+class _YamlDumper(yaml.SafeDumper):
+    """Block style, except lists of numbers on one line (matrix rows)."""
+
+
+def _represent_list(dumper: yaml.SafeDumper, data: list) -> yaml.Node:
+    flow = all(isinstance(v, (int, float)) for v in data)
+    return dumper.represent_sequence('tag:yaml.org,2002:seq', data, flow_style=flow)
+
+
+_YamlDumper.add_representer(list, _represent_list)
 SAMPLES_FILE = 'samples.jsonl'
 
 
@@ -220,5 +232,6 @@ def write_calibration(directory: str | os.PathLike[str], document: dict[str, Any
     sample_list = list(samples)
     paths = {'samples': write_samples(out / SAMPLES_FILE, sample_list, meta=meta),
              'calibration': write_text_atomic(out / CALIBRATION_FILE,
-                                              yaml.safe_dump(document, sort_keys=False))}
+                                              yaml.dump(document, Dumper=_YamlDumper,
+                                                                   sort_keys=False))}
     return paths
