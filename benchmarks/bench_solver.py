@@ -7,7 +7,6 @@ size is generated once, then solved R times; the median and the best are printed
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
 from pathlib import Path

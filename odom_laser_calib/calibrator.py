@@ -16,6 +16,7 @@ import numpy as np
 from .estimator import CalibrationResult
 from .odom_buffer import WheelAnglesFromPoses
 from .pipeline import Frontend, KeyframeJob, Logger, SampleCollector, _no_log
+from .samples import MotionSample
 from .scan import LaserScanData
 from .worker import CalibrationWorker
 
@@ -105,8 +106,9 @@ class Calibrator:
         return sum(v for k, v in self.all_counts().items()
                    if k.startswith(('icp_', 'scan_', 'interval_', 'keyframe_')))
 
-    def final_estimate(self, *, refine: bool) -> CalibrationResult:
-        """Estimate on all samples with the configured outlier rejection. Raises
-        CalibrationError (the samples stay)."""
-        return self.worker.solve(dataclasses.replace(self.estimator_config, refine=refine))
+    def final_estimate(self, samples: list[MotionSample], *, refine: bool) -> CalibrationResult:
+        """Estimate on ``samples`` (e.g. ``worker.samples()``) with the configured outlier
+        rejection. Raises CalibrationError (the samples stay)."""
+        return self.worker.solve(dataclasses.replace(self.estimator_config, refine=refine),
+                                 samples)
 

@@ -15,6 +15,7 @@ import json
 import sys
 from typing import Sequence
 
+from .cli_args import fraction, non_negative_int
 from .config import EstimatorConfig
 from .errors import CalibrationError, DegenerateDataError, ImplausibleResultError
 from .estimator import calibrate
@@ -30,20 +31,6 @@ _VERB_MODULES: tuple[str, ...] = tuple(
     if importlib.util.find_spec(m) is not None)
 
 
-def _fraction(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value < 0.5:
-        raise argparse.ArgumentTypeError(f'must be in [0, 0.5), got {value}')
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'must be >= 0, got {value}')
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     defaults = EstimatorConfig()
     parser = argparse.ArgumentParser(
@@ -52,10 +39,10 @@ def build_parser() -> argparse.ArgumentParser:
     verbs = parser.add_subparsers(dest='verb', required=True)
     solve = verbs.add_parser('solve', help='solve a motion sample file (JSON Lines)')
     solve.add_argument('samples', help='sample file: reference format or this package\'s own')
-    solve.add_argument('--outlier-iterations', type=_non_negative_int,
+    solve.add_argument('--outlier-iterations', type=non_negative_int,
                        default=defaults.outlier_iterations,
                        help=f'outlier rejection rounds (default {defaults.outlier_iterations})')
-    solve.add_argument('--outlier-fraction', type=_fraction, default=defaults.outlier_fraction,
+    solve.add_argument('--outlier-fraction', type=fraction, default=defaults.outlier_fraction,
                        help='fraction of the inliers dropped per round, by largest chi^2 '
                             f'(default {defaults.outlier_fraction})')
     solve.add_argument('--refine', action=argparse.BooleanOptionalAction,

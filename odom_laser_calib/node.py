@@ -30,9 +30,9 @@ from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
-from .conversions import (MessageError, calibration_array, diagnostics_message,
-                          estimate_values, joint_state_wheels, laser_pose_message,
-                          laser_scan_to_data, odometry_pose)
+from .conversions import (calibration_array, diagnostics_message, estimate_values,
+                          laser_pose_message)
+from .messages import MessageError, joint_state_wheels, laser_scan_to_data, odometry_pose
 from .errors import CalibrationError
 from .estimator import CalibrationResult
 from .parameters import PARAMETERS, RESULT_PARAMETERS, ParamSpec, build_configs
@@ -253,7 +253,8 @@ class CalibrationNode(Node):
         self._worker.wait_idle(SAVE_DRAIN_TIMEOUT_S)
         samples = self._worker.samples()
         try:
-            result = self._calibrator.final_estimate(refine=self._node_cfg.refine_on_save)
+            result = self._calibrator.final_estimate(samples,
+                                                     refine=self._node_cfg.refine_on_save)
         except CalibrationError as exc:
             response.success = False
             response.message = (f'not saved: {exc} The {len(samples)} samples are kept: call '
@@ -268,7 +269,9 @@ class CalibrationNode(Node):
             nominal_wheel_base_m=self._odom_cfg.nominal_wheel_base_m,
             base_frame=self._node_cfg.base_frame,
             laser_frame=self._laser_frame or self._laser_frame_seen, samples_rejected=rejected,
-            source=f'{NODE_NAME} ~/save')
+            source=f'{NODE_NAME} ~/save',
+            initial_laser_pose=(self._node_cfg.initial_laser_x_m, self._node_cfg.initial_laser_y_m,
+                                self._node_cfg.initial_laser_yaw_rad))
         try:
             paths = save_outputs(directory, result, samples, context)
         except OutputPathError as exc:

@@ -8,7 +8,8 @@ from typing import Any, Sequence
 
 from .estimator import CalibrationResult
 from .persistence import calibration_document, write_calibration
-from .samples import MotionSample
+from .picture import render_report, write_report
+from .samples import MotionSample, MotionSamples
 
 
 @dataclass(frozen=True)
@@ -21,17 +22,32 @@ class CalibrationContext:
     laser_frame: str
     samples_rejected: int
     source: str
+    #: The laser pose guess (x [m], y [m], yaw [rad]) before calibration, for the picture.
+    initial_laser_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+PICTURE_FILE = 'calibration.png'
 
 
 def save_outputs(directory: str | os.PathLike[str], result: CalibrationResult,
                  samples: Sequence[MotionSample], context: CalibrationContext
                  ) -> dict[str, Path]:
-    """Write ``calibration.yaml`` and ``samples.jsonl`` into ``directory``; returns their
-    paths by name. Raises OutputPathError; nothing is lost (the caller keeps the samples)."""
+    """Write ``calibration.yaml``, ``samples.jsonl`` and ``calibration.png`` (the report
+    picture) into ``directory``; returns their paths by name. ``result`` must be the estimate
+    from exactly these ``samples``. Raises OutputPathError; nothing is lost (the caller keeps
+    the samples)."""
     document = calibration_document(
         result, nominal_wheel_radius_m=context.nominal_wheel_radius_m,
         nominal_wheel_base_m=context.nominal_wheel_base_m, base_frame=context.base_frame,
         laser_frame=context.laser_frame, samples_rejected=context.samples_rejected)
     meta: dict[str, Any] = {'nominal': document['nominal'], 'frames': document['frames'],
+                            'initial_laser_pose': [float(v) for v in context.initial_laser_pose],
                             'source': context.source}
-    return write_calibration(directory, document, samples, meta=meta)
+    paths = write_calibration(directory, document, samples, meta=meta)
+    image = render_report(MotionSamples.pack(samples), result,
+                          nominal_wheel_radius_m=context.nominal_wheel_radius_m,
+                          nominal_wheel_base_m=context.nominal_wheel_base_m,
+                          initial_laser_pose=context.initial_laser_pose,
+                          title=f'Calibration report: {context.source}')
+    paths['picture'] = write_report(Path(directory).expanduser() / PICTURE_FILE, image)
+    return paths

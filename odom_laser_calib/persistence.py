@@ -154,16 +154,22 @@ _UMASK = _read_umask()
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
-    """Write ``text`` to ``path`` via a temporary file and rename; parent dirs are created."""
-    p = Path(path)
+    """Write ``text`` (UTF-8) to ``path`` atomically; see :func:`write_bytes_atomic`."""
+    return write_bytes_atomic(path, text.encode('utf-8'))
+
+
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write ``data`` to ``path`` via a temporary file and rename; parent dirs are created.
+    Raises OutputPathError; a failed write leaves no temporary file and any old file intact."""
+    p = Path(path).expanduser()
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f'.{p.name}.', suffix='.tmp')
     except OSError as exc:
         raise OutputPathError(f'cannot write into {p.parent}: {exc.strerror}') from exc
     try:
-        with os.fdopen(fd, 'w', encoding='utf-8') as f:
-            f.write(text)
+        with os.fdopen(fd, 'wb') as f:
+            f.write(data)
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual file mode
         os.replace(tmp, p)
     except OSError as exc:

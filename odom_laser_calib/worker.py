@@ -114,9 +114,11 @@ class CalibrationWorker:
         with self._lock:
             self._collector.restart_chain()
 
-    def solve(self, config: EstimatorConfig | None = None) -> CalibrationResult:
-        """Estimate now on all samples (in the caller's thread). Raises CalibrationError."""
-        samples = self.samples()
+    def solve(self, config: EstimatorConfig | None = None,
+              samples: list[MotionSample] | None = None) -> CalibrationResult:
+        """Estimate now (in the caller's thread) on ``samples``, by default all collected.
+        Raises CalibrationError."""
+        samples = self.samples() if samples is None else samples
         result = calibrate(MotionSamples.pack(samples), config or self._estimator)
         with self._lock:
             self._result, self._error = result, ''

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import cv2
 import numpy as np
 import pytest
 import yaml
@@ -19,6 +20,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_harness import Harness
 from odom_laser_calib.likelihood import PARAM_NAMES
 from odom_laser_calib.persistence import read_samples
+from odom_laser_calib.picture import IMAGE_SIZE
 from odom_laser_calib.sim.config import SimConfig
 from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, generate
 
@@ -104,6 +106,8 @@ def test_live_calibration_over_dds_then_save(tmp_path, stream):
         samples, meta = read_samples(tmp_path / 'out' / 'samples.jsonl')
         assert len(samples) == int(values['samples_collected'])
         assert meta['nominal'] == doc['nominal']
+        picture = cv2.imread(str(tmp_path / 'out' / 'calibration.png'))
+        assert picture is not None and picture.shape == (*IMAGE_SIZE[::-1], 3)
 
 
 def test_joint_states_with_reliable_scans(tmp_path, stream):

@@ -11,7 +11,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CORE_MODULES = ['se2', 'odometry', 'samples', 'noise', 'closed_form', 'likelihood', 'scan',
                 'plicp', 'odom_buffer', 'keyframes', 'pipeline', 'worker', 'parameters',
                 'sim', 'sim.config', 'sim.world', 'sim.robot', 'sim.driver', 'sim.laser',
-                'sim.stream',
+                'sim.stream', 'messages', 'outputs', 'calibrator', 'picture', 'bag', 'sim_bag',
+                'cli_bag', 'cli_report', 'cli_args', 'demo',
                 'observability', 'estimator', 'persistence', 'report', 'config', 'errors', 'cli']
 
 

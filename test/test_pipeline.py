@@ -31,7 +31,7 @@ def run_pipeline(stream, *, source: str = 'odom', threaded: bool = False):
             elif isinstance(ev, ScanEvent):
                 calibrator.add_scan(ev.scan)
         assert calibrator.worker.wait_idle(60.0)
-        result = calibrator.final_estimate(refine=True)
+        result = calibrator.final_estimate(calibrator.worker.samples(), refine=True)
     finally:
         calibrator.stop()
     return result, calibrator

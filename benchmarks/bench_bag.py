@@ -1,0 +1,109 @@
+"""Benchmark (not a test): calibration from a bag, the ``odom-laser-calib bag`` verb's work.
+
+Run: .venv/bin/python benchmarks/bench_bag.py [--duration 600] [--format sqlite3|mcap|ros1]
+     [--source odom|joint_states] [--seed 0] [--keep DIR]
+
+Records a simulated drive (default 10 minutes: 10 Hz × 360-beam 360° scans, 50 Hz odometry
+and joint states) into a bag in a temporary directory, then calibrates it with
+:func:`odom_laser_calib.bag.calibrate_bag` (the node's pipeline in one thread) and prints the
+wall time split:
+
+- reading: rosbags reading and deserialising the messages, and converting them;
+- pipeline: keyframe selection, deskew, PL-ICP (everything the Calibrator does), *less* the
+  periodic re-estimates it runs every ``estimator.update_period`` of data time;
+- estimator: those periodic re-estimates, and the final (ML-refined) estimate;
+- and the error of the estimate against the ground truth in σ.
+
+The estimator time inside the pipeline is measured by wrapping the worker's ``calibrate``.
+Wall and process CPU time are both printed: on a loaded machine wall time exceeds CPU time.
+Target: a 10-minute drive in under 30 s.
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import odom_laser_calib.worker as worker_module
+from odom_laser_calib.bag import calibrate_bag
+from odom_laser_calib.likelihood import PARAM_NAMES
+from odom_laser_calib.parameters import build_configs
+from odom_laser_calib.sim import SimConfig, iter_events
+from odom_laser_calib.sim_bag import write_sim_bag
+
+TARGET_S = 30.0
+
+
+class TimedEstimator:
+    """Wraps worker.calibrate: counts the periodic re-estimates and their wall time."""
+
+    def __init__(self) -> None:
+        self.calls, self.seconds = 0, 0.0
+        self._inner = worker_module.calibrate
+
+    def __call__(self, *args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return self._inner(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - t
+            self.calls += 1
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--duration', type=float, default=600.0, help='simulated drive [s]')
+    ap.add_argument('--format', choices=('sqlite3', 'mcap', 'ros1'), default='sqlite3')
+    ap.add_argument('--source', choices=('odom', 'joint_states'), default='odom')
+    ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--keep', default=None, help='write the bag into this directory and keep it')
+    args = ap.parse_args()
+
+    config = SimConfig(seed=args.seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(args.keep) if args.keep else Path(tmp)
+        path = root / (f'drive_{args.format}.bag' if args.format == 'ros1'
+                       else f'drive_{args.format}')
+        t = time.perf_counter()
+        info = write_sim_bag(path, iter_events(args.duration, config), fmt=args.format,
+                             config=config)
+        record_s = time.perf_counter() - t
+        size_mb = sum(f.stat().st_size for f in ([path] if path.is_file() else path.iterdir())
+                      ) / 2**20
+        print(f'bag: {path.name}, {args.duration:g} s simulated, {sum(info.counts.values())} '
+              f'messages ({", ".join(f"{k} {v}" for k, v in info.counts.items())}), '
+              f'{size_mb:.1f} MiB; recorded in {record_s:.1f} s')
+
+        timed = TimedEstimator()
+        worker_module.calibrate = timed
+        try:
+            configs = build_configs({'odometry.source': args.source})
+            t, c = time.perf_counter(), time.process_time()
+            run = calibrate_bag(path, configs)
+            wall_s, cpu_s = time.perf_counter() - t, time.process_time() - c
+        finally:
+            worker_module.calibrate = timed._inner
+
+    tm = run.timings
+    pipeline_only = tm.pipeline_s - timed.seconds
+    estimator = timed.seconds + tm.final_estimate_s
+    truth = np.array([config.truth()[n] for n in PARAM_NAMES])
+    err_sigma = (run.result.estimate.params - truth) / run.result.estimate.std
+    icp_failures = sum(v for k, v in run.counts.items() if k.startswith('icp_'))
+    print(f'calibrated from {args.source}: {run.result.n_samples} samples '
+          f'({run.result.n_inliers} inliers), {icp_failures} ICP failures')
+    print(f'wall time {wall_s:.2f} s, CPU {cpu_s:.2f} s (target < {TARGET_S:g} s: '
+          f'{"met" if wall_s < TARGET_S else "MISSED"})')
+    print(f'  reading + deserialising + converting   {tm.read_s:7.2f} s')
+    print(f'  pipeline (keyframes, deskew, PL-ICP)    {pipeline_only:7.2f} s')
+    print(f'  estimator, periodic ({timed.calls:4d} runs)       {timed.seconds:7.2f} s')
+    print(f'  estimator, final (refined)              {tm.final_estimate_s:7.2f} s')
+    print(f'  estimator total                         {estimator:7.2f} s')
+    print('error / σ: ' + ', '.join(f'{n} {e:+.2f}' for n, e in zip(PARAM_NAMES, err_sigma)))
+
+
+if __name__ == '__main__':
+    main()

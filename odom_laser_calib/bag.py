@@ -1,0 +1,466 @@
+"""Calibration from a recorded bag: rosbag2 (sqlite3, mcap) or ROS 1, read with ``rosbags``.
+
+The messages go, in bag order (log time), into the node's very pipeline, a
+:class:`~odom_laser_calib.calibrator.Calibrator` run in the caller's thread
+(``threaded=False``): the same keyframe selection, deskew, PL-ICP and estimator. The pipeline
+times everything by header stamps, so a bag gives what the live node would have given, only
+as fast as the machine allows. No rclpy: messages are deserialised by ``rosbags`` (same field
+names as rclpy's) and converted here the way :mod:`odom_laser_calib.conversions` converts
+rclpy's, with the node's input checks (frames, finite values), counted by the same reasons.
+
+Entry points: :func:`load_params_file` (a ROS 2 params file → parameter values by name),
+:func:`calibrate_bag` (read, feed, final estimate) and :func:`save_bag_outputs` (the files
+``~/save`` writes). Every failure is a :class:`BagError` (a CalibrationError) saying what is
+wrong; degenerate data raises the estimator's DegenerateDataError.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping
+
+import yaml
+
+from .calibrator import Calibrator
+from .errors import CalibrationError
+from .estimator import CalibrationResult
+from .messages import MessageError, joint_state_wheels, laser_scan_to_data, odometry_pose
+from .outputs import CalibrationContext, save_outputs
+from .parameters import PARAMETERS, RESULT_PARAMETERS, ParamSpec
+from .pipeline import Logger, _no_log
+from .samples import MotionSample
+
+NODE_NAME = 'odom_laser_calib'
+ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
+JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
+LASER_SCAN_TYPE = 'sensor_msgs/msg/LaserScan'
+#: Parameters every ROS 2 node has; accepted in a params file and ignored.
+STANDARD_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+#: Progress callback: (messages read, messages in total on the topics read, samples so far).
+Progress = Callable[[int, int, int], None]
+#: Messages between progress callbacks.
+PROGRESS_EVERY = 500
+
+
+class BagError(CalibrationError):
+    """Base class of the errors of calibrating from a bag."""
+
+
+class BagReadError(BagError):
+    """The path is not a readable bag."""
+
+
+class MissingTopicError(BagError):
+    """A topic the calibration needs is not in the bag; the message lists what is."""
+
+
+class WrongMessageTypeError(BagError):
+    """A topic holds another message type than the calibration needs."""
+
+
+class EmptyBagError(BagError):
+    """The bag, or a topic the calibration needs, has no messages."""
+
+
+class UnusableMessagesError(BagError):
+    """Every message on a topic the calibration needs was rejected (wrong frame, joint names
+    or non-finite values); the message says why, with an example."""
+
+
+class ParamsFileError(BagError):
+    """The params file is unreadable or sets unknown or invalid parameters."""
+
+
+# -- parameters ----------------------------------------------------------------------------
+def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """ROS 2 params files may nest: ``{odometry: {source: odom}}`` is ``odometry.source``."""
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            out.update(_flatten(value, name + '.'))
+        else:
+            out[name] = value
+    return out
+
+
+def _node_matches(key: str) -> bool:
+    """``odom_laser_calib``, ``/odom_laser_calib``, ``/ns/odom_laser_calib``, ``/**``, ``**``."""
+    key = str(key)
+    return key in ('/**', '**') or key.rstrip('/').split('/')[-1] == NODE_NAME
+
+
+def _check_value(spec: ParamSpec, value: Any) -> Any:
+    default = spec.default
+    where = f'parameter {spec.name}'
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ParamsFileError(f'{where} must be true or false, got {value!r}')
+        return value
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ParamsFileError(f'{where} must be a string, got {value!r}')
+        if spec.choices and value not in spec.choices:
+            raise ParamsFileError(f'{where} is {value!r}; expected one of '
+                                  f'{", ".join(spec.choices)}')
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParamsFileError(f'{where} must be an integer, got {value!r}')
+    elif isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParamsFileError(f'{where} must be a number, got {value!r}')
+    else:
+        value = float(value)
+        if math.isnan(value):
+            raise ParamsFileError(f'{where} must not be NaN')
+    lo, hi = spec.min_value, spec.max_value
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        unit = f' {spec.unit}' if spec.unit else ''
+        raise ParamsFileError(f'{where} = {value!r} is outside [{lo:g}, {hi:g}]{unit}')
+    return value
+
+
+def parse_params(document: Any, *, source: str = 'params file') -> dict[str, Any]:
+    """Parameter values by ROS name from a params file's content (``odom_laser_calib:`` or
+    ``/**:`` → ``ros__parameters:`` → names, flat and dotted or nested). Sections of other
+    nodes are ignored; ``/**`` applies first and the node's own section overrides it. Raises
+    ParamsFileError naming unknown parameters, bad types and values out of range."""
+    if not isinstance(document, dict):
+        raise ParamsFileError(f'{source}: expected a mapping of node names to '
+                              f'ros__parameters, got {type(document).__name__}')
+    sections = sorted((k for k in document if _node_matches(k)),
+                      key=lambda k: str(k) not in ('/**', '**'))
+    if not sections:
+        raise ParamsFileError(f'{source} has no section for node {NODE_NAME} (nor /**); it has '
+                              f'{", ".join(map(str, document)) or "nothing"}')
+    values: dict[str, Any] = {}
+    for key in sections:
+        body = document[key]
+        params = body.get('ros__parameters') if isinstance(body, dict) else None
+        if not isinstance(params, dict):
+            raise ParamsFileError(f'{source}: section {key!r} has no ros__parameters mapping')
+        values.update(_flatten(params))
+    specs = {s.name: s for s in PARAMETERS}
+    results = {name for name, _ in RESULT_PARAMETERS}
+    unknown = sorted(n for n in values if n not in specs and n not in STANDARD_PARAMETERS)
+    if unknown:
+        read_only = [n for n in unknown if n in results]
+        note = (f' ({", ".join(read_only)} are results the node sets, not inputs)'
+                if read_only else '')
+        raise ParamsFileError(f'{source} sets unknown parameters of {NODE_NAME}: '
+                              f'{", ".join(unknown)}{note}')
+    return {n: _check_value(specs[n], v) for n, v in values.items() if n in specs}
+
+
+def load_params_file(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """:func:`parse_params` of a YAML params file (e.g. ``config/calibration.yaml``)."""
+    p = Path(path)
+    try:
+        document = yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise ParamsFileError(f'cannot read params file {p}: {exc.strerror or exc}') from exc
+    except yaml.YAMLError as exc:
+        raise ParamsFileError(f'params file {p} is not valid YAML: {exc}') from exc
+    return parse_params(document, source=f'params file {p}')
+
+
+# -- reading -------------------------------------------------------------------------------
+def _normalise_type(msgtype: str | None) -> str | None:
+    """``nav_msgs/Odometry`` (ROS 1 spelling) → ``nav_msgs/msg/Odometry``."""
+    if msgtype is None:
+        return None
+    parts = msgtype.split('/')
+    return f'{parts[0]}/msg/{parts[1]}' if len(parts) == 2 else msgtype
+
+
+def _bag_paths(path: Path) -> list[Path]:
+    """The path AnyReader wants: a rosbag2 directory (also given one of its storage files) or
+    a ROS 1 ``.bag`` file. Raises BagReadError."""
+    if not path.exists():
+        raise BagReadError(f'bag {path} does not exist')
+    if path.is_dir():
+        if not (path / 'metadata.yaml').is_file():
+            raise BagReadError(f'{path} is a directory without metadata.yaml: not a rosbag2 bag '
+                               '(for a bag without one, run `ros2 bag reindex` on it)')
+        return [path]
+    if path.suffix == '.bag':
+        return [path]
+    if path.suffix in ('.db3', '.mcap') and (path.parent / 'metadata.yaml').is_file():
+        return [path.parent]
+    try:
+        with path.open('rb') as f:
+            magic = f.read(13)
+    except OSError as exc:
+        raise BagReadError(f'cannot read {path}: {exc.strerror}') from exc
+    if magic == b'#ROSBAG V2.0\n':
+        raise BagReadError(f'{path} is a ROS 1 bag but its name does not end in .bag; rename it')
+    raise BagReadError(f'{path} is not a bag: give a rosbag2 directory (with metadata.yaml) or '
+                       'a ROS 1 .bag file')
+
+
+def _topic_listing(topics: Mapping[str, Any]) -> str:
+    if not topics:
+        return 'the bag has no topics'
+    rows = [f'  {name}  [{info.msgtype or "several types"}]  {info.msgcount} messages'
+            for name, info in sorted(topics.items())]
+    return 'topics in the bag:\n' + '\n'.join(rows)
+
+
+def _resolve_topic(name: str, topics: Mapping[str, Any], expected: str, role: str,
+                   bag: Path) -> str:
+    candidates = [name] + ([name.lstrip('/')] if name.startswith('/') else [f'/{name}'])
+    found = next((c for c in candidates if c in topics), None)
+    if found is None:
+        raise MissingTopicError(f'{role} topic {name} is not in bag {bag}; '
+                                f'{_topic_listing(topics)}')
+    info = topics[found]
+    types = {_normalise_type(c.msgtype) for c in info.connections} or \
+        {_normalise_type(info.msgtype)}
+    if types != {expected}:
+        raise WrongMessageTypeError(f'{role} topic {found} in bag {bag} has type '
+                                    f'{", ".join(sorted(t or "?" for t in types))}; expected '
+                                    f'{expected}')
+    if info.msgcount == 0:
+        raise EmptyBagError(f'{role} topic {found} in bag {bag} has no messages; '
+                            f'{_topic_listing(topics)}')
+    return found
+
+
+@dataclass
+class BagTimings:
+    """Wall time [s] of a run, split: reading and deserialising (and converting), the
+    pipeline (keyframes, deskew, PL-ICP and the periodic re-estimates), the final estimate."""
+
+    read_s: float = 0.0
+    pipeline_s: float = 0.0
+    final_estimate_s: float = 0.0
+
+    @property
+    def total_s(self) -> float:
+        return self.read_s + self.pipeline_s + self.final_estimate_s
+
+
+@dataclass
+class BagCalibration:
+    """What :func:`calibrate_bag` produced; :func:`save_bag_outputs` writes it."""
+
+    bag_path: Path
+    result: CalibrationResult
+    samples: list[MotionSample]
+    #: Every counter of the pipeline (rejections by reason, beams, samples).
+    counts: dict[str, int]
+    context: CalibrationContext
+    #: Messages read per topic.
+    messages: dict[str, int]
+    timings: BagTimings = field(default_factory=BagTimings)
+
+
+@dataclass
+class _Feed:
+    messages: dict[str, int]
+    timings: BagTimings
+    laser_frame_seen: str
+
+
+#: What rosbags raises for unreadable or corrupt bags, besides its AnyReaderError.
+_READ_ERRORS: tuple[type[BaseException], ...] = (OSError, ValueError, KeyError, EOFError)
+
+
+def _read_error(path: Path, exc: BaseException) -> BagReadError:
+    text = str(exc) if type(exc).__name__ == 'AnyReaderError' else \
+        f'{type(exc).__name__}: {exc}'
+    return BagReadError(f'cannot read bag {path}: {text}')
+
+
+def _messages(reader: Any, connections: list[Any], path: Path) -> Iterator[tuple[Any, Any]]:
+    """(connection, deserialised message) in log-time order; read errors become
+    BagReadError (and only they: the caller's own exceptions pass unchanged)."""
+    from rosbags.highlevel import AnyReaderError
+
+    errors = (AnyReaderError,) + _READ_ERRORS
+    iterator = reader.messages(connections=connections)
+    deserialize = reader.deserialize
+    while True:
+        try:
+            connection, _log_ns, raw = next(iterator)
+            msg = deserialize(raw, connection.msgtype)
+        except StopIteration:
+            return
+        except errors as exc:
+            raise _read_error(path, exc) from exc
+        yield connection, msg
+
+
+def _feed(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: str,
+          joint_states_topic: str, progress: Progress | None) -> _Feed:
+    try:
+        from rosbags.highlevel import AnyReader, AnyReaderError
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError as exc:
+        raise BagReadError('reading bags needs the rosbags package: '
+                           'pip install rosbags==0.11.9') from exc
+
+    odo, node = calibrator.odometry_config, calibrator.node_config
+    use_joints = odo.source == 'joint_states'
+    timings = BagTimings()
+    t_start = time.perf_counter()
+    try:
+        # Bags that embed no message definitions (rosbag2 before Iron) use Jazzy's.
+        reader = AnyReader(_bag_paths(path), default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader.open()
+    except BagError:
+        raise
+    except (AnyReaderError,) + _READ_ERRORS as exc:
+        raise _read_error(path, exc) from exc
+    try:
+        topics = reader.topics
+        if reader.message_count == 0:
+            raise EmptyBagError(f'bag {path} has no messages; {_topic_listing(topics)}')
+        if use_joints:
+            wheel_topic = _resolve_topic(joint_states_topic, topics, JOINT_STATE_TYPE,
+                                         'joint_states', path)
+        else:
+            wheel_topic = _resolve_topic(odom_topic, topics, ODOMETRY_TYPE, 'odometry', path)
+        laser_topic = _resolve_topic(scan_topic, topics, LASER_SCAN_TYPE, 'scan', path)
+        connections = topics[wheel_topic].connections + topics[laser_topic].connections
+        total = sum(c.msgcount for c in connections)
+        messages = {wheel_topic: 0, laser_topic: 0}
+        counts = calibrator.counts
+        left, right = odo.left_wheel_joint, odo.right_wheel_joint
+        base_frame, laser_frame = node.base_frame, node.laser_frame
+        laser_frame_seen = 'laser'
+        used = {wheel_topic: 0, laser_topic: 0}
+        #: The first rejection's explanation per topic, for UnusableMessagesError.
+        why: dict[str, str] = {}
+        n = 0
+        pipeline_s = 0.0
+        clock = time.perf_counter
+        for connection, msg in _messages(reader, connections, path):
+            n += 1
+            topic = connection.topic
+            messages[topic] += 1
+            if topic == laser_topic:
+                frame = str(msg.header.frame_id)
+                if laser_frame and frame != laser_frame:
+                    counts['scan_wrong_frame'] += 1
+                    why.setdefault(topic, f'LaserScan frame_id {frame!r} is not laser_frame '
+                                          f'{laser_frame!r} (set laser_frame, or \'\' for any)')
+                else:
+                    used[topic] += 1
+                    if frame:
+                        laser_frame_seen = frame
+                    scan = laser_scan_to_data(msg)
+                    t0 = clock()
+                    calibrator.add_scan(scan)
+                    pipeline_s += clock() - t0
+            elif use_joints:
+                try:
+                    wheels = joint_state_wheels(msg, left, right)
+                except MessageError as exc:
+                    counts['joint_states_invalid'] += 1
+                    why.setdefault(topic, str(exc))
+                else:
+                    used[topic] += 1
+                    t0 = clock()
+                    calibrator.add_wheel_angles(*wheels)
+                    pipeline_s += clock() - t0
+            else:
+                child = str(msg.child_frame_id)
+                try:
+                    pose = odometry_pose(msg)
+                except MessageError as exc:
+                    pose, problem = None, str(exc)
+                if child and child != base_frame:
+                    counts['odom_wrong_frame'] += 1
+                    why.setdefault(topic, f'Odometry child_frame_id {child!r} is not '
+                                          f'base_frame {base_frame!r} (set base_frame)')
+                elif pose is None:
+                    counts['odom_invalid'] += 1
+                    why.setdefault(topic, problem)
+                else:
+                    used[topic] += 1
+                    t0 = clock()
+                    calibrator.add_odometry_pose(*pose)
+                    pipeline_s += clock() - t0
+            if progress is not None and n % PROGRESS_EVERY == 0:
+                progress(n, total, calibrator.worker.status().n_samples)
+        if progress is not None:
+            progress(n, total, calibrator.worker.status().n_samples)
+    finally:
+        reader.close()
+    for topic, n_used in used.items():
+        if n_used == 0:
+            raise UnusableMessagesError(
+                f'none of the {messages[topic]} messages on {topic} in bag {path} is usable: '
+                f'{why.get(topic, "rejected")}')
+    timings.pipeline_s = pipeline_s
+    timings.read_s = time.perf_counter() - t_start - pipeline_s
+    return _Feed(messages, timings, laser_frame_seen)
+
+
+def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
+                  odom_topic: str = '/odom', scan_topic: str = '/scan',
+                  joint_states_topic: str = '/joint_states', progress: Progress | None = None,
+                  log: Logger = _no_log) -> BagCalibration:
+    """Run the node's pipeline over a bag and take the final estimate.
+
+    ``configs`` is :func:`~odom_laser_calib.parameters.build_configs`'s mapping; its
+    ``odometry.source`` says whether ``odom_topic`` (nav_msgs/Odometry) or
+    ``joint_states_topic`` (sensor_msgs/JointState, with the configured wheel joint names) is
+    read, with ``scan_topic`` (sensor_msgs/LaserScan). The final estimate is refined when
+    ``estimator.refine_on_save`` is true, as ``~/save`` does. ``progress`` is called every
+    :data:`PROGRESS_EVERY` messages and at the end. Raises BagError subclasses for unusable
+    bags and the estimator's CalibrationError (e.g. DegenerateDataError) when the data
+    cannot be calibrated.
+    """
+    p = Path(path)
+    calibrator = Calibrator(configs, threaded=False, log=log)
+    feed = _feed(p, calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
+                 joint_states_topic=joint_states_topic, progress=progress)
+    node, odo = calibrator.node_config, calibrator.odometry_config
+    t0 = time.perf_counter()
+    samples = calibrator.worker.samples()
+    try:
+        result = calibrator.final_estimate(samples, refine=node.refine_on_save)
+    except CalibrationError as exc:
+        exc.add_note(_summary(feed, calibrator))
+        raise
+    feed.timings.final_estimate_s = time.perf_counter() - t0
+    context = CalibrationContext(
+        nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
+        nominal_wheel_base_m=odo.nominal_wheel_base_m, base_frame=node.base_frame,
+        laser_frame=node.laser_frame or feed.laser_frame_seen,
+        samples_rejected=calibrator.rejected_intervals(),
+        source=f'odom-laser-calib bag {p}')
+    return BagCalibration(bag_path=p, result=result, samples=samples,
+                          counts=calibrator.all_counts(), context=context,
+                          messages=feed.messages, timings=feed.timings)
+
+
+def _summary(feed: _Feed, calibrator: Calibrator) -> str:
+    """Messages read, samples collected and rejections by reason (beams apart)."""
+    counts = calibrator.all_counts()
+    read = ', '.join(f'{topic} {n}' for topic, n in feed.messages.items())
+    rejected = ', '.join(f'{k} {v}' for k, v in sorted(counts.items())
+                         if v and k != 'samples_collected' and not k.startswith('beams_'))
+    return (f'messages read: {read}; samples collected: {counts.get("samples_collected", 0)}; '
+            f'rejected: {rejected or "none"}')
+
+
+def default_output_directory(bag_path: str | os.PathLike[str]) -> Path:
+    """``<bag>_calibration`` beside the bag: ``runs/drive`` → ``runs/drive_calibration``,
+    ``runs/drive.bag`` → ``runs/drive_calibration``."""
+    p = Path(bag_path).expanduser()
+    if p.is_file() and p.suffix in ('.db3', '.mcap') and (p.parent / 'metadata.yaml').is_file():
+        p = p.parent
+    name = p.stem if p.suffix == '.bag' else p.name
+    return p.with_name(f'{name}_calibration')
+
+
+def save_bag_outputs(directory: str | os.PathLike[str], run: BagCalibration) -> dict[str, Path]:
+    """Write ``calibration.yaml`` and ``samples.jsonl`` (the files of ``~/save``) into
+    ``directory``; returns their paths by name. Raises OutputPathError."""
+    return save_outputs(directory, run.result, run.samples, run.context)
