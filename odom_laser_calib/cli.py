@@ -64,7 +64,8 @@ def _solve(args: argparse.Namespace) -> int:
                                  refine=args.refine or args.both)
     result = calibrate(samples, config)
     truth = meta.get('truth')
-    truth_list = None if truth is None else [float(truth[n]) for n in PARAM_NAMES]
+    complete = isinstance(truth, dict) and all(n in truth for n in PARAM_NAMES)
+    truth_list = [float(truth[n]) for n in PARAM_NAMES] if complete else None
     if args.json:
         print(json.dumps(result.to_dict(include_closed_form=args.both)))
     else:

@@ -146,6 +146,9 @@ def run_bag(args: argparse.Namespace) -> int:
     truth_list = None if truth is None or any(n not in truth for n in PARAM_NAMES) \
         else [truth[n] for n in PARAM_NAMES]
     output = Path(args.output) if args.output else default_output_directory(args.path)
+    if truth_list is not None:
+        run = dataclasses.replace(run, context=dataclasses.replace(
+            run.context, truth={n: truth[n] for n in PARAM_NAMES}))
     paths = save_bag_outputs(output, run)
     read = ', '.join(f'{topic} {n}' for topic, n in run.messages.items())
     rejected = {k: v for k, v in sorted(run.counts.items())
@@ -158,8 +161,8 @@ def run_bag(args: argparse.Namespace) -> int:
     if rejected:
         print('rejected: ' + ', '.join(f'{k} {v}' for k, v in rejected.items()))
     print(f'time: {_format_timings(run.timings)}')
-    print(f'wrote {paths["calibration"]}')
-    print(f'wrote {paths["samples"]}')
+    for name in ('calibration', 'samples', 'picture'):
+        print(f'wrote {paths[name]}')
     return EXIT_OK
 
 

@@ -24,6 +24,9 @@ class CalibrationContext:
     source: str
     #: The laser pose guess (x [m], y [m], yaw [rad]) before calibration, for the picture.
     initial_laser_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: Ground truth of a simulated drive (the six parameter names), kept in the sample
+    #: file's meta so that ``solve`` and ``report`` show the errors; None for real data.
+    truth: dict[str, float] | None = None
 
 
 PICTURE_FILE = 'calibration.png'
@@ -43,11 +46,13 @@ def save_outputs(directory: str | os.PathLike[str], result: CalibrationResult,
     meta: dict[str, Any] = {'nominal': document['nominal'], 'frames': document['frames'],
                             'initial_laser_pose': [float(v) for v in context.initial_laser_pose],
                             'source': context.source}
+    if context.truth is not None:
+        meta['truth'] = {k: float(v) for k, v in context.truth.items()}
     paths = write_calibration(directory, document, samples, meta=meta)
     image = render_report(MotionSamples.pack(samples), result,
                           nominal_wheel_radius_m=context.nominal_wheel_radius_m,
                           nominal_wheel_base_m=context.nominal_wheel_base_m,
-                          initial_laser_pose=context.initial_laser_pose,
+                          initial_laser_pose=context.initial_laser_pose, truth=context.truth,
                           title=f'Calibration report: {context.source}')
     paths['picture'] = write_report(Path(directory).expanduser() / PICTURE_FILE, image)
     return paths
