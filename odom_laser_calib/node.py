@@ -14,15 +14,11 @@ import sys
 import threading
 from typing import Any
 
-import rclpy
-import rclpy.logging
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -39,7 +35,7 @@ from .parameters import PARAMETERS, RESULT_PARAMETERS, ParamSpec, build_configs
 from .outputs import CalibrationContext, save_outputs
 from .persistence import OutputPathError
 from .calibrator import Calibrator
-from .ros_params import descriptor
+from .ros_util import descriptor, run_node
 from .worker import WorkerStatus
 
 NODE_NAME = 'odom_laser_calib'
@@ -298,23 +294,7 @@ def main(args: list[str] | None = None) -> int:
     300), which loses odometry at 100 Hz. ~/save blocks the inputs while it solves; it has
     frozen collection first, and the subscriptions' queues hold what arrives meanwhile.
     """
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = CalibrationNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger(NODE_NAME).error(f'bad parameters: {exc}')
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(CalibrationNode, name=NODE_NAME, args=args)
 
 
 if __name__ == '__main__':

@@ -25,20 +25,16 @@ from dataclasses import fields
 from typing import Any, Iterator, Sequence
 
 import numpy as np
-import rclpy
-import rclpy.logging
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, LaserScan
 
 from odom_laser_calib.scan import LaserScanData
-from odom_laser_calib.ros_params import descriptor
+from odom_laser_calib.ros_util import descriptor, run_node
 from odom_laser_calib.sim import (DEFAULT_START_NS, Event, JointEvent, OdomEvent, ScanEvent,
                                   SimConfig, iter_events)
 
@@ -257,24 +253,8 @@ class SimulatedRobotNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until the drive is published (or forever with ``keep_alive``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimulatedRobotNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and (node.keep_alive or not node.finished):
-            executor.spin_once(timeout_sec=0.1)
-    except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger(NODE_NAME).error(f'bad parameters: {exc}')
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimulatedRobotNode, name=NODE_NAME, args=args,
+                    done=lambda node: not node.keep_alive and node.finished)
 
 
 if __name__ == '__main__':

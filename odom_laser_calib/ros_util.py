@@ -1,0 +1,48 @@
+"""What the package's nodes share (ROS-facing): parameter descriptors and ``main()``."""
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import rclpy
+import rclpy.logging
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+
+def descriptor(name: str, description: str, *, default: Any, lo: float | None = None,
+               hi: float | None = None, read_only: bool = True) -> ParameterDescriptor:
+    """A descriptor with the description and, for numbers, the inclusive range [lo, hi]."""
+    d = ParameterDescriptor(name=name, description=description, read_only=read_only)
+    if lo is not None and isinstance(default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
+                                                     step=0.0)]
+    elif lo is not None and isinstance(default, int) and not isinstance(default, bool):
+        d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    return d
+
+
+def run_node(make_node: Callable[[], Node], *, name: str, args: list[str] | None = None,
+             done: Callable[[Node], bool] | None = None) -> int:
+    """The Jazzy ``main()`` idiom: ``rclpy.init``, spin a SingleThreadedExecutor until
+    shutdown (or until ``done(node)``), and always destroy the node and ``try_shutdown``.
+    Bad parameters are logged under ``name`` and give exit status 2."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and (done is None or not done(node)):
+            executor.spin_once(timeout_sec=0.1)
+    except (ValueError, ParameterException) as exc:
+        rclpy.logging.get_logger(name).error(f'bad parameters: {exc}')
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
