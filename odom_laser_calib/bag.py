@@ -27,7 +27,6 @@ import yaml
 from .calibrator import Calibrator
 from .errors import CalibrationError
 from .estimator import CalibrationResult
-from .messages import MessageError, joint_state_wheels, laser_scan_to_data, odometry_pose
 from .outputs import CalibrationContext, save_outputs
 from .parameters import PARAMETERS, RESULT_PARAMETERS, ParamSpec
 from .pipeline import Logger, _no_log
@@ -262,7 +261,6 @@ class BagCalibration:
 class _Feed:
     messages: dict[str, int]
     timings: BagTimings
-    laser_frame_seen: str
 
 
 #: What rosbags raises for unreadable or corrupt bags, besides its AnyReaderError.
@@ -303,8 +301,7 @@ def _feed(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: st
         raise BagReadError('reading bags needs the rosbags package: '
                            'pip install rosbags==0.11.9') from exc
 
-    odo, node = calibrator.odometry_config, calibrator.node_config
-    use_joints = odo.source == 'joint_states'
+    use_joints = calibrator.odometry_config.source == 'joint_states'
     timings = BagTimings()
     t_start = time.perf_counter()
     try:
@@ -328,63 +325,25 @@ def _feed(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: st
         connections = topics[wheel_topic].connections + topics[laser_topic].connections
         total = sum(c.msgcount for c in connections)
         messages = {wheel_topic: 0, laser_topic: 0}
-        counts = calibrator.counts
-        left, right = odo.left_wheel_joint, odo.right_wheel_joint
-        base_frame, laser_frame = node.base_frame, node.laser_frame
-        laser_frame_seen = 'laser'
         used = {wheel_topic: 0, laser_topic: 0}
         #: The first rejection's explanation per topic, for UnusableMessagesError.
         why: dict[str, str] = {}
         n = 0
         pipeline_s = 0.0
         clock = time.perf_counter
+        add_wheels = calibrator.add_joint_state_message if use_joints else \
+            calibrator.add_odometry_message
         for connection, msg in _messages(reader, connections, path):
             n += 1
             topic = connection.topic
             messages[topic] += 1
-            if topic == laser_topic:
-                frame = str(msg.header.frame_id)
-                if laser_frame and frame != laser_frame:
-                    counts['scan_wrong_frame'] += 1
-                    why.setdefault(topic, f'LaserScan frame_id {frame!r} is not laser_frame '
-                                          f'{laser_frame!r} (set laser_frame, or \'\' for any)')
-                else:
-                    used[topic] += 1
-                    if frame:
-                        laser_frame_seen = frame
-                    scan = laser_scan_to_data(msg)
-                    t0 = clock()
-                    calibrator.add_scan(scan)
-                    pipeline_s += clock() - t0
-            elif use_joints:
-                try:
-                    wheels = joint_state_wheels(msg, left, right)
-                except MessageError as exc:
-                    counts['joint_states_invalid'] += 1
-                    why.setdefault(topic, str(exc))
-                else:
-                    used[topic] += 1
-                    t0 = clock()
-                    calibrator.add_wheel_angles(*wheels)
-                    pipeline_s += clock() - t0
+            t0 = clock()
+            problem = (calibrator.add_scan_message if topic == laser_topic else add_wheels)(msg)
+            pipeline_s += clock() - t0
+            if problem:
+                why.setdefault(topic, problem)
             else:
-                child = str(msg.child_frame_id)
-                try:
-                    pose = odometry_pose(msg)
-                except MessageError as exc:
-                    pose, problem = None, str(exc)
-                if child and child != base_frame:
-                    counts['odom_wrong_frame'] += 1
-                    why.setdefault(topic, f'Odometry child_frame_id {child!r} is not '
-                                          f'base_frame {base_frame!r} (set base_frame)')
-                elif pose is None:
-                    counts['odom_invalid'] += 1
-                    why.setdefault(topic, problem)
-                else:
-                    used[topic] += 1
-                    t0 = clock()
-                    calibrator.add_odometry_pose(*pose)
-                    pipeline_s += clock() - t0
+                used[topic] += 1
             if progress is not None and n % PROGRESS_EVERY == 0:
                 progress(n, total, calibrator.worker.status().n_samples)
         if progress is not None:
@@ -398,7 +357,7 @@ def _feed(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: st
                 f'{why.get(topic, "rejected")}')
     timings.pipeline_s = pipeline_s
     timings.read_s = time.perf_counter() - t_start - pipeline_s
-    return _Feed(messages, timings, laser_frame_seen)
+    return _Feed(messages, timings)
 
 
 def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
@@ -420,7 +379,7 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
     calibrator = Calibrator(configs, threaded=False, log=log)
     feed = _feed(p, calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
                  joint_states_topic=joint_states_topic, progress=progress)
-    node, odo = calibrator.node_config, calibrator.odometry_config
+    node = calibrator.node_config
     t0 = time.perf_counter()
     samples = calibrator.worker.samples()
     try:
@@ -429,12 +388,7 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
         exc.add_note(_summary(feed, calibrator))
         raise
     feed.timings.final_estimate_s = time.perf_counter() - t0
-    context = CalibrationContext(
-        nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
-        nominal_wheel_base_m=odo.nominal_wheel_base_m, base_frame=node.base_frame,
-        laser_frame=node.laser_frame or feed.laser_frame_seen,
-        samples_rejected=calibrator.rejected_intervals(),
-        source=f'odom-laser-calib bag {p}')
+    context = calibrator.context(source=f'odom-laser-calib bag {p}')
     return BagCalibration(bag_path=p, result=result, samples=samples,
                           counts=calibrator.all_counts(), context=context,
                           messages=feed.messages, timings=feed.timings)

@@ -14,11 +14,18 @@ from typing import Any
 import numpy as np
 
 from .estimator import CalibrationResult
+from .messages import MessageError, joint_state_wheels, laser_scan_to_data, odometry_pose
 from .odom_buffer import WheelAnglesFromPoses
+from .outputs import CalibrationContext
 from .pipeline import Frontend, KeyframeJob, Logger, SampleCollector, _no_log
 from .samples import MotionSample
 from .scan import LaserScanData
 from .worker import CalibrationWorker
+
+
+#: Counter name prefixes of events that each lose one keyframe interval.
+INTERVAL_LOSSES = ('icp_', 'interval_', 'keyframe_', 'scan_too_few_points',
+                   'scan_deskew_failed', 'worker_error')
 
 
 class Calibrator:
@@ -40,15 +47,61 @@ class Calibrator:
         self.worker = CalibrationWorker(collector, self.estimator_config,
                                         queue_size=node.queue_size,
                                         update_period_s=node.update_period_s,
-                                        initial_params=initial)
+                                        initial_params=initial, log=log)
         self._threaded = threaded
         self.frozen = False
         self.counts: Counter[str] = Counter()
+        self.laser_frame_seen = 'laser'
         if threaded:
             self.worker.start()
 
     def stop(self) -> None:
         self.worker.stop()
+
+    # -- messages (rclpy's or rosbags' alike) -----------------------------------------------
+    def add_odometry_message(self, msg: Any) -> str:
+        """A nav_msgs/Odometry; returns '' or why it was ignored (and counts the reason)."""
+        child, base = str(msg.child_frame_id), self.node_config.base_frame
+        if child and child != base:
+            return self._reject('odom_wrong_frame', f'Odometry child_frame_id {child!r} is '
+                                f'not base_frame {base!r}: message ignored (set base_frame)')
+        try:
+            stamp_ns, pose = odometry_pose(msg)
+        except MessageError as exc:
+            return self._reject('odom_invalid', str(exc))
+        self.add_odometry_pose(stamp_ns, pose)
+        return ''
+
+    def add_joint_state_message(self, msg: Any) -> str:
+        """A sensor_msgs/JointState with the wheel joints; returns '' or why it was ignored."""
+        try:
+            stamp_ns, left, right = joint_state_wheels(msg, self.odometry_config.left_wheel_joint,
+                                                       self.odometry_config.right_wheel_joint)
+        except MessageError as exc:
+            return self._reject('joint_states_invalid', str(exc))
+        self.add_wheel_angles(stamp_ns, left, right)
+        return ''
+
+    def add_scan_message(self, msg: Any) -> str:
+        """A sensor_msgs/LaserScan; returns '' or why it was ignored."""
+        frame, expected = str(msg.header.frame_id), self.node_config.laser_frame
+        if expected and frame != expected:
+            return self._reject('scan_wrong_frame', f'LaserScan frame_id {frame!r} is not '
+                                f"laser_frame {expected!r}: scan ignored (set laser_frame, or "
+                                "'' for any)")
+        if frame:
+            self.laser_frame_seen = frame
+        self.add_scan(laser_scan_to_data(msg))
+        return ''
+
+    def _reject(self, reason: str, message: str) -> str:
+        self.counts[reason] += 1
+        return message
+
+    @property
+    def laser_frame(self) -> str:
+        """The configured laser frame, else the one the scans carry."""
+        return self.node_config.laser_frame or self.laser_frame_seen
 
     # -- inputs ----------------------------------------------------------------------------
     def add_odometry_pose(self, stamp_ns: int, pose: tuple[float, float, float]) -> None:
@@ -102,9 +155,21 @@ class Calibrator:
         return dict(merged)
 
     def rejected_intervals(self) -> int:
-        """Keyframes and intervals that gave no sample (outliers of the estimate excluded)."""
+        """Keyframe intervals lost before the estimator (its outliers are counted apart):
+        failed matches, intervals over odometry gaps, dropped keyframes, unusable keyframe
+        scans, internal errors. Per-scan and per-message rejections are not intervals."""
         return sum(v for k, v in self.all_counts().items()
-                   if k.startswith(('icp_', 'scan_', 'interval_', 'keyframe_')))
+                   if k.startswith(INTERVAL_LOSSES))
+
+    def context(self, *, source: str) -> CalibrationContext:
+        """What the files record besides the result (see :func:`outputs.save_outputs`)."""
+        odo, node = self.odometry_config, self.node_config
+        return CalibrationContext(
+            nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
+            nominal_wheel_base_m=odo.nominal_wheel_base_m, base_frame=node.base_frame,
+            laser_frame=self.laser_frame, samples_rejected=self.rejected_intervals(),
+            source=source, initial_laser_pose=(node.initial_laser_x_m, node.initial_laser_y_m,
+                                               node.initial_laser_yaw_rad))
 
     def final_estimate(self, samples: list[MotionSample], *, refine: bool) -> CalibrationResult:
         """Estimate on ``samples`` (e.g. ``worker.samples()``) with the configured outlier

@@ -10,7 +10,8 @@ known, and ``ℓ ⊕ s_k = r_k ⊕ ℓ`` becomes linear in ``x = (b, ℓ_x, ℓ_
 ``xᵀ M x``, ``M = Σ_k L_kᵀ W_k L_k``, under ``x₄² + x₅² = 1`` (eq. 16) with a Lagrange multiplier:
 ``(M + λW) x = 0``, ``W = diag(0, 0, 0, 1, 1)``. Eliminating ``(b, ℓ_x, ℓ_y)`` by the Schur
 complement, ``det(M + λW) = det(A) · (λ² + tr(S) λ + det(S))`` (eq. 18): a quadratic in λ,
-solved exactly; each root's null vector is a candidate and the one of least cost is kept. The
+solved exactly (its roots are always real: S is symmetric); each root's null vector is a
+candidate and the one of least cost is kept. The
 sign ambiguity of the null vector is resolved so that ``b > 0``.
 """
 from __future__ import annotations
@@ -21,8 +22,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .config import EstimatorConfig
-from .errors import (NoRealRootError, NoTranslationError, SingleCurvatureError,
-                     SingularLinearStepError, SpinOnlyError, StraightOnlyError)
+from .errors import (NoTranslationError, SingleCurvatureError, SingularLinearStepError,
+                     SpinOnlyError, StraightOnlyError)
 from .odometry import arc_factors, compose_segments
 from .noise import SampleNoise
 from .samples import MotionSamples
@@ -127,12 +128,12 @@ def solve_constrained(m: NDArray[np.float64]) -> tuple[NDArray[np.float64], floa
     a_inv_b = np.linalg.solve(a, bm)
     schur = cm - bm.T @ a_inv_b
     schur = 0.5 * (schur + schur.T)
-    tr, det = np.trace(schur), np.linalg.det(schur)
-    disc = tr * tr - 4.0 * det
-    if disc < -1e-9 * max(tr * tr, np.finfo(float).tiny):
-        raise NoRealRootError(f'det(M + λW) has no real root (discriminant {disc:.3g}).')
+    # λ² + tr(S) λ + det(S) = 0. S is symmetric, so the discriminant tr² − 4 det equals
+    # (s₀₀ − s₁₁)² + 4 s₀₁² ≥ 0: both roots are real (no "no real root" case exists).
+    tr = schur[0, 0] + schur[1, 1]
+    root_disc = np.hypot(schur[0, 0] - schur[1, 1], 2.0 * schur[0, 1])
     best: tuple[NDArray[np.float64], float] | None = None
-    for lam in ((-tr + np.sqrt(max(disc, 0.0))) / 2.0, (-tr - np.sqrt(max(disc, 0.0))) / 2.0):
+    for lam in ((-tr + root_disc) / 2.0, (-tr - root_disc) / 2.0):
         x2 = _null_vector(schur + lam * np.eye(2))
         x = np.concatenate([-a_inv_b @ x2, x2])
         cost = float(x @ m @ x)

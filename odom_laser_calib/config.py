@@ -35,10 +35,12 @@ class EstimatorConfig:
     #: Largest condition number of the (whitened) linear step for J21, J22 before the wheel
     #: motions are called a single curvature.
     max_linear_condition: float = 1.0e3
-    #: A sample "turns" when its rotation exceeds this [rad].
-    min_sample_rotation_rad: float = 0.02
-    #: A sample "translates" when its wheel travel exceeds this [rad of wheel rotation × r].
-    min_sample_travel_m: float = 0.01
+    #: A sample turns when the laser rotated more than this over it [rad] (5.7°).
+    min_sample_rotation_rad: float = 0.1
+    #: A sample translates when |Δφ_L + Δφ_R| exceeds this fraction of |Δφ_L| + |Δφ_R|.
+    min_travel_fraction: float = 0.2
+    #: Fewer turning (or translating) samples than this: StraightOnlyError (SpinOnlyError).
+    min_informative_samples: int = 3
     #: Floor on the estimated scan-matching noise, per component [m, m, rad].
     min_noise_std_m: float = 1.0e-5
     min_noise_std_rad: float = 1.0e-6

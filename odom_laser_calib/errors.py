@@ -42,10 +42,6 @@ class NoTranslationError(DegenerateDataError):
     advice = 'The robot hardly moved: drive straight segments and arcs.'
 
 
-class NoRealRootError(DegenerateDataError):
-    advice = 'The data is inconsistent or degenerate: check sign conventions and drive more varied motions.'
-
-
 class ImplausibleResultError(CalibrationError):
     """The solve finished but gave a physically impossible result (e.g. a negative radius)."""
 

@@ -19,7 +19,8 @@ from scipy.stats import chi2 as chi2_dist
 
 from .closed_form import solve_closed_form
 from .config import EstimatorConfig
-from .errors import ImplausibleResultError, TooFewSamplesError
+from .errors import (ImplausibleResultError, SingularLinearStepError, SpinOnlyError,
+                     StraightOnlyError, TooFewSamplesError)
 from .likelihood import PARAM_NAMES, fisher_information, refine_maximum_likelihood, residuals
 from .noise import SampleNoise
 from .observability import ObservabilityReport, assess_observability
@@ -35,7 +36,8 @@ class NoiseEstimate:
     residuals, or the RMS of the given covariances' diagonals.
 
     ``chi2_per_dof`` is the inlier χ² per residual component (corrected for the trimming):
-    ≈ 1 when the covariances describe the scatter, > 1 when they are optimistic.
+    ≈ 1 when the covariances describe the scatter, > 1 when they are optimistic — then the
+    reported parameter covariance is scaled up by it.
     """
 
     estimated: bool
@@ -111,6 +113,7 @@ def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(
     n = len(samples)
     if n < config.min_samples:
         raise TooFewSamplesError(f'{n} motion samples, at least {config.min_samples} needed.')
+    _check_motion_content(samples, config)
     given = None if samples.laser_covariance is None else \
         SampleNoise.from_covariance(samples.laser_covariance)
     noise = given or SampleNoise.diagonal(np.ones(3), n)
@@ -122,12 +125,12 @@ def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(
         chi2, noise = _fit_chi2(samples, inliers, noise, given, config)
         ranked = np.flatnonzero(inliers)[np.argsort(chi2[inliers])]
         inliers[ranked[-drop:]] = False
+    kept = 1.0
     if not inliers.all():
-        inliers, noise = _readmit(samples, inliers, noise, given, config)
+        inliers, noise, kept = _readmit(samples, inliers, noise, given, config)
 
     sol = solve_closed_form(samples, noise, inliers, config=config)
     _check_plausible(sol.params)
-    kept = 1.0 if inliers.all() else config.inlier_chi2_quantile
     closed, noise, summary, e = _with_uncertainty(sol.params, samples, inliers, given, kept,
                                                   config, sol.robot_motion)
     final = closed
@@ -145,6 +148,25 @@ def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(
         diagnostics={'j21': sol.j21, 'j22': sol.j22, 'step2_cost': sol.step2_cost})
 
 
+def _check_motion_content(samples: MotionSamples, config: EstimatorConfig) -> None:
+    """Sec. V: rotation and translation are both needed. Counted on the measurements, before
+    any solve, so that near-straight (or near-spin) data with steering wobble is named as
+    such instead of giving an estimate with a huge σ."""
+    phi = samples.wheel_totals_rad
+    if not np.any(np.abs(phi) > 0.0):
+        raise SingularLinearStepError('The wheels never turned in any sample.')
+    turning = int(np.count_nonzero(np.abs(samples.laser_motion[:, 2])
+                                   > config.min_sample_rotation_rad))
+    if turning < config.min_informative_samples:
+        raise StraightOnlyError(
+            f'Only {turning} of {len(samples)} motion samples turned more than '
+            f'{np.rad2deg(config.min_sample_rotation_rad):.1f}°.')
+    travel = np.abs(phi[:, 0] + phi[:, 1]) > config.min_travel_fraction * np.abs(phi).sum(axis=1)
+    if int(travel.sum()) < config.min_informative_samples:
+        raise SpinOnlyError(f'Only {int(travel.sum())} of {len(samples)} motion samples '
+                            'moved the robot forwards or backwards.')
+
+
 def _fit_chi2(samples: MotionSamples, inliers: NDArray[np.bool_], noise: SampleNoise,
               given: SampleNoise | None, config: EstimatorConfig
               ) -> tuple[NDArray[np.float64], SampleNoise]:
@@ -159,20 +181,22 @@ def _fit_chi2(samples: MotionSamples, inliers: NDArray[np.bool_], noise: SampleN
 
 def _readmit(samples: MotionSamples, trimmed: NDArray[np.bool_], noise: SampleNoise,
              given: SampleNoise | None, config: EstimatorConfig
-             ) -> tuple[NDArray[np.bool_], SampleNoise]:
+             ) -> tuple[NDArray[np.bool_], SampleNoise, float]:
     """One-step reweighting after the trimming rounds (as in reweighted least trimmed squares):
     solve on the trimmed set, then keep every sample whose χ² is below the
     ``inlier_chi2_quantile`` of χ²₃. Trimming alone also discards the good samples with the
     largest residuals, which costs information that the Fisher matrix of the kept ones does not
-    show; re-admitting them makes the reported covariance match the actual spread."""
+    show; re-admitting them makes the reported covariance match the actual spread. Returns
+    the inliers, the noise and the χ² quantile they were cut at (for the consistency
+    factor)."""
     chi2, noise = _fit_chi2(samples, trimmed, noise, given, config)
     # Robust to optimistic scan-matcher covariances: normalise by the trimmed set's χ² level.
     scale = 1.0 if given is None else \
         chi2[trimmed].mean() / 3.0 / _trim_consistency(float(trimmed.mean()))
     inliers = chi2 / scale < chi2_dist.ppf(config.inlier_chi2_quantile, 3)
     if inliers.sum() < config.min_samples:
-        return trimmed, noise
-    return inliers, noise
+        return trimmed, noise, float(trimmed.mean())
+    return inliers, noise, config.inlier_chi2_quantile
 
 
 def _with_uncertainty(params: NDArray, samples: MotionSamples, inliers: NDArray[np.bool_],
@@ -196,6 +220,10 @@ def _with_uncertainty(params: NDArray, samples: MotionSamples, inliers: NDArray[
         covariance = np.linalg.inv(fisher)
     except np.linalg.LinAlgError as exc:
         raise ImplausibleResultError('The Fisher information is singular.') from exc
+    if given is not None and chi2_per_dof > 1.0:
+        # Scan matchers' covariances are often optimistic: the residuals say by how much
+        # (the a-posteriori variance factor); never shrink the given ones.
+        covariance = covariance * chi2_per_dof
     estimate = Estimate(np.asarray(params, dtype=float), 0.5 * (covariance + covariance.T))
     return estimate, noise, summary, e
 

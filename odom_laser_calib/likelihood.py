@@ -3,8 +3,9 @@
 Parameters are ``p = (r_L [m], r_R [m], b [m], ℓ_x [m], ℓ_y [m], ℓ_θ [rad])``. Sample k predicts
 the laser motion ``s_k(p) = ⊖ℓ ⊕ r_k(r_L, r_R, b) ⊕ ℓ`` (eq. 2), with ``r_k`` the composition of
 the exact arcs of its wheel sub-steps. The measured motion is ``s_k(p) + ε_k``,
-``ε_k ~ N(0, Σ_k)``. This module gives the residuals, their exact Jacobian (complex-step
-differentiation through the model), the Fisher information ``Σ_k J_kᵀ Σ_k⁻¹ J_k`` whose
+``ε_k ~ N(0, Σ_k)``. This module gives the residuals, their exact analytic Jacobian
+(forward mode through the sub-steps; the tests check it against complex-step
+differentiation), the Fisher information ``Σ_k J_kᵀ Σ_k⁻¹ J_k`` whose
 inverse is the Cramér–Rao bound (Sec. VI), and the maximum-likelihood refinement.
 """
 from __future__ import annotations

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import sys
 import threading
+import traceback
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -28,11 +29,10 @@ from std_srvs.srv import SetBool, Trigger
 
 from .conversions import (calibration_array, diagnostics_message, estimate_values,
                           laser_pose_message)
-from .messages import MessageError, joint_state_wheels, laser_scan_to_data, odometry_pose
 from .errors import CalibrationError
 from .estimator import CalibrationResult
 from .parameters import PARAMETERS, RESULT_PARAMETERS, ParamSpec, build_configs
-from .outputs import CalibrationContext, save_outputs
+from .outputs import save_outputs
 from .persistence import OutputPathError
 from .calibrator import Calibrator
 from .ros_util import descriptor, run_node
@@ -45,6 +45,8 @@ MUTABLE_PARAMETERS = frozenset({'output.directory'})
 SAVE_DRAIN_TIMEOUT_S = 30.0
 #: Output timer period [s]: new estimates are published this often at most.
 PUBLISH_PERIOD_S = 0.5
+#: Repeated warnings are logged at most this often [s].
+LOG_THROTTLE_S = 5.0
 #: Odometry messages the subscription buffers while the node is busy (10 s at 100 Hz).
 ODOMETRY_QUEUE_DEPTH = 1000
 #: Sensor-data QoS (best effort, so best-effort drivers are received) with room for a few
@@ -62,6 +64,12 @@ def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
                       read_only=spec.name not in MUTABLE_PARAMETERS)
 
 
+def _result_default(name: str) -> Any:
+    """A result parameter's value before the first estimate."""
+    return 0 if name.endswith('samples') else \
+        [0.0] * 36 if name.endswith('covariance') else math.nan
+
+
 class CalibrationNode(Node):
     """``odom_laser_calib``: see the module docstring and the README for the interface."""
 
@@ -73,17 +81,16 @@ class CalibrationNode(Node):
         cfg = build_configs(values)
         self._odom_cfg, self._node_cfg = cfg['odometry'], cfg['node']
         for name, description in RESULT_PARAMETERS:
-            default: Any = 0 if name.endswith('samples') else \
-                [0.0] * 36 if name.endswith('covariance') else math.nan
+            default: Any = _result_default(name)
             self.declare_parameter(name, default, ParameterDescriptor(
                 name=name, description=description + ' (read-only, set by the node)',
                 read_only=True))
 
-        self._lock = threading.Lock()  # guards the calibrator's input side
+        # Guards the calibrator's input side. main() spins one thread, so it is uncontended
+        # there; it keeps the node correct under a MultiThreadedExecutor (composition).
+        self._lock = threading.Lock()
         self._calibrator = Calibrator(cfg, threaded=True, log=self._log)
         self._worker = self._calibrator.worker
-        self._laser_frame = self._node_cfg.laser_frame
-        self._laser_frame_seen = 'laser'
         self._published_sequence = -1
 
         inputs = MutuallyExclusiveCallbackGroup()
@@ -119,8 +126,13 @@ class CalibrationNode(Node):
                                  f'expected one of {", ".join(spec.choices)}')
 
     def _log(self, level: str, message: str) -> None:
+        """The pipeline's log: warnings throttled per message text (data can repeat a fault
+        at the scan rate)."""
         logger = self.get_logger()
-        (logger.warning if level == 'warn' else logger.info)(message)
+        if level == 'warn':
+            logger.warning(message, throttle_duration_sec=LOG_THROTTLE_S)
+        else:
+            logger.info(message)
 
     def destroy_node(self) -> None:
         self._calibrator.stop()
@@ -128,44 +140,23 @@ class CalibrationNode(Node):
 
     # -- inputs ----------------------------------------------------------------------------
     def _on_odom(self, msg: Odometry) -> None:
-        child = msg.child_frame_id
-        if child and child != self._node_cfg.base_frame:
-            self._reject('odom_wrong_frame', f'Odometry child_frame_id {child!r} is not '
-                         f'base_frame {self._node_cfg.base_frame!r}: message ignored')
-            return
-        try:
-            stamp_ns, pose = odometry_pose(msg)
-        except MessageError as exc:
-            self._reject('odom_invalid', str(exc))
-            return
         with self._lock:
-            self._calibrator.add_odometry_pose(stamp_ns, pose)
+            problem = self._calibrator.add_odometry_message(msg)
+        self._warn(problem)
 
     def _on_joint_states(self, msg: JointState) -> None:
-        try:
-            stamp_ns, left, right = joint_state_wheels(msg, self._odom_cfg.left_wheel_joint,
-                                                       self._odom_cfg.right_wheel_joint)
-        except MessageError as exc:
-            self._reject('joint_states_invalid', str(exc))
-            return
         with self._lock:
-            self._calibrator.add_wheel_angles(stamp_ns, left, right)
+            problem = self._calibrator.add_joint_state_message(msg)
+        self._warn(problem)
 
     def _on_scan(self, msg: LaserScan) -> None:
-        if self._laser_frame and msg.header.frame_id != self._laser_frame:
-            self._reject('scan_wrong_frame', f'LaserScan frame_id {msg.header.frame_id!r} is '
-                         f'not laser_frame {self._laser_frame!r}: scan ignored')
-            return
-        scan = laser_scan_to_data(msg)
         with self._lock:
-            if msg.header.frame_id:
-                self._laser_frame_seen = msg.header.frame_id
-            self._calibrator.add_scan(scan)
+            problem = self._calibrator.add_scan_message(msg)
+        self._warn(problem)
 
-    def _reject(self, reason: str, message: str) -> None:
-        with self._lock:
-            self._calibrator.counts[reason] += 1
-        self.get_logger().warning(message, throttle_duration_sec=5.0)
+    def _warn(self, problem: str) -> None:
+        if problem:
+            self.get_logger().warning(problem, throttle_duration_sec=LOG_THROTTLE_S)
 
     # -- outputs ---------------------------------------------------------------------------
     def _on_timer(self) -> None:
@@ -185,10 +176,21 @@ class CalibrationNode(Node):
         params.append(Parameter('calibration.covariance',
                                 value=[float(v) for v in result.estimate.covariance.ravel()]))
         params.append(Parameter('calibration.samples', value=int(result.n_inliers)))
-        # The node's own update of its read-only result parameters: set them with their
-        # descriptors given, which is how rclpy applies values without the read-only check.
-        self._set_parameters_atomically_common(
+        self._set_result_parameters(params)
+
+    def _set_result_parameters(self, params: list[Parameter]) -> None:
+        """The node's own update of its read-only result parameters: set with their
+        descriptors given, which is how rclpy (7.1) applies values without the read-only
+        check that keeps everyone else from setting them."""
+        result = self._set_parameters_atomically_common(
             params, {q.name: self.describe_parameter(q.name) for q in params})
+        if not result.successful:
+            self.get_logger().error(f'cannot update the calibration.* parameters: '
+                                    f'{result.reason}', throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _clear_result_parameters(self) -> None:
+        self._set_result_parameters(
+            [Parameter(name, value=_result_default(name)) for name, _ in RESULT_PARAMETERS])
 
     def _state(self, has_result: bool) -> str:
         with self._lock:
@@ -201,8 +203,12 @@ class CalibrationNode(Node):
         result = status.result
         state = self._state(result is not None)
         rejected = {k: v for k, v in counts.items()
-                    if k not in ('samples_collected',) and not k.startswith('beams_')}
+                    if k not in ('samples_collected', 'samples_evicted')
+                    and not k.startswith('beams_')}
         values = [('samples_collected', str(status.n_samples)),
+                  ('samples_evicted', str(counts.get('samples_evicted', 0))),
+                  ('worker', 'running' if self._worker.alive else 'STOPPED')]
+        values += [('samples_used', str(result.n_inliers if result else 0)),
                   ('samples_used', str(result.n_inliers if result else 0)),
                   ('samples_rejected_as_outliers',
                    str(result.n_samples - result.n_inliers if result else 0))]
@@ -213,8 +219,12 @@ class CalibrationNode(Node):
             values += estimate_values(result)
             advice = result.observability.summary()
         else:
-            advice = status.error or (f'collecting: {status.n_samples} samples so far; drive '
-                                      'straight runs, turns in place and arcs')
+            advice = (f'collecting: {status.n_samples} samples so far; drive straight runs, '
+                      'turns in place and arcs')
+        if status.error:  # the last re-estimation failed: say why, beside the older estimate
+            advice = f'{status.error} ({advice})' if result is None else \
+                f'last re-estimation failed: {status.error}; the estimate shown is older'
+            values.append(('last_error', status.error))
         values.append(('advice', advice))
         level = DiagnosticStatus.OK if result is not None and result.observability.sufficient \
             else DiagnosticStatus.WARN
@@ -234,19 +244,38 @@ class CalibrationNode(Node):
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         del request
-        self._worker.wait_idle(SAVE_DRAIN_TIMEOUT_S)
         with self._lock:
-            self._calibrator.reset()
+            self._calibrator.reset()  # waits for a keyframe in progress, then drops all
+        self._clear_result_parameters()
+        self._published_sequence = -1
         response.success = True
         response.message = 'all samples dropped; collecting again'
         return response
 
     def _on_save(self, request: Trigger.Request, response: Trigger.Response
                  ) -> Trigger.Response:
+        """Freeze, final estimate, files. Never raises: an unexpected failure is answered
+        with success false, and the samples stay for the next call."""
         del request
+        try:
+            return self._save(response)
+        except Exception as exc:  # noqa: BLE001 - a service must answer, and keep the samples
+            self.get_logger().error(f'~/save failed: {exc!r}\n{traceback.format_exc()}')
+            response.success = False
+            response.message = (f'not saved: internal error {type(exc).__name__}: {exc}. The '
+                                f'samples are kept ({self._worker.status().n_samples}); the '
+                                'log has the details.')
+            return response
+
+    def _save(self, response: Trigger.Response) -> Trigger.Response:
         with self._lock:
             self._calibrator.freeze(True)
-        self._worker.wait_idle(SAVE_DRAIN_TIMEOUT_S)
+        if not self._worker.wait_idle(SAVE_DRAIN_TIMEOUT_S):
+            response.success = False
+            response.message = (f'not saved: the ICP worker still has '
+                                f'{self._worker.status().queued} keyframes queued after '
+                                f'{SAVE_DRAIN_TIMEOUT_S:.0f} s; call ~/save again.')
+            return response
         samples = self._worker.samples()
         try:
             result = self._calibrator.final_estimate(samples,
@@ -259,15 +288,7 @@ class CalibrationNode(Node):
         directory = str(self.get_parameter('output.directory').value)
         status = self._worker.status()
         with self._lock:
-            rejected = self._calibrator.rejected_intervals()
-        context = CalibrationContext(
-            nominal_wheel_radius_m=self._odom_cfg.nominal_wheel_radius_m,
-            nominal_wheel_base_m=self._odom_cfg.nominal_wheel_base_m,
-            base_frame=self._node_cfg.base_frame,
-            laser_frame=self._laser_frame or self._laser_frame_seen, samples_rejected=rejected,
-            source=f'{NODE_NAME} ~/save',
-            initial_laser_pose=(self._node_cfg.initial_laser_x_m, self._node_cfg.initial_laser_y_m,
-                                self._node_cfg.initial_laser_yaw_rad))
+            context = self._calibrator.context(source=f'{NODE_NAME} ~/save')
         try:
             paths = save_outputs(directory, result, samples, context)
         except OutputPathError as exc:

@@ -9,6 +9,7 @@ odometry prediction ``⊖ℓ ⊕ r(wheels) ⊕ ℓ`` under the current estimate,
 """
 from __future__ import annotations
 
+import math
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Callable
@@ -55,6 +56,19 @@ def sweep_end_ns(scan: LaserScanData) -> int:
     return int(beam_times_ns(scan)[-1]) if scan.n_beams else scan.stamp_ns
 
 
+def scan_geometry_problem(scan: LaserScanData) -> str:
+    """Why the scan's geometry or timing fields are unusable ('' when they are fine)."""
+    if not (math.isfinite(scan.angle_min_rad) and math.isfinite(scan.angle_increment_rad)
+            and scan.angle_increment_rad != 0.0):
+        return (f'angle_min {scan.angle_min_rad} / angle_increment {scan.angle_increment_rad} '
+                'must be finite and the increment non-zero')
+    if not (math.isfinite(scan.time_increment_s) and scan.time_increment_s >= 0.0):
+        return f'time_increment {scan.time_increment_s} s must be finite and >= 0'
+    if math.isnan(scan.range_min_m) or math.isnan(scan.range_max_m):
+        return 'range_min / range_max must not be NaN'
+    return ''
+
+
 class Frontend:
     """Odometry buffer, pending scans and keyframe selection. Not thread-safe: one caller."""
 
@@ -96,6 +110,11 @@ class Frontend:
         if scan.n_beams == 0:
             self.counts['scan_empty'] += 1
             self._log('warn', 'empty LaserScan (no ranges) ignored')
+            return []
+        problem = scan_geometry_problem(scan)
+        if problem:
+            self.counts['scan_invalid_geometry'] += 1
+            self._log('warn', f'LaserScan ignored: {problem}')
             return []
         if self._last_scan_ns is not None and scan.stamp_ns <= self._last_scan_ns:
             if scan.stamp_ns == self._last_scan_ns:

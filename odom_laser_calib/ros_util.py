@@ -31,14 +31,15 @@ def run_node(make_node: Callable[[], Node], *, name: str, args: list[str] | None
     rclpy.init(args=args)
     node = None
     try:
-        node = make_node()
+        try:
+            node = make_node()
+        except (ValueError, ParameterException) as exc:
+            rclpy.logging.get_logger(name).error(f'bad parameters: {exc}')
+            return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and (done is None or not done(node)):
             executor.spin_once(timeout_sec=0.1)
-    except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger(name).error(f'bad parameters: {exc}')
-        return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -93,13 +93,15 @@ class MotionSamples:
         return out
 
     @staticmethod
-    def pack(samples: Iterable[MotionSample]) -> 'MotionSamples':
-        """Pack samples; all or none must carry a covariance. Raises SampleFormatError."""
+    def pack(samples: Iterable[MotionSample], *, validate: bool = True) -> 'MotionSamples':
+        """Pack samples; all or none must carry a covariance. Raises SampleFormatError.
+        ``validate=False`` skips the per-sample checks, for samples the pipeline made."""
         items: Sequence[MotionSample] = list(samples)
         if not items:
             return MotionSamples(np.zeros((0, 3)), np.zeros(1, dtype=np.int64), np.zeros((0, 3)))
-        for k, s in enumerate(items):
-            validate_sample(s, label=f'sample {k}: ')
+        if validate:
+            for k, s in enumerate(items):
+                validate_sample(s, label=f'sample {k}: ')
         with_cov = [s.laser_covariance is not None for s in items]
         if any(with_cov) and not all(with_cov):
             raise SampleFormatError(

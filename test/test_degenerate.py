@@ -31,11 +31,16 @@ def test_too_few_samples():
 
 
 def test_straight_only_says_turn():
-    d = draw(np.random.default_rng(2), 100, kinds=('straight',))
-    # Keep the wheel speeds exactly equal (the generator's wobble would be a second curvature).
     with pytest.raises(StraightOnlyError, match='turn in place'):
         calibrate(_fixed_ratio_samples(1.0))
-    assert len(d.samples) == 100
+
+
+def test_straight_with_steering_wobble_still_says_turn():
+    """Straight runs with ±3 % wheel-speed wobble span two wheel directions, but no sample
+    turns: still straight-only, not an estimate with a 4 cm σ."""
+    d = draw(np.random.default_rng(2), 100, kinds=('straight',))
+    with pytest.raises(StraightOnlyError, match='turned more than'):
+        calibrate(d.samples)
 
 
 def test_spin_only_says_drive_straight():
@@ -77,7 +82,7 @@ def test_no_nan_results_on_noise_free_data():
 
 def test_weak_translation_is_reported_as_drive_straight():
     """Mostly turning in place, a few short arcs: b and ℓ_θ weak → the advice says so."""
-    d = draw(np.random.default_rng(7), 60, kinds=('spin',) * 6 + ('arc',))
+    d = draw(np.random.default_rng(7), 60, kinds=('spin',) * 4 + ('arc',))
     r = calibrate(d.samples)
     assert not r.observability.sufficient
     assert 'wheel_base' in r.observability.weak_parameters

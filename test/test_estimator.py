@@ -131,3 +131,15 @@ def test_config_is_frozen_and_replaceable():
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.outlier_iterations = 1  # type: ignore[misc]
     assert dataclasses.replace(cfg, outlier_iterations=1).outlier_iterations == 1
+
+
+def test_optimistic_scan_covariances_are_scaled_up_by_the_residuals():
+    """Covariances 4× too small (σ halved): χ²/dof ≈ 4, and the reported σ still match the
+    ones from the true covariances."""
+    d = draw(np.random.default_rng(17), 400, with_covariance=True)
+    honest = calibrate(d.samples)
+    s = d.samples
+    optimistic = calibrate(MotionSamples(s.steps, s.offsets, s.laser_motion,
+                                         s.laser_covariance / 4.0, s.start_ns))
+    assert optimistic.noise.chi2_per_dof == pytest.approx(4.0, rel=0.15)
+    assert np.allclose(optimistic.estimate.std, honest.estimate.std, rtol=0.1)

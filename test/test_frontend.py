@@ -157,3 +157,15 @@ def test_frontend_counts_empty_scans():
     fe, logs = _frontend()
     fe.add_scan(_scan(T0, n=0))
     assert fe.counts['scan_empty'] == 1 and 'empty LaserScan' in logs[0]
+
+
+@pytest.mark.parametrize('field, value', [('angle_increment_rad', float('nan')),
+                                          ('angle_increment_rad', 0.0),
+                                          ('angle_min_rad', float('inf')),
+                                          ('time_increment_s', float('nan')),
+                                          ('time_increment_s', -1e-4)])
+def test_frontend_rejects_scans_with_unusable_geometry(field, value):
+    import dataclasses
+    fe, logs = _frontend()
+    fe.add_scan(dataclasses.replace(_scan(T0), **{field: value}))
+    assert fe.counts['scan_invalid_geometry'] == 1 and 'LaserScan ignored' in logs[0]

@@ -101,7 +101,8 @@ def test_live_calibration_over_dds_then_save(tmp_path, stream):
         values = _status_values(h.received['diagnostics'][-1])
         assert int(values['samples_used']) == doc['samples_used']
         assert values['wheel_base'].endswith(' mm') and '±' in values['wheel_base']
-        assert 'advice' in values
+        assert values['advice'] == 'all parameters well determined'
+        assert values['worker'] == 'running'
 
         samples, meta = read_samples(tmp_path / 'out' / 'samples.jsonl')
         assert len(samples) == int(values['samples_collected'])
@@ -158,13 +159,15 @@ def test_bad_input_is_counted_and_a_failed_save_loses_nothing(tmp_path, stream):
         assert not response.success
         assert 'not saved' in response.message and 'samples are kept' in response.message
         assert 'output.directory' in response.message
+        kept = h.node._calibrator.worker.status().n_samples  # frozen since that save
+        assert f'the {kept} samples are kept' in response.message
 
         assert h.set_parameter('output.directory', str(tmp_path / 'good'))
         response = h.save()
         assert response.success, response.message
         doc = yaml.safe_load(open(response.message))
         samples, _ = read_samples(tmp_path / 'good' / 'samples.jsonl')
-        assert len(samples) >= doc['samples_used'] > 30
+        assert len(samples) == kept and kept >= doc['samples_used'] > 30
 
         assert h.wait_for(lambda: h.received['diagnostics'], 5.0)
         h.received['diagnostics'].clear()
@@ -185,7 +188,9 @@ def test_freeze_resume_and_reset(tmp_path, stream):
     with Harness(_overrides(stream, tmp_path)) as h:
         assert h.freeze(True).success
         h.play(events[:len(events) // 2], rate=10.0)
-        assert h.node._calibrator.worker.status().n_samples == 0  # frozen: nothing collected
+        # Frozen: the scans arrive (and are counted) but nothing is collected.
+        assert h.wait_for(lambda: h.node._calibrator.counts['scans_while_frozen'] >= 50, 5.0)
+        assert h.node._calibrator.worker.status().n_samples == 0
         assert h.freeze(False).success
         h.play(events[len(events) // 2:], rate=10.0)
         assert h.wait_for(lambda: h.node._calibrator.worker.status().n_samples > 5, 10.0)

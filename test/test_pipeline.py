@@ -55,3 +55,34 @@ def test_pipeline_recovers_the_simulated_robot(stream, source, threaded):
     assert result.observability.sufficient, result.observability.to_dict()
     # The simulated laser drops a few % of beams as NaN/inf/0: counted, not fatal.
     assert sum(v for k, v in counts.items() if k.startswith('beams_')) > 0
+
+
+def test_worker_survives_an_internal_error_and_says_so(stream):
+    """A job that breaks the collector is counted and reported; the thread keeps working."""
+    configs = build_configs({'odometry.nominal_wheel_radius': stream.nominal['wheel_radius'],
+                             'odometry.nominal_wheel_base': stream.nominal['wheel_base']})
+    calibrator = Calibrator(configs, threaded=True)
+    collector = calibrator.worker._collector
+    original, calls = collector.process, []
+
+    def broken_once(job, params):
+        calls.append(job)
+        if len(calls) == 3:
+            raise IndexError('simulated defect')
+        return original(job, params)
+
+    collector.process = broken_once
+    try:
+        for ev in stream:
+            if isinstance(ev, OdomEvent):
+                calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
+            elif isinstance(ev, ScanEvent):
+                calibrator.add_scan(ev.scan)
+                calibrator.worker.wait_idle(10.0)
+        assert calibrator.worker.wait_idle(30.0)
+        status = calibrator.worker.status()
+    finally:
+        calibrator.stop()
+    assert calibrator.worker.alive is False  # stopped by us, not by the error
+    assert status.counts['worker_error'] == 1
+    assert status.n_samples > 100 and status.result is not None
