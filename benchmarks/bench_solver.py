@@ -30,8 +30,12 @@ def tile(samples: MotionSamples, n: int) -> MotionSamples:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--repeats', type=int, default=7)
+    parser.add_argument('--max-sub-steps', type=int, default=4,
+                        help='sub-steps per sample drawn from 1..N (the node merges to ~10)')
     args = parser.parse_args()
-    base = draw(np.random.default_rng(0), 5000, outlier_fraction=0.04).samples
+    base = draw(np.random.default_rng(0), 5000, outlier_fraction=0.04,
+                max_sub_steps=args.max_sub_steps).samples
+    print(f'{np.diff(base.offsets).mean():.1f} sub-steps per sample on average')
     print(f'{"samples":>8} {"config":<22} {"median ms":>10} {"best ms":>9}')
     for n in (1_000, 10_000, 100_000):
         samples = tile(base, n) if n > len(base) else base.subset(np.arange(n))

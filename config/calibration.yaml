@@ -11,6 +11,7 @@ odom_laser_calib:
     odometry.max_gap: 0.25  # odometry messages farther apart are a gap; intervals spanning it are dropped [s]
     odometry.max_wait: 5.0  # a scan waits this long (data time) for odometry covering its sweep [s]
     odometry.buffer: 10.0  # odometry kept in memory [s]
+    odometry.merge_tolerance: 0.01  # odometry intervals of nearly equal wheel-speed ratio merge into one sub-step [rad]
     keyframes.min_translation: 0.2  # travel since the last keyframe that makes a new one [m]
     keyframes.min_rotation: 0.26  # rotation since the last keyframe that makes a new one [rad]
     keyframes.max_interval: 2.0  # a keyframe at the latest after this time, if the robot moved [s]

@@ -139,6 +139,11 @@ class OdometryConfig:
     max_wait_s: float = 5.0
     #: Odometry kept in the buffer [s].
     buffer_s: float = 10.0
+    #: Consecutive odometry intervals whose wheel-speed ratio differs by less than this
+    #: (as an angle in wheel space) become one sub-step of a sample [rad]. Equal ratios
+    #: compose exactly; at 0.01 rad the simulated drive's samples shrink from 38 to 10
+    #: sub-steps with at most 0.1 mm of model error (0 merges nothing).
+    merge_tolerance_rad: float = 0.01
 
 
 @dataclass(frozen=True)

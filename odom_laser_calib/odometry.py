@@ -115,3 +115,30 @@ def integrate_path(steps: NDArray, *, radius_left_m: float, radius_right_m: floa
         c, s = np.cos(poses[k, 2]), np.sin(poses[k, 2])
         poses[k + 1] = poses[k] + [c * arc[0] - s * arc[1], s * arc[0] + c * arc[1], arc[2]]
     return poses
+
+
+def merge_similar_steps(steps: NDArray, *, tolerance_rad: float) -> NDArray[np.float64]:
+    """Merge runs of consecutive sub-steps ``(K, 3)`` whose wheel-rotation direction
+    ``atan2(Δφ_R, Δφ_L)`` stays within ``tolerance_rad`` of the run's first: sub-steps of
+    equal wheel-speed ratio are arcs of equal curvature and compose *exactly* into one arc,
+    so nearly equal ones merge with an error of second order in the difference. Steps with
+    no wheel rotation merge into their neighbours. Fewer sub-steps make every solve cheaper.
+    ``tolerance_rad <= 0`` merges nothing.
+    """
+    if steps.shape[0] < 2 or tolerance_rad <= 0.0:
+        return steps
+    psi = np.arctan2(steps[:, 1], steps[:, 0])
+    moving = np.hypot(steps[:, 0], steps[:, 1]) > 0.0
+    out = [steps[0].copy()]
+    run_psi = psi[0] if moving[0] else None
+    for k in range(1, steps.shape[0]):
+        same = (not moving[k] or run_psi is None
+                or abs(np.angle(np.exp(1j * (psi[k] - run_psi)))) <= tolerance_rad)
+        if same:
+            out[-1] += steps[k]
+            if run_psi is None and moving[k]:
+                run_psi = psi[k]
+        else:
+            out.append(steps[k].copy())
+            run_psi = psi[k]
+    return np.array(out)

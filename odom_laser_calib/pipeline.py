@@ -23,7 +23,7 @@ from .errors import DeskewError
 from .keyframes import Decision, KeyframeSelector
 from .odom_buffer import (OdometryCoverageError, OdometryGapError, WheelOdometryBuffer,
                           path_steps)
-from .odometry import arc_motion, compose_segments, integrate_path
+from .odometry import arc_motion, compose_segments, integrate_path, merge_similar_steps
 from .plicp import ReferenceScan, match
 from .samples import MotionSample
 from .scan import LaserScanData, PreparedScan, beam_times_ns, deskew, preprocess
@@ -181,7 +181,9 @@ class Frontend:
         steps = np.zeros((0, 3))
         if decision is Decision.KEYFRAME:
             try:
-                steps = self._buffer.steps(self._selector.reference.stamp_ns, scan.stamp_ns)
+                steps = merge_similar_steps(
+                    self._buffer.steps(self._selector.reference.stamp_ns, scan.stamp_ns),
+                    tolerance_rad=self._odometry.merge_tolerance_rad)
             except (OdometryGapError, OdometryCoverageError) as exc:
                 self.counts['interval_odometry_gap'] += 1
                 self._log('warn', f'keyframe interval dropped: {exc}')

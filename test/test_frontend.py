@@ -109,7 +109,7 @@ def _drive(fe: Frontend, start_ns: int, seconds: float, speed_rad_s: float = 10.
 
 
 def test_frontend_emits_keyframes_with_sub_steps_after_odometry_covers_the_sweep():
-    fe, _ = _frontend()
+    fe, _ = _frontend(merge_tolerance_rad=0.0)
     jobs = _drive(fe, T0, 3.0)  # 0.5 m/s: a keyframe every 0.4 s
     decisions = [j.decision for j in jobs]
     assert decisions[0] is Decision.FIRST
@@ -117,6 +117,8 @@ def test_frontend_emits_keyframes_with_sub_steps_after_odometry_covers_the_sweep
     k = next(j for j in jobs if j.decision is Decision.KEYFRAME)
     assert k.steps.shape[0] >= 10  # one sub-step per 20 ms odometry interval
     assert k.sweep_times_ns[0] == k.scan.stamp_ns and k.sweep_times_ns[-1] >= k.scan.stamp_ns + 99 * MS
+    merged = _drive(_frontend()[0], T0, 3.0)  # straight at constant speed: one arc per sample
+    assert all(j.steps.shape[0] == 1 for j in merged if j.decision is Decision.KEYFRAME)
 
 
 def test_frontend_drops_scans_odometry_never_covers():
@@ -146,7 +148,7 @@ def test_frontend_beam_count_change_restarts_the_chain():
 
 
 def test_frontend_interval_over_an_odometry_gap_gives_no_sample():
-    fe, _ = _frontend(max_gap_s=0.2)
+    fe, _ = _frontend(max_gap_s=0.2, merge_tolerance_rad=0.0)
     jobs = _drive(fe, T0, 1.0)
     jobs += _drive(fe, T0 + 1600 * MS, 1.0, phi0=16.0)  # 0.6 s without odometry
     assert fe.counts['interval_odometry_gap'] + fe.counts['scan_odometry_gap'] >= 1

@@ -6,7 +6,8 @@ import numpy as np
 from sim_samples import TRUE_PARAMS, _integrate, draw, laser_motion
 from odom_laser_calib import se2
 from odom_laser_calib.likelihood import jacobian, predict_laser_motion, predict_robot_motion
-from odom_laser_calib.odometry import arc_factors, arc_motion, wheel_rotations_from_motion
+from odom_laser_calib.odometry import (arc_factors, arc_motion, compose_segments,
+                                       wheel_rotations_from_motion)
 
 #: Exact arcs against 64-step midpoint integration (its error is O(h²)).
 ARC_VS_MIDPOINT_TOL = 1e-6
@@ -67,3 +68,26 @@ def test_analytic_jacobian_matches_complex_step():
         pc[j] += 1j * h
         reference = predict_laser_motion(pc, d.samples).imag / h
         assert np.allclose(analytic[:, :, j], reference, rtol=0, atol=JACOBIAN_TOL)
+
+
+def test_merging_equal_ratio_steps_is_exact_and_similar_ones_nearly():
+    from odom_laser_calib.odometry import merge_similar_steps
+    kw = dict(radius_left_m=0.0485, radius_right_m=0.051, wheel_base_m=0.331)
+
+    def motion(steps):
+        return compose_segments(arc_motion(steps[:, 0], steps[:, 1], **kw),
+                                np.array([0, steps.shape[0]]))[0]
+
+    equal = np.array([[0.2, 0.3, 0.02], [0.4, 0.6, 0.02], [0.0, 0.0, 0.02], [0.1, 0.15, 0.02]])
+    merged = merge_similar_steps(equal, tolerance_rad=1e-9)
+    assert merge_similar_steps(equal, tolerance_rad=0.0).shape == (4, 3)
+    assert merged.shape == (1, 3) and np.allclose(merged[0], equal.sum(axis=0))
+    assert np.allclose(motion(merged), motion(equal), atol=1e-12)
+    turn = np.array([[0.5, 0.5, 0.1], [-0.5, 0.5, 0.1], [0.5, 0.5, 0.1]])
+    assert merge_similar_steps(turn, tolerance_rad=0.01).shape == (3, 3)
+    rng = np.random.default_rng(4)
+    wobbly = np.column_stack([np.full(40, 0.2), 0.2 * (1.3 + 0.003 * rng.standard_normal(40)),
+                              np.full(40, 0.02)])
+    merged = merge_similar_steps(wobbly, tolerance_rad=0.01)
+    assert merged.shape[0] < 5
+    assert np.allclose(motion(merged), motion(wobbly), atol=2e-4)  # 0.2 mm over 2.6 m
