@@ -15,7 +15,7 @@ import json
 import sys
 from typing import Sequence
 
-from .cli_args import fraction, non_negative_int
+from .cli_args import add_outlier_options
 from .config import EstimatorConfig
 from .errors import CalibrationError, DegenerateDataError, ImplausibleResultError
 from .estimator import calibrate
@@ -39,12 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     verbs = parser.add_subparsers(dest='verb', required=True)
     solve = verbs.add_parser('solve', help='solve a motion sample file (JSON Lines)')
     solve.add_argument('samples', help='sample file: reference format or this package\'s own')
-    solve.add_argument('--outlier-iterations', type=non_negative_int,
-                       default=defaults.outlier_iterations,
-                       help=f'outlier rejection rounds (default {defaults.outlier_iterations})')
-    solve.add_argument('--outlier-fraction', type=fraction, default=defaults.outlier_fraction,
-                       help='fraction of the inliers dropped per round, by largest chi^2 '
-                            f'(default {defaults.outlier_fraction})')
+    add_outlier_options(solve)
     solve.add_argument('--refine', action=argparse.BooleanOptionalAction,
                        default=defaults.refine,
                        help='maximum-likelihood refinement after the closed form '

@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from .cli_args import fraction, non_negative_int, positive_float
+from .cli_args import add_outlier_options, positive_float
 from .config import EstimatorConfig
 from .errors import CalibrationError
 from .estimator import calibrate
@@ -29,7 +29,6 @@ DEFAULT_PICTURE = 'calibration.png'
 
 def add_arguments(subparsers: Any) -> None:
     """Register the ``report`` verb on the ``odom-laser-calib`` sub-parsers."""
-    defaults = EstimatorConfig()
     parser = subparsers.add_parser(
         'report', help='draw the calibration picture (PNG) from a motion sample file',
         description='Calibrate a motion sample file and draw the report picture: laser and '
@@ -38,12 +37,7 @@ def add_arguments(subparsers: Any) -> None:
     parser.add_argument('samples', help="sample file: reference format or this package's own")
     parser.add_argument('--output', '-o', default=None, metavar='PNG',
                         help=f'picture to write (default: {DEFAULT_PICTURE} next to SAMPLES)')
-    parser.add_argument('--outlier-iterations', type=non_negative_int,
-                        default=defaults.outlier_iterations,
-                        help=f'outlier rejection rounds (default {defaults.outlier_iterations})')
-    parser.add_argument('--outlier-fraction', type=fraction, default=defaults.outlier_fraction,
-                        help='fraction of the inliers dropped per round, by largest chi^2 '
-                             f'(default {defaults.outlier_fraction})')
+    add_outlier_options(parser)
     parser.add_argument('--nominal-wheel-radius', type=positive_float, default=None,
                         metavar='M', help="wheel radius the robot's odometry uses [m] "
                                           '(default: the sample file\'s meta.nominal)')

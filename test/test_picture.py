@@ -20,7 +20,8 @@ from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.persistence import OutputPathError, read_samples, write_samples
 from odom_laser_calib.samples import MotionSamples
 from odom_laser_calib.sim.config import SimConfig
-from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, generate
+from odom_laser_calib.sim.stream import generate
+from sim_feed import feed
 
 DRIVE_S = 60.0
 #: Fewest pixels of exactly a plot colour for that element to count as drawn.
@@ -49,11 +50,7 @@ def sim_chain():
                              'worker.queue_size': 10_000})
     calibrator = Calibrator(configs, threaded=False)
     try:
-        for ev in stream:
-            if isinstance(ev, OdomEvent):
-                calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
-            elif isinstance(ev, ScanEvent):
-                calibrator.add_scan(ev.scan)
+        feed(calibrator, stream)
         items = calibrator.worker.samples()
     finally:
         calibrator.stop()

@@ -8,7 +8,8 @@ from odom_laser_calib.calibrator import Calibrator
 from odom_laser_calib.likelihood import PARAM_NAMES
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.sim.config import SimConfig
-from odom_laser_calib.sim.stream import JointEvent, OdomEvent, ScanEvent, generate
+from odom_laser_calib.sim.stream import generate
+from sim_feed import feed
 
 #: Every parameter within this many reported σ of the simulator's truth.
 SIGMA_TOL = 4.0
@@ -23,13 +24,7 @@ def run_pipeline(stream, *, source: str = 'odom', threaded: bool = False):
                              'worker.queue_size': 10_000})
     calibrator = Calibrator(configs, threaded=threaded)
     try:
-        for ev in stream:
-            if isinstance(ev, OdomEvent) and source == 'odom':
-                calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
-            elif isinstance(ev, JointEvent) and source == 'joint_states':
-                calibrator.add_wheel_angles(ev.stamp_ns, *ev.positions_rad)
-            elif isinstance(ev, ScanEvent):
-                calibrator.add_scan(ev.scan)
+        feed(calibrator, stream, source=source)
         assert calibrator.worker.wait_idle(60.0)
         result = calibrator.final_estimate(calibrator.worker.samples(), refine=True)
     finally:
@@ -73,12 +68,7 @@ def test_worker_survives_an_internal_error_and_says_so(stream):
 
     collector.process = broken_once
     try:
-        for ev in stream:
-            if isinstance(ev, OdomEvent):
-                calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
-            elif isinstance(ev, ScanEvent):
-                calibrator.add_scan(ev.scan)
-                calibrator.worker.wait_idle(10.0)
+        feed(calibrator, stream, after_scan=lambda: calibrator.worker.wait_idle(10.0))
         assert calibrator.worker.wait_idle(30.0)
         status = calibrator.worker.status()
     finally:
