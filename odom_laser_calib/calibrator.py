@@ -47,6 +47,7 @@ class Calibrator:
         self.worker = CalibrationWorker(collector, self.estimator_config,
                                         queue_size=node.queue_size,
                                         update_period_s=node.update_period_s,
+                                        update_min_growth=node.update_min_growth,
                                         initial_params=initial, log=log)
         self._threaded = threaded
         self.frozen = False

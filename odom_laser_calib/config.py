@@ -171,8 +171,11 @@ class NodeConfig:
     base_frame: str = 'base_link'
     #: Expected LaserScan frame_id ('' accepts any).
     laser_frame: str = ''
-    #: Re-run the estimator after this much data time [s].
+    #: Re-run the estimator after this much data time [s] ...
     update_period_s: float = 2.0
+    #: ... and once the samples grew by this fraction since the last estimate, so that the
+    #: cost of re-estimating all N samples stays about linear in N over a long drive.
+    update_min_growth: float = 0.02
     #: At most this many motion samples are kept (oldest dropped first).
     max_samples: int = 20000
     #: Give the estimator PL-ICP's covariances instead of estimating the noise from residuals.

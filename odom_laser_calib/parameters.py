@@ -73,6 +73,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        'below this wheel rotation within max_interval the robot is stationary', 'rad', 0.0, 10.0),
     _p('estimator.update_period', 'node', 'update_period_s',
        're-estimate after this much data time', 's', 0.1, 3600.0),
+    _p('estimator.update_min_growth', 'node', 'update_min_growth',
+       'and once the samples grew by this fraction since the last estimate', '', 0.0, 1.0),
     _p('estimator.max_samples', 'node', 'max_samples',
        'motion samples kept (oldest dropped first)', 'samples', 10, 1000000),
     _p('estimator.outlier_iterations', 'estimator', 'outlier_iterations',

@@ -3,7 +3,8 @@
 Keyframe jobs arrive through a bounded queue (:meth:`CalibrationWorker.submit` returns False
 when it is full, and the caller counts the drop). For each job the thread runs the
 :class:`~odom_laser_calib.pipeline.SampleCollector`, and every ``update_period_s`` of data
-time it re-runs the estimator on all samples so far. Results are read with
+time (once the samples grew by ``update_min_growth`` since) it re-runs the estimator on all
+samples so far. Results are read with
 :meth:`CalibrationWorker.status`; nothing here publishes or calls out while holding a lock.
 """
 from __future__ import annotations
@@ -48,11 +49,14 @@ class CalibrationWorker:
 
     def __init__(self, collector: SampleCollector, estimator: EstimatorConfig, *,
                  queue_size: int, update_period_s: float,
-                 initial_params: NDArray[np.float64], log: Logger = _no_log) -> None:
+                 initial_params: NDArray[np.float64], update_min_growth: float = 0.0,
+                 log: Logger = _no_log) -> None:
         self._collector = collector
         self._estimator = estimator
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
         self._update_period_ns = int(update_period_s * 1e9)
+        self._update_min_growth = update_min_growth
+        self._solved_n = 0  # samples at the last estimate
         self._initial = np.asarray(initial_params, dtype=float)
         self._log = log
         self._collector_lock = threading.Lock()
@@ -125,6 +129,7 @@ class CalibrationWorker:
             self._collector.counts.clear()
             with self._state_lock:
                 self._result, self._error, self._last_solve_ns = None, '', None
+                self._solved_n = 0
                 self._n_samples, self._counts = 0, {}
                 self._sequence += 1
                 self._epoch += 1
@@ -193,14 +198,15 @@ class CalibrationWorker:
         with self._collector_lock:
             self._collector.process(job, params)
             n, counts = len(self._collector.samples), dict(self._collector.counts)
-            due = (self._last_solve_ns is None
-                   or job.scan.stamp_ns - self._last_solve_ns >= self._update_period_ns)
+            due = ((self._last_solve_ns is None
+                    or job.scan.stamp_ns - self._last_solve_ns >= self._update_period_ns)
+                   and n - self._solved_n >= self._update_min_growth * self._solved_n)
             samples = list(self._collector.samples) if due else []
         with self._state_lock:
             self._n_samples, self._counts = n, counts
             self._last_stamp_ns = job.scan.stamp_ns
             if due:
-                self._last_solve_ns = job.scan.stamp_ns
+                self._last_solve_ns, self._solved_n = job.scan.stamp_ns, n
             epoch = self._epoch
         if due and len(samples) >= self._estimator.min_samples:
             self._estimate(samples, epoch)
