@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -199,3 +200,29 @@ def test_freeze_resume_and_reset(tmp_path, stream):
         assert h.node._calibrator.worker.status().n_samples == 0
         response = h.save()
         assert not response.success and 'motion samples' in response.message
+
+
+def test_params_file_is_read_as_with_ros2_run(tmp_path):
+    """`ros2 run odom_laser_calib calibration_node --ros-args --params-file FILE`."""
+    import rclpy
+    from rclpy.context import Context
+
+    from ros_harness import DOMAIN_ID
+    from odom_laser_calib.node import CalibrationNode
+    text = (Path(__file__).resolve().parents[1] / 'config' / 'calibration.yaml').read_text()
+    text = text.replace('odometry.nominal_wheel_base: 0.3 ', 'odometry.nominal_wheel_base: 0.41 ')
+    params = tmp_path / 'params.yaml'
+    params.write_text(text)
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID,
+               args=['--ros-args', '--params-file', str(params)])
+    try:
+        node = CalibrationNode(context=context)
+        try:
+            assert node.get_parameter('odometry.nominal_wheel_base').value == 0.41
+            assert node.get_parameter('scan.max_range').value == math.inf
+            assert node.describe_parameter('odometry.nominal_wheel_base').read_only
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
