@@ -29,15 +29,16 @@ class Harness:
     """``with Harness(overrides) as h: h.play(stream); h.save()`` …"""
 
     def __init__(self, overrides: dict[str, Any], *, odometry_source: str = 'odom',
-                 scan_qos: QoSProfile | None = None) -> None:
+                 scan_qos: QoSProfile | None = None, publish_clock: bool = False) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
         self.node = CalibrationNode(
             context=self.context,
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
         self.driver = Node('test_driver', context=self.context)
-        kw = {} if scan_qos is None else {'scan_qos': scan_qos}
-        self.publisher = StreamPublisher(self.driver, odometry_source=odometry_source, **kw)
+        kw: dict[str, Any] = {} if scan_qos is None else {'scan_qos': scan_qos}
+        self.publisher = StreamPublisher(self.driver, odometry_source=odometry_source,
+                                         publish_clock=publish_clock, **kw)
         self.received: dict[str, list] = {'calibration': [], 'laser_pose': [], 'diagnostics': []}
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseWithCovarianceStamped

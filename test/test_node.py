@@ -122,6 +122,19 @@ def test_joint_states_with_reliable_scans(tmp_path, stream):
         _check_against_truth(response.message, stream)
 
 
+def test_use_sim_time_with_clock(tmp_path, stream):
+    """Recorded-data style: /clock drives the node's clock; the calibration only uses stamps."""
+    overrides = _overrides(stream, tmp_path, use_sim_time=True)
+    with Harness(overrides, publish_clock=True) as h:
+        h.play(stream, rate=10.0)
+        assert h.wait_for(lambda: h.received['diagnostics'], 5.0)  # the timer runs on /clock
+        stamp = h.received['diagnostics'][-1].header.stamp
+        assert abs(stamp.sec - stream.events[-1].stamp_ns // 1_000_000_000) <= 2
+        response = h.save()
+        assert response.success, response.message
+        _check_against_truth(response.message, stream)
+
+
 def _with_bad_input(stream) -> list:
     """The stream with NaN/inf scans, a beam-count change, a 1 s odometry gap and, after
     45 s, a jump back in time (the recording loops to its start)."""
