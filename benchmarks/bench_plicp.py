@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import gzip
 import pstats
 import sys
 import time
@@ -32,9 +31,10 @@ sys.path.insert(0, str(ROOT / 'test'))
 from odom_laser_calib import plicp, se2  # noqa: E402
 from odom_laser_calib.config import IcpConfig, ScanConfig  # noqa: E402
 from odom_laser_calib.scan import LaserScanData, preprocess  # noqa: E402
+from carmen import DATA_DIR, flaser_scans  # noqa: E402
 from synthetic_scans import SCANNER_270, SCANNER_360, Scanner, make_scan, room_world  # noqa: E402
 
-INTEL_LOG = ROOT.parent / 'shared' / 'data' / 'intel-corrected.log.gz'
+INTEL_LOG = DATA_DIR / 'intel-corrected.log.gz'
 ODOM_NOISE_XY_M = 0.02
 ODOM_NOISE_THETA_RAD = np.radians(1.0)
 RATE_HZ = 10.0
@@ -61,21 +61,9 @@ def synthetic_scans(scanner: Scanner, n: int, rng: np.random.Generator) -> tuple
 def intel_scans(limit: int) -> tuple[list[LaserScanData], np.ndarray] | None:
     if not INTEL_LOG.exists():
         return None
-    scans, poses = [], []
-    with gzip.open(INTEL_LOG, 'rt') as f:
-        for line in f:
-            if not line.startswith('FLASER'):
-                continue
-            w = line.split()
-            n = int(w[1])
-            ranges = np.array(w[2:2 + n], dtype=float)
-            poses.append([float(v) for v in w[2 + n:5 + n]])
-            scans.append(LaserScanData(
-                stamp_ns=int(float(w[8 + n]) * 1e9), angle_min_rad=-np.pi / 2,
-                angle_increment_rad=np.pi / (n - 1), time_increment_s=0.0, scan_time_s=0.2,
-                range_min_m=0.01, range_max_m=50.0, ranges_m=ranges))
-            if len(scans) >= limit + 1:
-                break
+    pairs = list(flaser_scans(INTEL_LOG, limit + 1))
+    scans = [scan for scan, _ in pairs]
+    poses = [pose for _, pose in pairs]
     return scans, np.array(poses)
 
 

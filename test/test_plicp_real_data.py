@@ -7,19 +7,17 @@ against it are set by that, and the matcher's own precision is checked by loop c
 """
 from __future__ import annotations
 
-import gzip
 import math
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from carmen import DATA_DIR, flaser_scans
 from odom_laser_calib import plicp, se2
 from odom_laser_calib.config import IcpConfig
-from odom_laser_calib.scan import LaserScanData, preprocess
+from odom_laser_calib.scan import preprocess
 
-DATA_DIR = Path(__file__).resolve().parents[1].parent / 'shared' / 'data'
 LOGS = ('intel-corrected.log.gz', 'aces-corrected.log.gz')
 
 #: Against the corrected poses (themselves good to ~1 cm, a few tenths of a degree).
@@ -53,19 +51,9 @@ def _load(name: str) -> tuple[list[plicp.ReferenceScan], np.ndarray]:
     if not path.exists():
         pytest.skip(f'{path} not found: the real-data logs live in ../shared/data beside the project')
     refs, poses = [], []
-    with gzip.open(path, 'rt') as f:
-        for line in f:
-            if not line.startswith('FLASER'):
-                continue
-            w = line.split()
-            n = int(w[1])
-            # Beams from -90° to +90°, evenly spaced; readings at the 80 m "no return" are dropped.
-            scan = LaserScanData(stamp_ns=int(float(w[8 + n]) * 1e9), angle_min_rad=-math.pi / 2,
-                                 angle_increment_rad=math.pi / (n - 1), time_increment_s=0.0,
-                                 scan_time_s=0.2, range_min_m=0.01, range_max_m=50.0,
-                                 ranges_m=np.array(w[2:2 + n], dtype=float))
-            refs.append(plicp.ReferenceScan.build(preprocess(scan), CONFIG))
-            poses.append([float(v) for v in w[2 + n:5 + n]])
+    for scan, pose in flaser_scans(path):
+        refs.append(plicp.ReferenceScan.build(preprocess(scan), CONFIG))
+        poses.append(pose)
     return refs, np.array(poses)
 
 
