@@ -49,12 +49,8 @@ def add_arguments(subparsers: Any) -> None:
 
 def _truth(seed: int) -> tuple[dict[str, float], dict[str, float]]:
     from .sim.config import SimConfig
-    c = SimConfig(seed=seed)
-    truth = {'wheel_radius_left': c.true_wheel_radius_left_m,
-             'wheel_radius_right': c.true_wheel_radius_right_m,
-             'wheel_base': c.true_wheel_base_m, 'laser_x': c.laser_x_m, 'laser_y': c.laser_y_m,
-             'laser_yaw': c.laser_yaw_rad}
-    return truth, {'wheel_radius': c.nominal_wheel_radius_m, 'wheel_base': c.nominal_wheel_base_m}
+    config = SimConfig(seed=seed)
+    return config.truth(), config.nominal()
 
 
 def _environment(domain_id: int, log_dir: Path) -> dict[str, str]:

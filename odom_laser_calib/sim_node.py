@@ -21,7 +21,6 @@ import array
 import math
 import sys
 import time
-from dataclasses import fields
 from typing import Any, Iterator, Sequence
 
 import numpy as np
@@ -35,6 +34,7 @@ from sensor_msgs.msg import JointState, LaserScan
 
 from odom_laser_calib.scan import LaserScanData
 from odom_laser_calib.ros_util import descriptor, run_node
+from odom_laser_calib.sim.config import parameter_table
 from odom_laser_calib.sim import (DEFAULT_START_NS, Event, JointEvent, OdomEvent, ScanEvent,
                                   SimConfig, iter_events)
 
@@ -212,11 +212,9 @@ class SimulatedRobotNode(Node):
             f'b={self.config.nominal_wheel_base_m}')
 
     def _declare_sim_config(self) -> SimConfig:
-        values = {}
-        for f in fields(SimConfig):
-            desc, lo, hi = f.metadata['description'], f.metadata['min'], f.metadata['max']
-            values[f.name] = self.declare_parameter(
-                f.name, f.default, descriptor(f.name, desc, default=f.default, lo=lo, hi=hi)).value
+        values = {name: self.declare_parameter(
+                      name, default, descriptor(name, desc, default=default, lo=lo, hi=hi)).value
+                  for name, (default, desc, lo, hi) in parameter_table().items()}
         return SimConfig(**values)
 
     def _on_timer(self) -> None:
