@@ -30,6 +30,7 @@ import yaml
 
 from .errors import CalibrationError
 from .sim import Event, JointEvent, OdomEvent, ScanEvent, SimConfig, SimStream
+from .sim.config import POSE_COVARIANCE_DIAG, TWIST_COVARIANCE_DIAG
 
 BagFormat = Literal['sqlite3', 'mcap', 'ros1']
 BAG_FORMATS: tuple[str, ...] = ('sqlite3', 'mcap', 'ros1')
@@ -40,9 +41,6 @@ ODOM_TOPIC, JOINT_STATES_TOPIC, SCAN_TOPIC = '/odom', '/joint_states', '/scan'
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 LASER_SCAN_TYPE = 'sensor_msgs/msg/LaserScan'
-#: Odometry covariance diagonals, as sim_node publishes them (planar: z, roll, pitch unused).
-POSE_COVARIANCE_DIAG = (1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2)
-TWIST_COVARIANCE_DIAG = (1e-3, 1e6, 1e6, 1e6, 1e6, 1e-2)
 
 
 class SimBagError(CalibrationError):

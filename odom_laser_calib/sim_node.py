@@ -34,7 +34,8 @@ from sensor_msgs.msg import JointState, LaserScan
 
 from odom_laser_calib.scan import LaserScanData
 from odom_laser_calib.ros_util import descriptor, run_node
-from odom_laser_calib.sim.config import parameter_table
+from odom_laser_calib.sim.config import (POSE_COVARIANCE_DIAG, TWIST_COVARIANCE_DIAG,
+                                         parameter_table)
 from odom_laser_calib.sim import (DEFAULT_START_NS, Event, JointEvent, OdomEvent, ScanEvent,
                                   SimConfig, iter_events)
 
@@ -47,8 +48,6 @@ CALLBACK_BUDGET_S = 0.02
 #: Depth of the reliable odometry and joint-state publishers.
 ODOM_QOS_DEPTH = 100
 #: Odometry pose covariance diagonal (x, y, z, roll, pitch, yaw): planar, z/roll/pitch unused.
-POSE_COVARIANCE_DIAG = (1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2)
-TWIST_COVARIANCE_DIAG = (1e-3, 1e6, 1e6, 1e6, 1e6, 1e-2)
 
 # name -> (default, description, min, max) of the node's own parameters (not SimConfig's).
 NODE_PARAMETERS: dict[str, tuple[Any, str, float | None, float | None]] = {

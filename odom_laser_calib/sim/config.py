@@ -182,6 +182,11 @@ def parameter_table() -> Mapping[str, tuple[Any, str, float | None, float | None
             for f in fields(SimConfig)}
 
 
+#: Diagonals of the covariances the simulated robot's Odometry messages carry, for (x, y, z,
+#: roll, pitch, yaw) and (vx, vy, vz, wx, wy, wz): planar, the unused axes "unknown".
+POSE_COVARIANCE_DIAG = (1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2)
+TWIST_COVARIANCE_DIAG = (1e-3, 1e6, 1e6, 1e6, 1e6, 1e-2)
+
 #: A 270° scanner with 1081 beams (0.25°) at 40 Hz and 30 m range, e.g. a Hokuyo UTM-30LX.
 LIDAR_270_40HZ: Mapping[str, Any] = {'scan_rate_hz': 40.0, 'scan_beams': 1081,
                                      'scan_fov_rad': math.radians(270.0), 'range_max_m': 30.0}
