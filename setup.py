@@ -25,9 +25,9 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'odom-laser-calib = odom_laser_calib.cli:main',
-            'simulated_robot = odom_laser_calib.sim_node:main',
-            'calibration_node = odom_laser_calib.node:main',
+            'odom-laser-calib = odom_laser_calib.cli.main:main',
+            'simulated_robot = odom_laser_calib.sim.node:main',
+            'calibration_node = odom_laser_calib.ros.node:main',
         ],
     },
 )

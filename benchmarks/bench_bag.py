@@ -27,12 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-import odom_laser_calib.worker as worker_module
-from odom_laser_calib.bag import calibrate_bag
-from odom_laser_calib.likelihood import PARAM_NAMES
+import odom_laser_calib.pipeline.worker as worker_module
+from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.io.bag import calibrate_bag
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.sim import SimConfig, iter_events
-from odom_laser_calib.sim_bag import write_sim_bag
+from odom_laser_calib.sim.bag import write_sim_bag
 
 TARGET_S = 30.0
 

@@ -21,10 +21,10 @@ import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
-from odom_laser_calib.node import CalibrationNode
+from odom_laser_calib.ros.node import CalibrationNode
 from odom_laser_calib.sim import LIDAR_270_40HZ, SimConfig
+from odom_laser_calib.sim.node import laser_scan_message, odometry_message
 from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, generate, iter_events
-from odom_laser_calib.sim_node import laser_scan_message, odometry_message
 
 
 def rss_mb() -> float:

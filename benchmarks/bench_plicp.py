@@ -28,11 +28,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / 'test'))
 
-from odom_laser_calib import plicp, se2  # noqa: E402
-from odom_laser_calib.config import IcpConfig, ScanConfig  # noqa: E402
-from odom_laser_calib.scan import LaserScanData, preprocess  # noqa: E402
 from carmen import DATA_DIR, flaser_scans  # noqa: E402
 from synthetic_scans import SCANNER_270, SCANNER_360, Scanner, make_scan, room_world  # noqa: E402
+
+from odom_laser_calib.config import IcpConfig, ScanConfig  # noqa: E402
+from odom_laser_calib.core import se2
+from odom_laser_calib.matching import plicp
+from odom_laser_calib.matching.scan import LaserScanData, preprocess  # noqa: E402
 
 INTEL_LOG = DATA_DIR / 'intel-corrected.log.gz'
 ODOM_NOISE_XY_M = 0.02

@@ -17,8 +17,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 from sim_samples import draw  # noqa: E402
 
 from odom_laser_calib.config import EstimatorConfig  # noqa: E402
-from odom_laser_calib.estimator import calibrate  # noqa: E402
-from odom_laser_calib.samples import MotionSamples  # noqa: E402
+from odom_laser_calib.core.estimator import calibrate  # noqa: E402
+from odom_laser_calib.core.samples import MotionSamples  # noqa: E402
 
 
 def tile(samples: MotionSamples, n: int) -> MotionSamples:

@@ -10,8 +10,17 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from .config import (EstimatorConfig, IcpConfig, KeyframeConfig, NodeConfig, OdometryConfig,
-                     ScanConfig)
+from odom_laser_calib.config import (
+    EstimatorConfig,
+    IcpConfig,
+    KeyframeConfig,
+    NodeConfig,
+    OdometryConfig,
+    ScanConfig,
+)
+
+#: The calibration node's default name (``ros2 run … --ros-args -r __node:=other`` renames it).
+NODE_NAME = 'odom_laser_calib'
 
 #: Section name → the dataclass holding that section's defaults.
 SECTIONS: dict[str, type] = {'odometry': OdometryConfig, 'keyframes': KeyframeConfig,

@@ -10,8 +10,7 @@ from __future__ import annotations
 import math
 import sys
 
-from odom_laser_calib.node import NODE_NAME
-from odom_laser_calib.parameters import PARAMETERS, RESULT_PARAMETERS
+from odom_laser_calib.parameters import NODE_NAME, PARAMETERS, RESULT_PARAMETERS
 
 
 def _yaml_value(v: object) -> str:

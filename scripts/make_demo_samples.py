@@ -16,8 +16,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test'))
 from sim_samples import TRUE_PARAMS, draw  # noqa: E402
 
-from odom_laser_calib.likelihood import PARAM_NAMES  # noqa: E402
-from odom_laser_calib.persistence import write_samples  # noqa: E402
+from odom_laser_calib.core.likelihood import PARAM_NAMES  # noqa: E402
+from odom_laser_calib.io.samples_file import write_samples  # noqa: E402
 
 
 def main() -> None:

@@ -8,7 +8,7 @@ from typing import Iterator
 
 import numpy as np
 
-from odom_laser_calib.scan import LaserScanData
+from odom_laser_calib.matching.scan import LaserScanData
 
 #: Where the real-data logs live, relative to the project root (absent in a user's clone).
 DATA_DIR = Path(__file__).resolve().parents[1].parent / 'shared' / 'data'

@@ -16,8 +16,9 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
-from odom_laser_calib.node import NODE_NAME, CalibrationNode
-from odom_laser_calib.sim_node import StreamPublisher
+from odom_laser_calib.parameters import NODE_NAME
+from odom_laser_calib.ros.node import CalibrationNode
+from odom_laser_calib.sim.node import StreamPublisher
 
 #: One DDS domain per test process, away from anything else running on the machine.
 DOMAIN_ID = 10 + os.getpid() % 100

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import Callable, Iterable
 
-from odom_laser_calib.calibrator import Calibrator
+from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.sim.stream import JointEvent, OdomEvent, ScanEvent
 
 

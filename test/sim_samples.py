@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from odom_laser_calib.samples import MotionSample, MotionSamples
+from odom_laser_calib.core.samples import MotionSample, MotionSamples
 
 #: r_L, r_R, b, l_x, l_y, l_theta of the simulated robot [m, m, m, m, m, rad].
 TRUE_PARAMS = np.array([0.0485, 0.0510, 0.331, 0.124, -0.041, np.deg2rad(3.0)])

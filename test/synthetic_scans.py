@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from odom_laser_calib import se2
-from odom_laser_calib.scan import LaserScanData
+from odom_laser_calib.core import se2
+from odom_laser_calib.matching.scan import LaserScanData
 
 
 def _polygon(vertices: list[tuple[float, float]]) -> NDArray[np.float64]:

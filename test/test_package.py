@@ -1,19 +1,110 @@
-"""The ament_python package layout, and the pure core's independence from ROS."""
+"""The ament_python package layout, the layers of the code and the core's independence from ROS."""
 from __future__ import annotations
 
+import ast
 import configparser
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-CORE_MODULES = ['se2', 'odometry', 'samples', 'noise', 'closed_form', 'likelihood', 'scan',
-                'plicp', 'odom_buffer', 'keyframes', 'pipeline', 'worker', 'parameters',
-                'sim', 'sim.config', 'sim.world', 'sim.robot', 'sim.driver', 'sim.laser',
-                'sim.stream', 'messages', 'outputs', 'calibrator', 'picture', 'bag', 'sim_bag',
-                'cli_bag', 'cli_report', 'cli_args', 'demo',
-                'observability', 'estimator', 'persistence', 'report', 'config', 'errors', 'cli']
+from repo import ROOT
+
+PACKAGE = ROOT / 'odom_laser_calib'
+#: Layers, lowest first: a module may import its own layer and the ones before it, never one
+#: after it (core ← matching ← pipeline ← io ← ros ← sim ← cli). ``base`` is the top-level
+#: config, errors and parameter table; ``api`` the package's ``__init__``.
+LAYERS = ('base', 'core', 'matching', 'pipeline', 'io', 'ros', 'sim', 'cli', 'api')
+#: Top-level modules of the base layer.
+BASE_MODULES = ('config', 'errors', 'parameters')
+#: The only modules that may import rclpy or ROS message packages.
+ROS_FACING = ('odom_laser_calib.ros', 'odom_laser_calib.sim.node', 'odom_laser_calib.cli.demo')
+#: Top-level names of ROS Python packages (rclpy and the message and launch packages).
+ROS_PACKAGES = frozenset({'rclpy', 'sensor_msgs', 'nav_msgs', 'geometry_msgs', 'std_msgs',
+                          'std_srvs', 'diagnostic_msgs', 'builtin_interfaces', 'rosgraph_msgs',
+                          'rcl_interfaces', 'tf2_msgs', 'launch', 'launch_ros',
+                          'rosidl_parser', 'rosidl_runtime_py'})
+
+
+def _modules() -> dict[str, ast.Module]:
+    """Every module of the package by dotted name, parsed."""
+    out = {}
+    for path in sorted(PACKAGE.rglob('*.py')):
+        parts = list(path.relative_to(ROOT).with_suffix('').parts)
+        if parts[-1] == '__init__':
+            parts.pop()
+        out['.'.join(parts)] = ast.parse(path.read_text(), filename=str(path))
+    return out
+
+
+def _layer(module: str) -> str:
+    parts = module.split('.')
+    if len(parts) == 1:
+        return 'api'
+    return 'base' if parts[1] in BASE_MODULES else parts[1]
+
+
+def _imports(module: str, tree: ast.Module) -> list[tuple[int, str]]:
+    """(line, absolute dotted module) of every import, at any depth (lazy imports too)."""
+    package = module if tree_is_package(module) else module.rpartition('.')[0]
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ''
+            if node.level:
+                anchor = package.split('.')[:len(package.split('.')) - node.level + 1]
+                base = '.'.join(anchor + ([base] if base else []))
+            found.append((node.lineno, base))
+            found += [(node.lineno, f'{base}.{a.name}') for a in node.names]
+    return found
+
+
+def tree_is_package(module: str) -> bool:
+    return (ROOT / module.replace('.', '/') / '__init__.py').is_file()
+
+
+def test_layers_are_folders_and_imports_only_go_down():
+    modules = _modules()
+    assert {m.split('.')[1] for m in modules if m.count('.') >= 1 and tree_is_package(m)} == \
+        set(LAYERS) - {'base', 'api'}
+    wrong = []
+    for module, tree in modules.items():
+        rank = LAYERS.index(_layer(module))
+        for line, name in _imports(module, tree):
+            if name.split('.')[0] != 'odom_laser_calib' or name not in modules and \
+                    name.rpartition('.')[0] not in modules:
+                continue
+            target = name if name in modules else name.rpartition('.')[0]
+            if LAYERS.index(_layer(target)) > rank:
+                wrong.append(f'{module}:{line} imports {target} ({_layer(target)} is above '
+                             f'{_layer(module)})')
+    assert wrong == []
+
+
+def test_only_the_adapters_import_rclpy_or_message_packages():
+    wrong = []
+    for module, tree in _modules().items():
+        if module.startswith(ROS_FACING):
+            continue
+        for line, name in _imports(module, tree):
+            if name.split('.')[0] in ROS_PACKAGES:
+                wrong.append(f'{module}:{line} imports {name}')
+    assert wrong == []
+
+
+def test_importing_everything_but_the_adapters_loads_no_ros_and_no_matplotlib():
+    """At run time too (an import inside a function of a pure module would hide from the
+    parse above only if it were dynamic): import all of them, build the CLI parser."""
+    names = [m for m in _modules()
+             if not m.startswith(ROS_FACING) and not m.endswith('__main__')]
+    code = ('import sys\n' + ''.join(f'import {m}\n' for m in names)
+            + 'from odom_laser_calib.cli.main import build_parser\nbuild_parser()\n'
+            f'bad = {sorted(ROS_PACKAGES | {"matplotlib"})!r}\n'
+            'print(",".join(m for m in sys.modules if m.split(".")[0] in bad))\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          cwd=ROOT, check=True, timeout=60)
+    assert proc.stdout.strip() == ''
 
 
 def test_package_xml_is_format_3_ament_python_with_dependencies():
@@ -33,17 +124,6 @@ def test_setup_cfg_installs_scripts_where_ros2_run_finds_them():
     assert cfg['develop']['script_dir'] == '$base/lib/odom_laser_calib'
     assert cfg['install']['install_scripts'] == '$base/lib/odom_laser_calib'
     assert (ROOT / 'resource' / 'odom_laser_calib').is_file()
-
-
-def test_core_modules_do_not_import_rclpy_or_messages():
-    code = ('import sys\n'
-            + ''.join(f'import odom_laser_calib.{m}\n' for m in CORE_MODULES)
-            + 'bad = [m for m in sys.modules if m.split(".")[0] in {"rclpy", "sensor_msgs",'
-              ' "nav_msgs", "geometry_msgs", "std_msgs", "std_srvs", "diagnostic_msgs"}]\n'
-              'print(",".join(bad))\n')
-    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                          cwd=ROOT, check=True, timeout=60)
-    assert proc.stdout.strip() == ''
 
 
 def test_every_parameter_is_documented_in_the_readme_and_the_params_file():
@@ -69,8 +149,11 @@ def test_every_parameter_is_documented_in_the_readme_and_the_params_file():
         assert f'`{name}`' in readme
 
 
-def test_launch_file_and_node_entry_point_are_installed():
+def test_launch_file_and_entry_points_are_installed():
     setup = (ROOT / 'setup.py').read_text()
-    assert "'calibration_node = odom_laser_calib.node:main'" in setup
+    for entry in ("'calibration_node = odom_laser_calib.ros.node:main'",
+                  "'simulated_robot = odom_laser_calib.sim.node:main'",
+                  "'odom-laser-calib = odom_laser_calib.cli.main:main'"):
+        assert entry in setup
     assert "glob('launch/*.launch.py')" in setup
     compile((ROOT / 'launch' / 'calibration.launch.py').read_text(), 'launch', 'exec')

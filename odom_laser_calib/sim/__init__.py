@@ -2,7 +2,7 @@
 
 Pure numpy (no ROS): :func:`generate` returns a seeded, time-ordered stream of odometry,
 joint-state and laser-scan events with the ground truth behind them; :func:`iter_events`
-streams arbitrarily long drives. ``odom_laser_calib.sim_node`` publishes them on ROS 2 topics.
+streams arbitrarily long drives. ``odom_laser_calib.sim.node`` publishes them on ROS 2 topics.
 
 Modules: ``config`` (SimConfig, every default), ``world`` (walls, ray-casting, clearance),
 ``robot`` (true kinematics, slip, encoders, nominal odometry), ``driver`` (teleop commands
@@ -11,8 +11,18 @@ that avoid walls), ``laser`` (sweeps with motion, noise and dropouts), ``stream`
 from odom_laser_calib.sim.config import LIDAR_270_40HZ, SimConfig
 from odom_laser_calib.sim.driver import Command, CommandRecord, Motion
 from odom_laser_calib.sim.robot import SlipEpisode
-from odom_laser_calib.sim.stream import (DEFAULT_START_NS, Event, JointEvent, OdomEvent, ScanEvent,
-                                         SimStream, Simulator, Trajectory, generate, iter_events)
+from odom_laser_calib.sim.stream import (
+                                         DEFAULT_START_NS,
+                                         Event,
+                                         JointEvent,
+                                         OdomEvent,
+                                         ScanEvent,
+                                         SimStream,
+                                         Simulator,
+                                         Trajectory,
+                                         generate,
+                                         iter_events,
+)
 from odom_laser_calib.sim.world import DEFAULT_START_POSE, default_world
 
 __all__ = ['Command', 'CommandRecord', 'DEFAULT_START_NS', 'DEFAULT_START_POSE', 'Event',

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from odom_laser_calib.scan import LaserScanData
+from odom_laser_calib.matching.scan import LaserScanData
 from odom_laser_calib.sim import world as world_mod
 from odom_laser_calib.sim.config import SimConfig
 

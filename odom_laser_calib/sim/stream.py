@@ -20,12 +20,21 @@ from typing import Iterator, Mapping, Union
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from odom_laser_calib.scan import LaserScanData
-from odom_laser_calib.sim import laser, world as world_mod
+from odom_laser_calib.matching.scan import LaserScanData
+from odom_laser_calib.sim import laser
+from odom_laser_calib.sim import world as world_mod
 from odom_laser_calib.sim.config import SimConfig
 from odom_laser_calib.sim.driver import CommandRecord, TeleopDriver
-from odom_laser_calib.sim.robot import (NominalOdometry, SlipEpisode, SlipProcess, advance_along_arcs,
-                                        encoder_gain, quantise, step_pose, wheel_speeds_for_twist)
+from odom_laser_calib.sim.robot import (
+    NominalOdometry,
+    SlipEpisode,
+    SlipProcess,
+    advance_along_arcs,
+    encoder_gain,
+    quantise,
+    step_pose,
+    wheel_speeds_for_twist,
+)
 
 #: Default first stamp: 2023-11-14 22:13:20 UTC [ns].
 DEFAULT_START_NS = 1_700_000_000_000_000_000

@@ -1,0 +1,40 @@
+"""argparse value types shared by the command-line verbs: a clear message for a bad value."""
+from __future__ import annotations
+
+import argparse
+import math
+
+from odom_laser_calib.config import EstimatorConfig
+
+
+def fraction(text: str) -> float:
+    """An outlier fraction in [0, 0.5)."""
+    value = float(text)
+    if not 0.0 <= value < 0.5:
+        raise argparse.ArgumentTypeError(f'must be in [0, 0.5), got {value}')
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'must be >= 0, got {value}')
+    return value
+
+
+def positive_float(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f'must be a finite number > 0, got {text}')
+    return value
+
+
+def add_outlier_options(parser: argparse.ArgumentParser) -> None:
+    """``--outlier-iterations`` and ``--outlier-fraction``, defaults from EstimatorConfig."""
+    defaults = EstimatorConfig()
+    parser.add_argument('--outlier-iterations', type=non_negative_int,
+                        default=defaults.outlier_iterations,
+                        help=f'outlier rejection rounds (default {defaults.outlier_iterations})')
+    parser.add_argument('--outlier-fraction', type=fraction, default=defaults.outlier_fraction,
+                        help='fraction of the inliers dropped per round, by largest chi^2 '
+                             f'(default {defaults.outlier_fraction})')

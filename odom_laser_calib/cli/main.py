@@ -1,0 +1,86 @@
+"""The ``odom-laser-calib`` command line.
+
+``odom-laser-calib solve SAMPLES [--outlier-iterations N] [--outlier-fraction F] [--json]
+[--refine | --no-refine] [--both]`` solves a sample file and prints the result table, or one
+JSON object (SI units, radians) with ``--json``. Exit status: 0 solved, 1 the data cannot be
+calibrated (the message says what to drive), 2 unusable input.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import importlib.util
+import json
+import sys
+from typing import Sequence
+
+from odom_laser_calib.cli.args import add_outlier_options
+from odom_laser_calib.config import EstimatorConfig
+from odom_laser_calib.core.estimator import calibrate
+from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.errors import CalibrationError, DegenerateDataError, ImplausibleResultError
+from odom_laser_calib.io.report import format_result
+from odom_laser_calib.io.samples_file import read_samples
+
+EXIT_OK, EXIT_UNSOLVABLE, EXIT_BAD_INPUT = 0, 1, 2
+#: Modules that add verbs: each has ``add_arguments(subparsers)``, registering its verbs with
+#: ``set_defaults(run=function)``, where ``function(args) -> int`` returns the exit status.
+_VERB_MODULES: tuple[str, ...] = tuple(
+    m for m in ('odom_laser_calib.cli.bag', 'odom_laser_calib.cli.report', 'odom_laser_calib.cli.demo')
+    if importlib.util.find_spec(m) is not None)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    defaults = EstimatorConfig()
+    parser = argparse.ArgumentParser(
+        prog='odom-laser-calib',
+        description='Calibrate differential-drive odometry and 2D laser pose (Censi et al. 2013).')
+    verbs = parser.add_subparsers(dest='verb', required=True)
+    solve = verbs.add_parser('solve', help='solve a motion sample file (JSON Lines)')
+    solve.add_argument('samples', help='sample file: reference format or this package\'s own')
+    add_outlier_options(solve)
+    solve.add_argument('--refine', action=argparse.BooleanOptionalAction,
+                       default=defaults.refine,
+                       help='maximum-likelihood refinement after the closed form '
+                            f'(default {"on" if defaults.refine else "off"})')
+    solve.add_argument('--both', action='store_true',
+                       help='refine and report the closed-form estimate as well')
+    solve.add_argument('--json', action='store_true', help='print one JSON object')
+    for module in _VERB_MODULES:
+        importlib.import_module(module).add_arguments(verbs)
+    return parser
+
+
+def _solve(args: argparse.Namespace) -> int:
+    samples, meta = read_samples(args.samples)
+    config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,
+                                 outlier_fraction=args.outlier_fraction,
+                                 refine=args.refine or args.both)
+    result = calibrate(samples, config)
+    truth = meta.get('truth')
+    complete = isinstance(truth, dict) and all(n in truth for n in PARAM_NAMES)
+    truth_list = [float(truth[n]) for n in PARAM_NAMES] if complete else None
+    if args.json:
+        print(json.dumps(result.to_dict(include_closed_form=args.both)))
+    else:
+        print(format_result(result, truth=truth_list, show_closed_form=args.both))
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.verb == 'solve':
+            return _solve(args)
+        return int(args.run(args))
+    except (DegenerateDataError, ImplausibleResultError) as exc:
+        print(f'odom-laser-calib: cannot calibrate: {exc}', file=sys.stderr)
+        return EXIT_UNSOLVABLE
+    except CalibrationError as exc:
+        print(f'odom-laser-calib: {exc}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,104 @@
+"""``odom-laser-calib report``: the calibration picture from a saved sample file.
+
+``odom-laser-calib report SAMPLES [--output PNG] [--outlier-iterations N]
+[--outlier-fraction F] [--nominal-wheel-radius M] [--nominal-wheel-base M]`` calibrates the
+samples with the estimator and draws :func:`picture.render_report` into ``--output``
+(default: ``calibration.png`` next to the sample file), then prints its path. The nominal
+wheel radius and base (the 'before' odometry) come from the file's ``meta.nominal`` (written
+by the node), or from the options, which take precedence.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+from odom_laser_calib.cli.args import add_outlier_options, positive_float
+from odom_laser_calib.config import EstimatorConfig
+from odom_laser_calib.core.estimator import calibrate
+from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.io.picture import render_report, write_report
+from odom_laser_calib.io.samples_file import read_samples
+
+#: The picture's file name when ``--output`` is not given (next to the samples).
+DEFAULT_PICTURE = 'calibration.png'
+
+
+def add_arguments(subparsers: Any) -> None:
+    """Register the ``report`` verb on the ``odom-laser-calib`` sub-parsers."""
+    parser = subparsers.add_parser(
+        'report', help='draw the calibration picture (PNG) from a motion sample file',
+        description='Calibrate a motion sample file and draw the report picture: laser and '
+                    'odometry trajectories before and after calibration, residual histograms '
+                    'and the estimates.')
+    parser.add_argument('samples', help="sample file: reference format or this package's own")
+    parser.add_argument('--output', '-o', default=None, metavar='PNG',
+                        help=f'picture to write (default: {DEFAULT_PICTURE} next to SAMPLES)')
+    add_outlier_options(parser)
+    parser.add_argument('--nominal-wheel-radius', type=positive_float, default=None,
+                        metavar='M', help="wheel radius the robot's odometry uses [m] "
+                                          '(default: the sample file\'s meta.nominal)')
+    parser.add_argument('--nominal-wheel-base', type=positive_float, default=None,
+                        metavar='M', help="wheel base the robot's odometry uses [m] "
+                                          '(default: the sample file\'s meta.nominal)')
+    parser.set_defaults(run=run)
+
+
+def nominal_values(meta: dict[str, Any], *, wheel_radius_m: float | None,
+                   wheel_base_m: float | None, source: str) -> tuple[float, float]:
+    """(wheel radius, wheel base) [m]: the given values, else ``meta['nominal']``'s.
+    Raises CalibrationError naming what is missing and how to give it."""
+    nominal = meta.get('nominal')
+    nominal = nominal if isinstance(nominal, dict) else {}
+    out = []
+    missing = []
+    for given, key, option in ((wheel_radius_m, 'wheel_radius', '--nominal-wheel-radius'),
+                               (wheel_base_m, 'wheel_base', '--nominal-wheel-base')):
+        if given is not None:
+            out.append(float(given))
+            continue
+        value = nominal.get(key)
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            value = math.nan
+        if not (math.isfinite(value) and value > 0.0):
+            missing.append(f'the nominal {key.replace("_", " ")} '
+                           f'(meta.nominal.{key}, or {option})')
+        out.append(value)
+    if missing:
+        raise CalibrationError(f'{source}: cannot draw the odometry before calibration without '
+                               f'{" and ".join(missing)}')
+    return out[0], out[1]
+
+
+def _truth(meta: dict[str, Any]) -> dict[str, float] | None:
+    """``meta['truth']`` when it gives all six parameters as numbers, else None."""
+    truth = meta.get('truth')
+    if not isinstance(truth, dict):
+        return None
+    try:
+        return {name: float(truth[name]) for name in PARAM_NAMES}
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def run(args: argparse.Namespace) -> int:
+    """Calibrate ``args.samples`` and write the picture; prints its path. Returns 0."""
+    samples, meta = read_samples(args.samples)
+    radius, base = nominal_values(meta, wheel_radius_m=args.nominal_wheel_radius,
+                                  wheel_base_m=args.nominal_wheel_base, source=args.samples)
+    config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,
+                                 outlier_fraction=args.outlier_fraction)
+    result = calibrate(samples, config)
+    output = Path(args.output) if args.output else Path(args.samples).parent / DEFAULT_PICTURE
+    image = render_report(samples, result, nominal_wheel_radius_m=radius,
+                          nominal_wheel_base_m=base,
+                          initial_laser_pose=meta.get('initial_laser_pose', (0.0, 0.0, 0.0)),
+                          truth=_truth(meta),
+                          title=f'Calibration report: {Path(args.samples).name}')
+    print(write_report(output, image))
+    return 0

@@ -1,0 +1,148 @@
+"""The measurement model and its likelihood (Censi et al. 2013, Sec. III and VI).
+
+Parameters are ``p = (r_L [m], r_R [m], b [m], ℓ_x [m], ℓ_y [m], ℓ_θ [rad])``. Sample k predicts
+the laser motion ``s_k(p) = ⊖ℓ ⊕ r_k(r_L, r_R, b) ⊕ ℓ`` (eq. 2), with ``r_k`` the composition of
+the exact arcs of its wheel sub-steps. The measured motion is ``s_k(p) + ε_k``,
+``ε_k ~ N(0, Σ_k)``. This module gives the residuals, their exact analytic Jacobian
+(forward mode through the sub-steps; the tests check it against complex-step
+differentiation), the Fisher information ``Σ_k J_kᵀ Σ_k⁻¹ J_k`` whose
+inverse is the Cramér–Rao bound (Sec. VI), and the maximum-likelihood refinement.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from odom_laser_calib.core import se2
+from odom_laser_calib.core.noise import SampleNoise
+from odom_laser_calib.core.odometry import (
+    arc_factor_derivatives,
+    arc_factors,
+    arc_motion,
+    compose_segments,
+    segment_exclusive_cumsum,
+)
+from odom_laser_calib.core.samples import MotionSamples
+
+PARAM_NAMES: tuple[str, ...] = ('wheel_radius_left', 'wheel_radius_right', 'wheel_base',
+                                'laser_x', 'laser_y', 'laser_yaw')
+PARAM_UNITS: tuple[str, ...] = ('m', 'm', 'm', 'm', 'm', 'rad')
+N_PARAMS = 6
+
+
+def predict_robot_motion(params: NDArray, samples: MotionSamples) -> NDArray:
+    """``(N, 3)`` robot motion of every sample, from its wheel sub-steps (eq. 4 integrated)."""
+    arcs = arc_motion(samples.steps[:, 0], samples.steps[:, 1], radius_left_m=params[0],
+                      radius_right_m=params[1], wheel_base_m=params[2])
+    return compose_segments(arcs, samples.offsets)
+
+
+def predict_laser_motion(params: NDArray, samples: MotionSamples) -> NDArray:
+    """``(N, 3)`` predicted laser motion ``⊖ℓ ⊕ r_k ⊕ ℓ`` (eq. 2); complex params allowed."""
+    return se2.conjugate(params[3:6], predict_robot_motion(params, samples))
+
+
+def residuals(params: NDArray, samples: MotionSamples,
+              robot_motion: NDArray | None = None) -> NDArray[np.float64]:
+    """``(N, 3)`` measured minus predicted laser motion, angle wrapped to [−π, π).
+
+    ``robot_motion`` (N, 3), when the caller has it for ``params``, saves the integration.
+    """
+    p = np.asarray(params, dtype=float)
+    robot = predict_robot_motion(p, samples) if robot_motion is None else robot_motion
+    e = samples.laser_motion - se2.conjugate(p[3:6], robot)
+    e[:, 2] = se2.wrap_angle(e[:, 2])
+    return e
+
+
+def robot_motion_jacobian(params: NDArray, samples: MotionSamples
+                          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Robot motions ``(N, 3)`` and their exact derivatives ``(N, 3, 3)`` w.r.t. (r_L, r_R, b).
+
+    Forward-mode through the sub-steps: with ``Δθ_j = (r_R Δφ_R − r_L Δφ_L)/b``,
+    ``ds_j = (r_L Δφ_L + r_R Δφ_R)/2``, ``t_j = ds_j (A(Δθ_j), B(Δθ_j))`` and ``H_j`` the heading
+    before step j, ``∂T/∂p = Σ_j R(H_j) (∂t_j/∂p + ∂H_j/∂p · t_j^⊥)``, ``t^⊥ = (−t_y, t_x)``.
+    """
+    r_l, r_r, b = (float(v) for v in params[:3])
+    dl, dr = samples.steps[:, 0], samples.steps[:, 1]
+    dth = (r_r * dr - r_l * dl) / b
+    ds = 0.5 * (r_l * dl + r_r * dr)
+    a, bb = arc_factors(dth)
+    da, dbb = arc_factor_derivatives(dth)
+    d_dth = np.stack([-dl / b, dr / b, -dth / b], axis=-1)          # (M, 3)
+    d_ds = np.stack([0.5 * dl, 0.5 * dr, np.zeros_like(dl)], axis=-1)
+    tx, ty = ds * a, ds * bb
+    d_tx = d_ds * a[:, None] + (ds * da)[:, None] * d_dth
+    d_ty = d_ds * bb[:, None] + (ds * dbb)[:, None] * d_dth
+    heading = segment_exclusive_cumsum(dth, samples.offsets)
+    d_heading = segment_exclusive_cumsum(d_dth, samples.offsets)
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    gx, gy = d_tx - d_heading * ty[:, None], d_ty + d_heading * tx[:, None]
+    starts = samples.offsets[:-1]
+    robot = np.stack([np.add.reduceat(c[:, 0] * tx - s[:, 0] * ty, starts),
+                      np.add.reduceat(s[:, 0] * tx + c[:, 0] * ty, starts),
+                      np.add.reduceat(dth, starts)], axis=-1)
+    jac = np.stack([np.add.reduceat(c * gx - s * gy, starts, axis=0),
+                    np.add.reduceat(s * gx + c * gy, starts, axis=0),
+                    np.add.reduceat(d_dth, starts, axis=0)], axis=1)
+    return robot, jac
+
+
+def jacobian(params: NDArray, samples: MotionSamples) -> NDArray[np.float64]:
+    """``(N, 3, 6)`` exact ∂s_k/∂p, chaining the robot-motion Jacobian through eq. (2).
+
+    With ``s_t = R(−ℓ_θ)(r_t + R(r_θ) ℓ_t − ℓ_t)`` and ``s_θ = r_θ``:
+    ``∂s_t/∂r_t = R(−ℓ_θ)``, ``∂s_t/∂r_θ = R(−ℓ_θ) R(r_θ) ℓ_t^⊥``,
+    ``∂s_t/∂ℓ_t = R(−ℓ_θ)(R(r_θ) − I)`` and ``∂s_t/∂ℓ_θ = −s_t^⊥``.
+    """
+    p = np.asarray(params, dtype=float)
+    robot, d_robot = robot_motion_jacobian(p, samples)
+    lx, ly, lth = p[3:6]
+    cl, sl = np.cos(lth), np.sin(lth)
+    rot_inv = np.array([[cl, sl], [-sl, cl]])                        # R(−ℓ_θ)
+    cr, sr = np.cos(robot[:, 2]), np.sin(robot[:, 2])
+    n = robot.shape[0]
+    rot_l_perp = np.stack([-(sr * lx + cr * ly), cr * lx - sr * ly], axis=-1)  # R(r_θ) ℓ_t^⊥
+    dst_dth = rot_l_perp @ rot_inv.T                                 # ∂s_t/∂r_θ, (N, 2)
+    out = np.empty((n, 3, N_PARAMS))
+    # ∂s/∂(r_L, r_R, b) = ∂s/∂r · ∂r/∂(r_L, r_R, b), written out (batched 3×3 products are slow).
+    out[:, 0, :3] = cl * d_robot[:, 0] + sl * d_robot[:, 1] + dst_dth[:, 0, None] * d_robot[:, 2]
+    out[:, 1, :3] = -sl * d_robot[:, 0] + cl * d_robot[:, 1] + dst_dth[:, 1, None] * d_robot[:, 2]
+    out[:, 2, :3] = d_robot[:, 2]
+    # ∂s_t/∂ℓ_t = R(−ℓ_θ)(R(r_θ) − I), entry by entry.
+    a, b = cl * (cr - 1.0) + sl * sr, sl * (cr - 1.0) - cl * sr
+    out[:, 0, 3], out[:, 0, 4], out[:, 1, 3], out[:, 1, 4] = a, b, -b, a
+    s_t = se2.conjugate(p[3:6], robot)[:, :2]
+    out[:, 0, 5], out[:, 1, 5] = s_t[:, 1], -s_t[:, 0]
+    out[:, 2, 3:6] = 0.0
+    return out
+
+
+def fisher_information(params: NDArray, samples: MotionSamples, noise: SampleNoise,
+                       inliers: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
+    """``Σ_k J_kᵀ Σ_k⁻¹ J_k`` (6×6, eq. 25) over the ``inliers`` (all when None)."""
+    jw = noise.whiten(jacobian(params, samples))
+    if inliers is not None:
+        jw = jw * inliers[:, None, None]
+    jw = jw.reshape(-1, N_PARAMS)
+    return jw.T @ jw
+
+
+def refine_maximum_likelihood(params0: NDArray, samples: MotionSamples,
+                              noise: SampleNoise) -> NDArray[np.float64]:
+    """Levenberg–Marquardt on ``Σ_k ε_kᵀ Σ_k⁻¹ ε_k`` from the closed form.
+
+    At the optimum the estimate attains the Cramér–Rao bound asymptotically (Sec. VI).
+    """
+    def fun(p: NDArray) -> NDArray:
+        return noise.whiten(residuals(p, samples)).ravel()
+
+    def jac(p: NDArray) -> NDArray:
+        return -noise.whiten(jacobian(p, samples)).reshape(-1, N_PARAMS)
+
+    p0 = np.asarray(params0, dtype=float)
+    scale = np.maximum(np.abs(p0), 1e-3)
+    sol = least_squares(fun, p0, jac=jac, method='lm', x_scale=scale, xtol=1e-10, ftol=1e-12,
+                        gtol=1e-12, max_nfev=50)
+    return sol.x

@@ -1,0 +1,141 @@
+"""Motion samples: what the estimator eats (Censi et al. 2013, Sec. III).
+
+One sample is one keyframe interval: the wheel rotations over it, as one or more consecutive
+constant-speed sub-steps ``(Δφ_L [rad], Δφ_R [rad], Δt [s])``, its duration ``T`` [s], and the
+laser's rigid motion ``s = (x [m], y [m], θ [rad])`` over it, expressed in the laser frame at the
+start of the interval, optionally with its 3×3 covariance.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Iterable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from odom_laser_calib.errors import SampleFormatError
+
+
+@dataclass(frozen=True)
+class MotionSample:
+    """One keyframe interval. ``wheel_steps`` is ``(K, 3)``: Δφ_L [rad], Δφ_R [rad], Δt [s]."""
+
+    wheel_steps: NDArray[np.float64]
+    laser_motion: NDArray[np.float64]
+    laser_covariance: NDArray[np.float64] | None = None
+    start_ns: int | None = None
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.wheel_steps[:, 2].sum())
+
+    @staticmethod
+    def constant_speed(*, duration_s: float, left_rad_s: float, right_rad_s: float,
+                       laser_motion: ArrayLike,
+                       laser_covariance: ArrayLike | None = None) -> 'MotionSample':
+        """The reference implementation's sample: constant wheel speeds over the interval."""
+        steps = np.array([[left_rad_s * duration_s, right_rad_s * duration_s, duration_s]])
+        cov = None if laser_covariance is None else np.asarray(laser_covariance, dtype=float)
+        return MotionSample(steps, np.asarray(laser_motion, dtype=float), cov)
+
+
+@dataclass(frozen=True)
+class MotionSamples:
+    """Samples packed into flat arrays for vectorised solving.
+
+    ``steps`` is ``(M, 3)`` for all sub-steps of all samples; sample k owns
+    ``steps[offsets[k]:offsets[k + 1]]``. ``laser_motion`` is ``(N, 3)``;
+    ``laser_covariance`` is ``(N, 3, 3)`` or None when no sample carries one.
+    """
+
+    steps: NDArray[np.float64]
+    offsets: NDArray[np.int64]
+    laser_motion: NDArray[np.float64]
+    laser_covariance: NDArray[np.float64] | None = None
+    start_ns: NDArray[np.int64] | None = field(default=None)
+
+    def __len__(self) -> int:
+        return int(self.laser_motion.shape[0])
+
+    @cached_property
+    def wheel_totals_rad(self) -> NDArray[np.float64]:
+        """``(N, 2)``: total Δφ_L, Δφ_R of each sample."""
+        return np.add.reduceat(self.steps[:, :2], self.offsets[:-1], axis=0)
+
+    @property
+    def duration_s(self) -> NDArray[np.float64]:
+        return np.add.reduceat(self.steps[:, 2], self.offsets[:-1])
+
+    def subset(self, mask_or_index: ArrayLike) -> 'MotionSamples':
+        """The samples selected by a boolean mask or an index array, in order."""
+        idx = np.asarray(mask_or_index)
+        if idx.dtype == bool:
+            idx = np.flatnonzero(idx)
+        counts = np.diff(self.offsets)[idx]
+        step_idx = (np.repeat(self.offsets[idx] - np.concatenate([[0], np.cumsum(counts)[:-1]]),
+                              counts) + np.arange(counts.sum()))
+        return MotionSamples(
+            steps=self.steps[step_idx],
+            offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+            laser_motion=self.laser_motion[idx],
+            laser_covariance=None if self.laser_covariance is None else self.laser_covariance[idx],
+            start_ns=None if self.start_ns is None else self.start_ns[idx],
+        )
+
+    def to_list(self) -> list[MotionSample]:
+        out = []
+        for k in range(len(self)):
+            cov = None if self.laser_covariance is None else self.laser_covariance[k]
+            start = None if self.start_ns is None else int(self.start_ns[k])
+            out.append(MotionSample(self.steps[self.offsets[k]:self.offsets[k + 1]],
+                                    self.laser_motion[k], cov, start))
+        return out
+
+    @staticmethod
+    def pack(samples: Iterable[MotionSample], *, validate: bool = True) -> 'MotionSamples':
+        """Pack samples; all or none must carry a covariance. Raises SampleFormatError.
+        ``validate=False`` skips the per-sample checks, for samples the pipeline made."""
+        items: Sequence[MotionSample] = list(samples)
+        if not items:
+            return MotionSamples(np.zeros((0, 3)), np.zeros(1, dtype=np.int64), np.zeros((0, 3)))
+        if validate:
+            for k, s in enumerate(items):
+                validate_sample(s, label=f'sample {k}: ')
+        with_cov = [s.laser_covariance is not None for s in items]
+        if any(with_cov) and not all(with_cov):
+            raise SampleFormatError(
+                f'{with_cov.count(True)} of {len(items)} samples carry a laser covariance: '
+                'give it for all samples or for none')
+        counts = [s.wheel_steps.shape[0] for s in items]
+        starts = [s.start_ns for s in items]
+        return MotionSamples(
+            steps=np.concatenate([s.wheel_steps for s in items]).astype(float),
+            offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+            laser_motion=np.stack([s.laser_motion for s in items]).astype(float),
+            laser_covariance=(np.stack([s.laser_covariance for s in items]).astype(float)
+                              if all(with_cov) else None),
+            start_ns=(np.array(starts, dtype=np.int64) if all(t is not None for t in starts)
+                      else None),
+        )
+
+
+def validate_sample(s: MotionSample, *, label: str = '') -> None:
+    """Raise SampleFormatError (prefixed with ``label``) for shapes, non-finite values,
+    non-positive durations, or a covariance that is not symmetric positive definite."""
+    steps = np.asarray(s.wheel_steps)
+    if steps.ndim != 2 or steps.shape[1] != 3 or steps.shape[0] == 0:
+        raise SampleFormatError(f'{label}wheel_steps must be (K>=1, 3), got {steps.shape}')
+    if np.asarray(s.laser_motion).shape != (3,):
+        raise SampleFormatError(f'{label}laser_motion must have 3 elements')
+    if not (np.all(np.isfinite(steps)) and np.all(np.isfinite(s.laser_motion))):
+        raise SampleFormatError(f'{label}non-finite wheel rotation or laser motion')
+    if np.any(steps[:, 2] <= 0.0):
+        raise SampleFormatError(f'{label}every sub-step needs a duration > 0 s')
+    if s.laser_covariance is not None:
+        cov = np.asarray(s.laser_covariance)
+        if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+            raise SampleFormatError(f'{label}laser covariance must be a finite 3x3 matrix')
+        if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-15) or \
+                np.any(np.linalg.eigvalsh(0.5 * (cov + cov.T)) <= 0.0):
+            raise SampleFormatError(f'{label}laser covariance is not symmetric positive definite')

@@ -1,0 +1,64 @@
+"""``calibration.yaml``: the result with its covariance, in SI units, for people and tools."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import yaml
+
+from odom_laser_calib.core.likelihood import PARAM_NAMES
+
+if TYPE_CHECKING:
+    from odom_laser_calib.core.estimator import CalibrationResult
+
+
+class _YamlDumper(yaml.SafeDumper):
+    """Block style, except lists of numbers on one line (matrix rows)."""
+
+
+def _represent_list(dumper: yaml.SafeDumper, data: list) -> yaml.Node:
+    flow = all(isinstance(v, (int, float)) for v in data)
+    return dumper.represent_sequence('tag:yaml.org,2002:seq', data, flow_style=flow)
+
+
+_YamlDumper.add_representer(list, _represent_list)
+
+
+def calibration_document(result: 'CalibrationResult', *, nominal_wheel_radius_m: float,
+                         nominal_wheel_base_m: float, base_frame: str, laser_frame: str,
+                         samples_rejected: int) -> dict[str, Any]:
+    """The content of ``calibration.yaml``: SI units, radians; covariance in PARAM_NAMES
+    order; a ``diff_drive_controller`` block (nominal values with multipliers, as
+    ros2_control's diff_drive_controller takes them) and a ``static_transform`` block."""
+    est = result.estimate
+    p = {n: float(v) for n, v in zip(PARAM_NAMES, est.params)}
+    doc: dict[str, Any] = dict(p)
+    doc['covariance'] = [[float(v) for v in row] for row in est.covariance]
+    doc['std'] = {n: float(s) for n, s in zip(PARAM_NAMES, est.std)}
+    doc['samples_used'] = result.n_inliers
+    doc['samples_rejected'] = int(samples_rejected + result.n_samples - result.n_inliers)
+    doc['frames'] = {'base': base_frame, 'laser': laser_frame}
+    doc['nominal'] = {'wheel_radius': float(nominal_wheel_radius_m),
+                      'wheel_base': float(nominal_wheel_base_m)}
+    doc['diff_drive_controller'] = {
+        'wheel_separation': float(nominal_wheel_base_m),
+        'wheel_radius': float(nominal_wheel_radius_m),
+        'wheel_separation_multiplier': p['wheel_base'] / nominal_wheel_base_m,
+        'left_wheel_radius_multiplier': p['wheel_radius_left'] / nominal_wheel_radius_m,
+        'right_wheel_radius_multiplier': p['wheel_radius_right'] / nominal_wheel_radius_m,
+    }
+    x, y, yaw = p['laser_x'], p['laser_y'], p['laser_yaw']
+    doc['static_transform'] = {
+        'parent': base_frame, 'child': laser_frame, 'x': x, 'y': y, 'z': 0.0, 'yaw': yaw,
+        'note': 'z is not observable from planar motion: take it from your robot description',
+        'static_transform_publisher': (
+            f'ros2 run tf2_ros static_transform_publisher --x {x:.6f} --y {y:.6f} --z 0.0 '
+            f'--yaw {yaw:.6f} --frame-id {base_frame} --child-frame-id {laser_frame}'),
+    }
+    doc['observability'] = result.observability.summary()
+    doc['noise'] = result.noise.to_dict()
+    return doc
+
+
+def calibration_yaml(document: dict[str, Any]) -> str:
+    """The document as YAML text: block style, matrix rows on one line, keys in order."""
+    return yaml.dump(document, Dumper=_YamlDumper, sort_keys=False)

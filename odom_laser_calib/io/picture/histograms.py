@@ -1,0 +1,98 @@
+"""The residual histograms: measured minus predicted laser motion per component, inliers and
+outliers stacked, with the Gaussian of the estimated scan-matching noise."""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from odom_laser_calib.io.picture.draw import Box, fmt_tick, nice_step, polylines, put_text
+from odom_laser_calib.io.picture.style import (
+    AA,
+    AXIS_COLOR,
+    GRID_COLOR,
+    HIST_INLIER_COLOR,
+    HIST_OUTLIER_COLOR,
+    MUTED_TEXT_COLOR,
+    NOISE_CURVE_COLOR,
+)
+
+#: Residual components: label, unit, factor from SI, decimals of the noise σ.
+RESIDUALS = (('x', 'mm', 1e3, 2), ('y', 'mm', 1e3, 2),
+              ('theta', 'deg', float(np.rad2deg(1.0)), 3))
+
+
+def draw_histogram(img: NDArray, box: Box, values: NDArray, inlier: NDArray[np.bool_], *,
+                    label: str, unit: str, noise_std: float, decimals: int = 2) -> None:
+    """Stacked histogram of ``values`` (display units): inliers, then outliers on top."""
+    inl = values[inlier]
+    ref = np.abs(inl) if inl.size else np.abs(values)
+    spread = float(np.quantile(ref, 0.99)) if ref.size else 0.0
+    half = max(spread * 1.1, 4.5 * noise_std, 1e-9)
+    tick = nice_step(2 * half, 6)
+    half = math.ceil(half / tick - 1e-9) * tick
+    n_bins = int(np.clip(round(2.0 * math.sqrt(max(values.size, 1))), 25, 81))
+    edges = np.linspace(-half, half, n_bins + 1)
+    clipped = np.clip(values, -half, half)
+    beyond = int(np.sum(np.abs(values) > half))
+    c_in, _ = np.histogram(clipped[inlier], edges)
+    c_out, _ = np.histogram(clipped[~inlier], edges)
+    top = max(int((c_in + c_out).max()), 1)
+    y_tick = nice_step(top, 4)
+    y_max = math.ceil(top * 1.08 / y_tick) * y_tick
+
+    def xp(v: NDArray | float) -> NDArray:
+        return box.x0 + (np.asarray(v) + half) / (2 * half) * box.w
+
+    def yp(c: NDArray | float) -> NDArray:
+        return box.y1 - np.asarray(c) / y_max * box.h
+
+    for k in np.arange(0, y_max + 0.5 * y_tick, y_tick):
+        y = int(round(yp(k)))
+        if k > 0:
+            cv2.line(img, (box.x0, y), (box.x1, y), GRID_COLOR, 1)
+        put_text(img, fmt_tick(k, y_tick), (box.x0 - 6, y), scale=0.4, color=MUTED_TEXT_COLOR,
+              align='right', valign='middle')
+    for i in range(n_bins):
+        xa, xb = int(round(xp(edges[i]))) + 1, int(round(xp(edges[i + 1])))
+        ya, yb = int(round(yp(c_in[i]))), int(round(yp(c_in[i] + c_out[i])))
+        if c_in[i]:
+            cv2.rectangle(img, (xa, ya), (xb, box.y1), HIST_INLIER_COLOR, -1)
+        if c_out[i]:
+            cv2.rectangle(img, (xa, yb), (xb, ya), HIST_OUTLIER_COLOR, -1)
+    if noise_std > 0 and inl.size:
+        xs = np.linspace(-half, half, 200)
+        bin_w = edges[1] - edges[0]
+        pdf = inl.size * bin_w * np.exp(-0.5 * (xs / noise_std) ** 2) / (
+            math.sqrt(2 * math.pi) * noise_std)
+        pts = np.column_stack([xp(xs), np.maximum(yp(pdf), box.y0)])
+        polylines(img, pts, NOISE_CURVE_COLOR, 1)
+    # Axes and x ticks.
+    cv2.line(img, (box.x0, box.y1), (box.x1, box.y1), AXIS_COLOR, 1)
+    cv2.line(img, (box.x0, box.y0), (box.x0, box.y1), AXIS_COLOR, 1)
+    for v in np.arange(-half, half + 0.5 * tick, tick):
+        x = int(round(xp(v)))
+        cv2.line(img, (x, box.y1), (x, box.y1 + 4), AXIS_COLOR, 1)
+        put_text(img, fmt_tick(v, tick), (x, box.y1 + 8), scale=0.4, color=MUTED_TEXT_COLOR,
+              align='center', valign='top')
+    put_text(img, f'residual {label} [{unit}]', (box.x0, box.y0 - 8), scale=0.55, thickness=1)
+    n_out = int((~inlier).sum())
+    note = f'{inl.size} inliers, {n_out} outliers; noise sigma {noise_std:.{decimals}f} {unit}'
+    put_text(img, note, (box.x1, box.y0 - 8), scale=0.42, color=MUTED_TEXT_COLOR, align='right')
+    if beyond:
+        put_text(img, f'{beyond} beyond +/-{fmt_tick(half, tick)}, in the edge bins',
+              (box.x1 - 4, box.y0 + 14), scale=0.4, color=HIST_OUTLIER_COLOR, align='right')
+
+
+def draw_histogram_legend(img: NDArray, x: int, y: int) -> None:
+    for color, label, kind in ((HIST_INLIER_COLOR, 'inliers', 'bar'),
+                               (HIST_OUTLIER_COLOR, 'outliers (not in the inlier set)', 'bar'),
+                               (NOISE_CURVE_COLOR, 'Gaussian of the estimated noise', 'line')):
+        if kind == 'bar':
+            cv2.rectangle(img, (x, y - 6), (x + 18, y + 6), color, -1)
+        else:
+            cv2.line(img, (x, y), (x + 18, y), color, 1, AA)
+        w, _ = put_text(img, label, (x + 26, y), scale=0.45, valign='middle')
+        x += 26 + w + 22

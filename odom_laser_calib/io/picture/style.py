@@ -1,0 +1,47 @@
+"""Layout [px], colours (BGR) and fonts of the report picture: every plot element has its
+own colour, so that a test can find its pixels."""
+from __future__ import annotations
+
+import cv2
+
+#: (width, height) of the picture [px].
+IMAGE_SIZE = (1600, 1000)
+# Layout [px]: panels as (x0, y0, x1, y1).
+#: The trajectory plot (its frame).
+TRAJECTORY_PANEL = (30, 100, 885, 970)
+#: The plot areas of the x, y and θ residual histograms (axes included, labels outside).
+HISTOGRAM_PANELS = ((975, 160, 1575, 268), (975, 326, 1575, 434), (975, 492, 1575, 600))
+RIGHT_X = 925
+#: The parameter table and the lines below it.
+TABLE_PANEL = (RIGHT_X, 656, 1575, 976)
+#: A sample continues the chain when it starts within this of the previous one's end [ns].
+CHAIN_TOLERANCE_NS = 1_000_000
+
+# Colours, BGR. Every plot element has its own, so that a test can find its pixels.
+BACKGROUND = (255, 255, 255)
+TEXT_COLOR = (40, 40, 40)
+MUTED_TEXT_COLOR = (110, 110, 110)
+AXIS_COLOR = (90, 90, 90)
+GRID_COLOR = (232, 232, 232)
+FRAME_COLOR = (200, 200, 200)
+ROW_SHADE_COLOR = (246, 246, 246)
+#: The laser trajectory from scan matching (green, drawn wide underneath).
+LASER_COLOR = (60, 170, 40)
+#: Odometry before calibration (orange).
+BEFORE_COLOR = (20, 130, 250)
+#: Odometry after calibration (dark blue, drawn narrow on top of the laser's).
+AFTER_COLOR = (170, 60, 20)
+#: Histogram bars of the inlier residuals (light steel blue).
+HIST_INLIER_COLOR = (205, 170, 125)
+#: Histogram bars of the outlier residuals, and outlier marks on the laser trajectory (red).
+HIST_OUTLIER_COLOR = (45, 40, 215)
+#: The Gaussian of the estimated scan-matching noise over the histograms.
+NOISE_CURVE_COLOR = (60, 60, 60)
+#: Chain-break marks on the laser trajectory.
+BREAK_COLOR = (150, 60, 150)
+
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+TITLE_FONT = cv2.FONT_HERSHEY_DUPLEX
+AA = cv2.LINE_AA
+#: Drawn with this many fractional bits, so that lines are placed to 1/16 px.
+SHIFT = 4

@@ -1,0 +1,59 @@
+"""Human-readable summaries of a calibration result."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.likelihood import PARAM_NAMES
+
+#: Display label, unit, and the factor from SI (m, rad) to that unit, per parameter.
+DISPLAY = {
+    'wheel_radius_left': ('wheel radius left', 'mm', 1e3),
+    'wheel_radius_right': ('wheel radius right', 'mm', 1e3),
+    'wheel_base': ('wheel base', 'mm', 1e3),
+    'laser_x': ('laser x', 'mm', 1e3),
+    'laser_y': ('laser y', 'mm', 1e3),
+    'laser_yaw': ('laser yaw', 'deg', float(np.rad2deg(1.0))),
+}
+
+
+def format_table(params: Sequence[float], std: Sequence[float], *,
+                 truth: Sequence[float] | None = None) -> str:
+    """A fixed-width table: value and 1σ in display units; with ``truth``, also the error."""
+    head = f'{"parameter":<20}{"value":>12}{"1σ":>10}'
+    if truth is not None:
+        head = f'{"parameter":<20}{"true":>12}{"estimate":>12}{"1σ":>10}{"error":>10}{"err/σ":>7}'
+    lines = [head + '  unit']
+    for i, name in enumerate(PARAM_NAMES):
+        label, unit, k = DISPLAY[name]
+        if truth is None:
+            lines.append(f'{label:<20}{params[i] * k:>12.3f}{std[i] * k:>10.3f}  {unit}')
+        else:
+            err = params[i] - truth[i]
+            lines.append(f'{label:<20}{truth[i] * k:>12.3f}{params[i] * k:>12.3f}'
+                         f'{std[i] * k:>10.3f}{err * k:>10.3f}{err / std[i]:>7.2f}  {unit}')
+    return '\n'.join(lines)
+
+
+def format_result(result: CalibrationResult, *, truth: Sequence[float] | None = None,
+                  show_closed_form: bool = False) -> str:
+    """The result table plus samples, noise and the observability advice."""
+    est = result.estimate
+    title = 'maximum-likelihood estimate' if result.refined else 'closed-form estimate'
+    parts = [title, format_table(est.params, est.std, truth=truth)]
+    if show_closed_form and result.refined:
+        parts += ['', 'closed-form estimate',
+                  format_table(result.closed_form.params, result.closed_form.std, truth=truth)]
+    n = result.noise
+    kind = 'estimated from residuals' if n.estimated else 'from the samples (RMS)'
+    parts += ['',
+              f'samples: {result.n_samples} ({result.n_inliers} inliers, '
+              f'{result.n_samples - result.n_inliers} rejected as outliers)',
+              f'scan-matching noise {kind}: σx {n.std[0] * 1e3:.2f} mm, σy {n.std[1] * 1e3:.2f} mm, '
+              f'σθ {np.rad2deg(n.std[2]):.3f} deg; χ²/dof {n.chi2_per_dof:.2f}',
+              f'observability: {result.observability.summary()} (linear step condition '
+              f'{result.observability.linear_condition:.3g}, Fisher condition '
+              f'{result.observability.fisher_condition:.3g})']
+    return '\n'.join(parts)

@@ -1,0 +1,234 @@
+"""The node's pipeline without ROS: odometry and scans in, motion samples and estimates out.
+
+One class serves the node (``threaded=True``: keyframes go through the bounded queue to the
+ICP worker thread) and offline use, bags and tests (``threaded=False``: each keyframe is
+processed in the caller), so both run the very same keyframe selection, deskew, PL-ICP and
+estimator. Not thread-safe on the input side: the node calls it under its own lock.
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.samples import MotionSample
+from odom_laser_calib.matching.scan import LaserScanData
+from odom_laser_calib.parameters import build_configs
+from odom_laser_calib.pipeline.collector import SampleCollector
+from odom_laser_calib.pipeline.frontend import Frontend, KeyframeJob, Logger, no_log
+from odom_laser_calib.pipeline.messages import (
+    MessageError,
+    joint_state_wheels,
+    laser_scan_to_data,
+    odometry_pose,
+)
+from odom_laser_calib.pipeline.odom_buffer import WheelAnglesFromPoses
+from odom_laser_calib.pipeline.worker import CalibrationWorker
+
+
+@dataclass(frozen=True)
+class CalibrationContext:
+    """What the files record besides the result: nominal values [m], frames, rejections."""
+
+    nominal_wheel_radius_m: float
+    nominal_wheel_base_m: float
+    base_frame: str
+    laser_frame: str
+    samples_rejected: int
+    source: str
+    #: The laser pose guess (x [m], y [m], yaw [rad]) before calibration, for the picture.
+    initial_laser_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: Ground truth of a simulated drive (the six parameter names), kept in the sample
+    #: file's meta so that ``solve`` and ``report`` show the errors; None for real data.
+    truth: dict[str, float] | None = None
+
+
+#: How long :meth:`Calibrator.samples` waits for the worker thread's queue [s].
+WAIT_IDLE_S = 60.0
+#: Counter name prefixes of events that each lose one keyframe interval.
+INTERVAL_LOSSES = ('icp_', 'interval_', 'keyframe_', 'scan_too_few_points',
+                   'scan_deskew_failed', 'worker_error')
+
+
+class Calibrator:
+    """``configs`` is :func:`odom_laser_calib.parameters.build_configs`'s mapping (every
+    default when None). ``threaded``: matching and solving run in the worker thread (the
+    node); otherwise in the caller, message by message (bags, scripts, tests)."""
+
+    def __init__(self, configs: dict[str, Any] | None = None, *, threaded: bool = False,
+                 log: Logger = no_log) -> None:
+        configs = build_configs({}) if configs is None else configs
+        odo, node = configs['odometry'], configs['node']
+        self.odometry_config, self.node_config = odo, node
+        self.estimator_config = configs['estimator']
+        self.frontend = Frontend(odo, configs['keyframes'], log=log)
+        self._poses = WheelAnglesFromPoses(nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
+                                           nominal_wheel_base_m=odo.nominal_wheel_base_m)
+        initial = np.array([odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
+                            odo.nominal_wheel_base_m, node.initial_laser_x_m,
+                            node.initial_laser_y_m, node.initial_laser_yaw_rad])
+        collector = SampleCollector(scan_config=configs['scan'], icp_config=configs['icp'],
+                                    max_samples=node.max_samples, deskew=node.deskew,
+                                    use_scan_covariance=node.use_scan_covariance)
+        self.worker = CalibrationWorker(collector, self.estimator_config,
+                                        queue_size=node.queue_size,
+                                        update_period_s=node.update_period_s,
+                                        update_min_growth=node.update_min_growth,
+                                        initial_params=initial, log=log)
+        self._threaded = threaded
+        self.frozen = False
+        self.counts: Counter[str] = Counter()
+        self.laser_frame_seen = 'laser'
+        if threaded:
+            self.worker.start()
+
+    def stop(self) -> None:
+        self.worker.stop()
+
+    # -- messages (rclpy's or rosbags' alike) -----------------------------------------------
+    def add_message(self, msg: Any) -> str:
+        """A nav_msgs/Odometry, sensor_msgs/JointState or sensor_msgs/LaserScan, told apart by
+        their fields; returns '' or why it was ignored (see the add_*_message methods)."""
+        if hasattr(msg, 'ranges'):
+            return self.add_scan_message(msg)
+        if hasattr(msg, 'child_frame_id'):
+            return self.add_odometry_message(msg)
+        if hasattr(msg, 'position') and hasattr(msg, 'name'):
+            return self.add_joint_state_message(msg)
+        raise TypeError(f'{type(msg).__name__} is not an Odometry, JointState or LaserScan')
+
+    def add_odometry_message(self, msg: Any) -> str:
+        """A nav_msgs/Odometry; returns '' or why it was ignored (and counts the reason)."""
+        child, base = str(msg.child_frame_id), self.node_config.base_frame
+        if child and child != base:
+            return self._reject('odom_wrong_frame', f'Odometry child_frame_id {child!r} is '
+                                f'not base_frame {base!r}: message ignored (set base_frame)')
+        try:
+            stamp_ns, pose = odometry_pose(msg)
+        except MessageError as exc:
+            return self._reject('odom_invalid', str(exc))
+        self.add_odometry_pose(stamp_ns, pose)
+        return ''
+
+    def add_joint_state_message(self, msg: Any) -> str:
+        """A sensor_msgs/JointState with the wheel joints; returns '' or why it was ignored."""
+        try:
+            stamp_ns, left, right = joint_state_wheels(msg, self.odometry_config.left_wheel_joint,
+                                                       self.odometry_config.right_wheel_joint)
+        except MessageError as exc:
+            return self._reject('joint_states_invalid', str(exc))
+        self.add_wheel_angles(stamp_ns, left, right)
+        return ''
+
+    def add_scan_message(self, msg: Any) -> str:
+        """A sensor_msgs/LaserScan; returns '' or why it was ignored."""
+        frame, expected = str(msg.header.frame_id), self.node_config.laser_frame
+        if expected and frame != expected:
+            return self._reject('scan_wrong_frame', f'LaserScan frame_id {frame!r} is not '
+                                f"laser_frame {expected!r}: scan ignored (set laser_frame, or "
+                                "'' for any)")
+        if frame:
+            self.laser_frame_seen = frame
+        self.add_scan(laser_scan_to_data(msg))
+        return ''
+
+    def _reject(self, reason: str, message: str) -> str:
+        self.counts[reason] += 1
+        return message
+
+    @property
+    def laser_frame(self) -> str:
+        """The configured laser frame, else the one the scans carry."""
+        return self.node_config.laser_frame or self.laser_frame_seen
+
+    # -- inputs ----------------------------------------------------------------------------
+    def add_odometry_pose(self, stamp_ns: int, pose: tuple[float, float, float]) -> None:
+        """A base pose of the robot's own odometry (x [m], y [m], yaw [rad])."""
+        self.add_wheel_angles(stamp_ns, *self._poses.update(pose))
+
+    def add_wheel_angles(self, stamp_ns: int, left_rad: float, right_rad: float) -> None:
+        self._submit(self.frontend.add_wheels(stamp_ns, left_rad, right_rad))
+
+    def add_scan(self, scan: LaserScanData) -> None:
+        if self.frozen:
+            self.counts['scans_while_frozen'] += 1
+            return
+        self._submit(self.frontend.add_scan(scan))
+
+    def _submit(self, jobs: list[KeyframeJob]) -> None:
+        if not jobs or self.frozen:
+            return
+        # Keyframe selection predicts the motion with the latest wheel parameters.
+        self.frontend.wheel_params = tuple(float(v) for v in self.worker.prediction_params()[:3])
+        for job in jobs:
+            if not self._threaded:
+                self.frontend.accept(job)
+                self.worker.process(job)
+            elif self.worker.submit(job):
+                self.frontend.accept(job)
+            else:
+                self.counts['keyframe_queue_full'] += 1
+
+    # -- control ---------------------------------------------------------------------------
+    def freeze(self, on: bool) -> None:
+        """Stop collecting scans; resuming starts a new keyframe chain."""
+        if self.frozen and not on:
+            self.frontend.restart_chain()
+            self.worker.restart_chain()
+        self.frozen = on
+
+    def reset(self) -> None:
+        """Drop all samples, odometry, counts and the estimate; collect again."""
+        self.frozen = False
+        self.frontend.reset()
+        self.frontend.counts.clear()
+        self.counts.clear()
+        self._poses.reset()
+        self.worker.reset()
+
+    def all_counts(self) -> dict[str, int]:
+        """Every counter of the pipeline: front-end, worker and this class's."""
+        merged = Counter(self.frontend.counts) + self.counts
+        merged.update(self.worker.status().counts)
+        return dict(merged)
+
+    def rejected_intervals(self) -> int:
+        """Keyframe intervals lost before the estimator (its outliers are counted apart):
+        failed matches, intervals over odometry gaps, dropped keyframes, unusable keyframe
+        scans, internal errors. Per-scan and per-message rejections are not intervals."""
+        return sum(v for k, v in self.all_counts().items()
+                   if k.startswith(INTERVAL_LOSSES))
+
+    def context(self, *, source: str) -> CalibrationContext:
+        """What the files record besides the result (see :func:`outputs.save_outputs`)."""
+        odo, node = self.odometry_config, self.node_config
+        return CalibrationContext(
+            nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
+            nominal_wheel_base_m=odo.nominal_wheel_base_m, base_frame=node.base_frame,
+            laser_frame=self.laser_frame, samples_rejected=self.rejected_intervals(),
+            source=source, initial_laser_pose=(node.initial_laser_x_m, node.initial_laser_y_m,
+                                               node.initial_laser_yaw_rad))
+
+    def samples(self) -> list[MotionSample]:
+        """The motion samples collected so far (after the queued keyframes, when threaded)."""
+        if self._threaded:
+            self.worker.wait_idle(WAIT_IDLE_S)
+        return self.worker.samples()
+
+    def estimate(self, *, refine: bool | None = None) -> CalibrationResult:
+        """The estimate on all samples so far; ``refine`` defaults to
+        ``estimator.refine_on_save``. Raises CalibrationError (DegenerateDataError says what
+        to drive)."""
+        refine = self.node_config.refine_on_save if refine is None else refine
+        return self.final_estimate(self.samples(), refine=refine)
+
+    def final_estimate(self, samples: list[MotionSample], *, refine: bool) -> CalibrationResult:
+        """Estimate on ``samples`` (e.g. ``worker.samples()``) with the configured outlier
+        rejection. Raises CalibrationError (the samples stay)."""
+        return self.worker.solve(dataclasses.replace(self.estimator_config, refine=refine),
+                                 samples)
+

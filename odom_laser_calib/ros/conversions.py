@@ -1,0 +1,70 @@
+"""Core types → ROS messages (the node's outputs). Inputs are read by :mod:`messages`."""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.io.report import DISPLAY
+
+
+def ns_to_stamp(stamp_ns: int) -> Time:
+    return Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000))
+
+
+def calibration_array(result: CalibrationResult) -> Float64MultiArray:
+    """7×6 row-major: row 0 the estimate (m, rad), rows 1–6 its covariance."""
+    data = np.vstack([result.estimate.params, result.estimate.covariance])
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='rows', size=7, stride=42),
+                      MultiArrayDimension(label='r_L,r_R,b,l_x,l_y,l_theta', size=6, stride=6)]
+    msg.layout.data_offset = 0
+    msg.data = [float(v) for v in data.ravel()]
+    return msg
+
+
+def laser_pose_message(result: CalibrationResult, *, frame_id: str,
+                       stamp_ns: int) -> PoseWithCovarianceStamped:
+    """The laser pose in ``frame_id``; covariance filled for x, y and yaw (indices 0, 1, 5)."""
+    x, y, yaw = (float(v) for v in result.estimate.params[3:6])
+    msg = PoseWithCovarianceStamped()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    cov = np.zeros((6, 6))
+    block = result.estimate.covariance[3:6, 3:6]
+    for a, i in enumerate((0, 1, 5)):
+        for b, j in enumerate((0, 1, 5)):
+            cov[i, j] = block[a, b]
+    msg.pose.covariance = [float(v) for v in cov.ravel()]
+    return msg
+
+
+def diagnostics_message(*, name: str, stamp: Time, state: str, level: bytes, summary: str,
+                        values: Sequence[tuple[str, str]]) -> DiagnosticArray:
+    """One DiagnosticStatus; ``level`` is DiagnosticStatus.OK, WARN or ERROR."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    status = DiagnosticStatus(level=level, name=name, message=summary,
+                              hardware_id='odom_laser_calib')
+    status.values = [KeyValue(key='state', value=state)] + \
+        [KeyValue(key=k, value=v) for k, v in values]
+    msg.status = [status]
+    return msg
+
+
+def estimate_values(result: CalibrationResult) -> list[tuple[str, str]]:
+    """``(name, 'value ± 1σ unit')`` for the six parameters, in display units."""
+    out = []
+    for name, v, s in zip(PARAM_NAMES, result.estimate.params, result.estimate.std):
+        label, unit, k = DISPLAY[name]
+        out.append((name, f'{v * k:.3f} ± {s * k:.3f} {unit}'))
+    return out

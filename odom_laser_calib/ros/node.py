@@ -1,0 +1,332 @@
+"""The ROS 2 calibration node: live calibration during teleop; freeze and save by service.
+
+Subscriptions convert and hand over to the :class:`~odom_laser_calib.pipeline.Frontend`
+(keyframe selection, cheap); keyframes go through a bounded queue to the
+:class:`~odom_laser_calib.worker.CalibrationWorker` thread (PL-ICP, estimator). A timer
+publishes ``~/calibration``, ``~/laser_pose``, ``/diagnostics`` and the read-only
+``calibration.*`` parameters; services ``~/save``, ``~/freeze`` and ``~/reset`` control it.
+All timing inside comes from message stamps.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import traceback
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState, LaserScan
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.io.atomic import OutputPathError
+from odom_laser_calib.io.outputs import save_outputs
+from odom_laser_calib.parameters import (
+    NODE_NAME,
+    PARAMETERS,
+    RESULT_PARAMETERS,
+    ParamSpec,
+    build_configs,
+)
+from odom_laser_calib.pipeline.calibrator import Calibrator
+from odom_laser_calib.pipeline.worker import WorkerStatus
+from odom_laser_calib.ros.conversions import (
+    calibration_array,
+    diagnostics_message,
+    estimate_values,
+    laser_pose_message,
+)
+from odom_laser_calib.ros.util import descriptor, run_node
+
+#: Parameters that may change while running (read at the time they are used).
+MUTABLE_PARAMETERS = frozenset({'output.directory'})
+#: How long ~/save waits for the ICP queue to drain [s].
+SAVE_DRAIN_TIMEOUT_S = 30.0
+#: Output timer period [s]: new estimates are published this often at most.
+PUBLISH_PERIOD_S = 0.5
+#: Repeated warnings are logged at most this often [s].
+LOG_THROTTLE_S = 5.0
+#: Odometry messages the subscription buffers while the node is busy (10 s at 100 Hz).
+ODOMETRY_QUEUE_DEPTH = 1000
+#: Sensor-data QoS (best effort, so best-effort drivers are received) with room for a few
+#: seconds of scans at 40 Hz while the node is busy; the default depth 5 loses scans then.
+SCAN_QOS = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
+                      durability=qos_profile_sensor_data.durability,
+                      history=qos_profile_sensor_data.history)
+
+
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    choices = f" (one of {', '.join(spec.choices)})" if spec.choices else ''
+    return descriptor(spec.name, spec.description + unit + choices, default=spec.default,
+                      lo=spec.min_value, hi=spec.max_value,
+                      read_only=spec.name not in MUTABLE_PARAMETERS)
+
+
+def _result_default(name: str) -> Any:
+    """A result parameter's value before the first estimate."""
+    return 0 if name.endswith('samples') else \
+        [0.0] * 36 if name.endswith('covariance') else math.nan
+
+
+class CalibrationNode(Node):
+    """``odom_laser_calib``: see the module docstring and the README for the interface."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        values = {s.name: self.declare_parameter(s.name, s.default, _descriptor(s)).value
+                  for s in PARAMETERS}
+        self._check_choices(values)
+        cfg = build_configs(values)
+        self._odom_cfg, self._node_cfg = cfg['odometry'], cfg['node']
+        for name, description in RESULT_PARAMETERS:
+            default: Any = _result_default(name)
+            self.declare_parameter(name, default, ParameterDescriptor(
+                name=name, description=description + ' (read-only, set by the node)',
+                read_only=True))
+
+        # Guards the calibrator's input side. main() spins one thread, so it is uncontended
+        # there; it keeps the node correct under a MultiThreadedExecutor (composition).
+        self._lock = threading.Lock()
+        self._calibrator = Calibrator(cfg, threaded=True, log=self._log)
+        self._worker = self._calibrator.worker
+        self._published_sequence = -1
+
+        inputs = MutuallyExclusiveCallbackGroup()
+        services = MutuallyExclusiveCallbackGroup()
+        outputs = MutuallyExclusiveCallbackGroup()
+        if self._odom_cfg.source == 'odom':
+            self.create_subscription(Odometry, 'odom', self._on_odom, ODOMETRY_QUEUE_DEPTH,
+                                     callback_group=inputs)
+        else:
+            self.create_subscription(JointState, 'joint_states', self._on_joint_states,
+                                     ODOMETRY_QUEUE_DEPTH, callback_group=inputs)
+        self.create_subscription(LaserScan, 'scan', self._on_scan, SCAN_QOS,
+                                 callback_group=inputs)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._calibration_pub = self.create_publisher(Float64MultiArray, '~/calibration', latched)
+        self._pose_pub = self.create_publisher(PoseWithCovarianceStamped, '~/laser_pose', latched)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_service(Trigger, '~/save', self._on_save, callback_group=services)
+        self.create_service(SetBool, '~/freeze', self._on_freeze, callback_group=services)
+        self.create_service(Trigger, '~/reset', self._on_reset, callback_group=services)
+        self.create_timer(PUBLISH_PERIOD_S, self._on_timer, callback_group=outputs)
+        self.get_logger().info(
+            f'calibrating from {self._odom_cfg.source} and scan; drive straight runs, turns in '
+            f'place and arcs; call ~/save to freeze and write {self._node_cfg.output_directory}')
+
+    # -- set-up helpers --------------------------------------------------------------------
+    @staticmethod
+    def _check_choices(values: dict[str, Any]) -> None:
+        for spec in PARAMETERS:
+            if spec.choices and values[spec.name] not in spec.choices:
+                raise ValueError(f'parameter {spec.name} is {values[spec.name]!r}; '
+                                 f'expected one of {", ".join(spec.choices)}')
+
+    def _log(self, level: str, message: str) -> None:
+        """The pipeline's log: warnings throttled per message text (data can repeat a fault
+        at the scan rate)."""
+        logger = self.get_logger()
+        if level == 'warn':
+            logger.warning(message, throttle_duration_sec=LOG_THROTTLE_S)
+        else:
+            logger.info(message)
+
+    def destroy_node(self) -> None:
+        self._calibrator.stop()
+        super().destroy_node()
+
+    # -- inputs ----------------------------------------------------------------------------
+    def _on_odom(self, msg: Odometry) -> None:
+        with self._lock:
+            problem = self._calibrator.add_odometry_message(msg)
+        self._warn(problem)
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        with self._lock:
+            problem = self._calibrator.add_joint_state_message(msg)
+        self._warn(problem)
+
+    def _on_scan(self, msg: LaserScan) -> None:
+        with self._lock:
+            problem = self._calibrator.add_scan_message(msg)
+        self._warn(problem)
+
+    def _warn(self, problem: str) -> None:
+        if problem:
+            self.get_logger().warning(problem, throttle_duration_sec=LOG_THROTTLE_S)
+
+    # -- outputs ---------------------------------------------------------------------------
+    def _on_timer(self) -> None:
+        status = self._worker.status()
+        if status.result is not None and status.sequence != self._published_sequence:
+            self._published_sequence = status.sequence
+            self._publish_result(status.result, status.last_stamp_ns)
+        self._diagnostics_pub.publish(self._diagnostics(status))
+
+    def _publish_result(self, result: CalibrationResult, stamp_ns: int) -> None:
+        self._calibration_pub.publish(calibration_array(result))
+        self._pose_pub.publish(laser_pose_message(result, frame_id=self._node_cfg.base_frame,
+                                                  stamp_ns=stamp_ns))
+        p = result.estimate.params
+        params = [Parameter(name, value=float(v)) for (name, _), v in
+                  zip(RESULT_PARAMETERS[:6], p)]
+        params.append(Parameter('calibration.covariance',
+                                value=[float(v) for v in result.estimate.covariance.ravel()]))
+        params.append(Parameter('calibration.samples', value=int(result.n_inliers)))
+        self._set_result_parameters(params)
+
+    def _set_result_parameters(self, params: list[Parameter]) -> None:
+        """The node's own update of its read-only result parameters: set with their
+        descriptors given, which is how rclpy (7.1) applies values without the read-only
+        check that keeps everyone else from setting them."""
+        result = self._set_parameters_atomically_common(
+            params, {q.name: self.describe_parameter(q.name) for q in params})
+        if not result.successful:
+            self.get_logger().error(f'cannot update the calibration.* parameters: '
+                                    f'{result.reason}', throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _clear_result_parameters(self) -> None:
+        self._set_result_parameters(
+            [Parameter(name, value=_result_default(name)) for name, _ in RESULT_PARAMETERS])
+
+    def _state(self, has_result: bool) -> str:
+        with self._lock:
+            frozen = self._calibrator.frozen
+        return 'frozen' if frozen else 'estimating' if has_result else 'collecting'
+
+    def _diagnostics(self, status: WorkerStatus) -> DiagnosticArray:
+        with self._lock:
+            counts = self._calibrator.all_counts()
+        result = status.result
+        state = self._state(result is not None)
+        rejected = {k: v for k, v in counts.items()
+                    if k not in ('samples_collected', 'samples_evicted')
+                    and not k.startswith('beams_')}
+        values = [('samples_collected', str(status.n_samples)),
+                  ('samples_evicted', str(counts.get('samples_evicted', 0))),
+                  ('worker', 'running' if self._worker.alive else 'STOPPED')]
+        values += [('samples_used', str(result.n_inliers if result else 0)),
+                  ('samples_used', str(result.n_inliers if result else 0)),
+                  ('samples_rejected_as_outliers',
+                   str(result.n_samples - result.n_inliers if result else 0))]
+        values += [(f'rejected.{k}', str(v)) for k, v in sorted(rejected.items())]
+        values += [(f'invalid_beams.{k[6:]}', str(v)) for k, v in sorted(counts.items())
+                   if k.startswith('beams_')]
+        if result is not None:
+            values += estimate_values(result)
+            advice = result.observability.summary()
+        else:
+            advice = (f'collecting: {status.n_samples} samples so far; drive straight runs, '
+                      'turns in place and arcs')
+        if status.error:  # the last re-estimation failed: say why, beside the older estimate
+            advice = f'{status.error} ({advice})' if result is None else \
+                f'last re-estimation failed: {status.error}; the estimate shown is older'
+            values.append(('last_error', status.error))
+        values.append(('advice', advice))
+        level = DiagnosticStatus.OK if result is not None and result.observability.sufficient \
+            else DiagnosticStatus.WARN
+        return diagnostics_message(name=f'{NODE_NAME}: calibration',
+                                   stamp=self.get_clock().now().to_msg(), state=state,
+                                   level=level, summary=f'{state}: {advice}', values=values)
+
+    # -- services --------------------------------------------------------------------------
+    def _on_freeze(self, request: SetBool.Request, response: SetBool.Response
+                   ) -> SetBool.Response:
+        with self._lock:
+            self._calibrator.freeze(bool(request.data))
+        response.success = True
+        response.message = 'frozen: collecting stopped' if request.data else 'collecting'
+        return response
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        del request
+        with self._lock:
+            self._calibrator.reset()  # waits for a keyframe in progress, then drops all
+        self._clear_result_parameters()
+        self._published_sequence = -1
+        response.success = True
+        response.message = 'all samples dropped; collecting again'
+        return response
+
+    def _on_save(self, request: Trigger.Request, response: Trigger.Response
+                 ) -> Trigger.Response:
+        """Freeze, final estimate, files. Never raises: an unexpected failure is answered
+        with success false, and the samples stay for the next call."""
+        del request
+        try:
+            return self._save(response)
+        except Exception as exc:  # noqa: BLE001 - a service must answer, and keep the samples
+            self.get_logger().error(f'~/save failed: {exc!r}\n{traceback.format_exc()}')
+            response.success = False
+            response.message = (f'not saved: internal error {type(exc).__name__}: {exc}. The '
+                                f'samples are kept ({self._worker.status().n_samples}); the '
+                                'log has the details.')
+            return response
+
+    def _save(self, response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            self._calibrator.freeze(True)
+        if not self._worker.wait_idle(SAVE_DRAIN_TIMEOUT_S):
+            response.success = False
+            response.message = (f'not saved: the ICP worker still has '
+                                f'{self._worker.status().queued} keyframes queued after '
+                                f'{SAVE_DRAIN_TIMEOUT_S:.0f} s; call ~/save again.')
+            return response
+        samples = self._worker.samples()
+        try:
+            result = self._calibrator.final_estimate(samples,
+                                                     refine=self._node_cfg.refine_on_save)
+        except CalibrationError as exc:
+            response.success = False
+            response.message = (f'not saved: {exc} The {len(samples)} samples are kept: call '
+                                '~/freeze false, keep driving, then ~/save again.')
+            return response
+        directory = str(self.get_parameter('output.directory').value)
+        status = self._worker.status()
+        with self._lock:
+            context = self._calibrator.context(source=f'{NODE_NAME} ~/save')
+        try:
+            paths = save_outputs(directory, result, samples, context)
+        except OutputPathError as exc:
+            response.success = False
+            response.message = (f'not saved: {exc}. Set a writable output.directory '
+                                f'(ros2 param set {self.get_fully_qualified_name()} '
+                                'output.directory /some/dir) and call ~/save again; the '
+                                f'{len(samples)} samples are kept.')
+            return response
+        self._publish_result(result, status.last_stamp_ns)
+        response.success = True
+        response.message = str(paths['calibration'])
+        self.get_logger().info(f'saved {paths["calibration"]} and {paths["samples"]} '
+                               f'({result.n_inliers} of {result.n_samples} samples used)')
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run odom_laser_calib calibration_node``.
+
+    A SingleThreadedExecutor: the callbacks are cheap (matching and solving run in the worker
+    thread), and rclpy 7.1's MultiThreadedExecutor dispatches far fewer callbacks per second
+    (measured here: it fell behind 120 messages/s, where the single-threaded one kept up with
+    300), which loses odometry at 100 Hz. ~/save blocks the inputs while it solves; it has
+    frozen collection first, and the subscriptions' queues hold what arrives meanwhile.
+    """
+    return run_node(CalibrationNode, name=NODE_NAME, args=args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
+

@@ -1,0 +1,118 @@
+"""PL-ICP on real indoor scans: the Intel Research Lab and ACES CARMEN logs.
+
+The logs' poses are SLAM-corrected, so the relative pose of two scans is a ground truth good
+to about a centimetre and a few tenths of a degree (../shared/data/README.md); tolerances
+against it are set by that, and the matcher's own precision is checked by loop consistency
+(i -> i+1 -> i+2 against i -> i+2), which needs no ground truth.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from carmen import DATA_DIR, flaser_scans
+
+from odom_laser_calib.config import IcpConfig
+from odom_laser_calib.core import se2
+from odom_laser_calib.matching import plicp
+from odom_laser_calib.matching.scan import preprocess
+
+LOGS = ('intel-corrected.log.gz', 'aces-corrected.log.gz')
+
+#: Against the corrected poses (themselves good to ~1 cm, a few tenths of a degree).
+MEDIAN_ERR_TOL_M = 0.04
+MEDIAN_ERR_TOL_RAD = math.radians(0.5)
+#: Fraction of consecutive pairs that must match (the rest: corridors, reported degenerate).
+MIN_SUCCESS_FRACTION = 0.9
+#: Loop consistency of three matches, median, per log (measured: Intel 5.5 mm 0.10°,
+#: ACES 12.5 mm 0.18°).
+LOOP_TOL = {'intel-corrected.log.gz': (0.01, math.radians(0.2)),
+            'aces-corrected.log.gz': (0.02, math.radians(0.3))}
+#: Guess noise of the odometry-like test.
+GUESS_NOISE_XY_M = 0.05
+GUESS_NOISE_THETA_RAD = math.radians(3.0)
+#: Guesses off by up to this, uniformly: half the basin stated for ordinary indoor scans,
+#: as these logs are mostly long corridors with sparse features.
+BASIN_XY_M = 0.15
+BASIN_THETA_RAD = math.radians(7.5)
+#: A result farther than this from the corrected poses counts as wrong.
+WRONG_TOL_M = 0.1
+#: Per log: fewest matches, most wrong ones, as fractions of the pairs (measured: Intel
+#: 94.6 % and 1.7 %, ACES 92.7 % and 5.5 %).
+BASIN_RATES = {'intel-corrected.log.gz': (0.9, 0.03), 'aces-corrected.log.gz': (0.88, 0.08)}
+
+CONFIG = IcpConfig()
+
+
+@lru_cache(maxsize=None)
+def _load(name: str) -> tuple[list[plicp.ReferenceScan], np.ndarray]:
+    path = DATA_DIR / name
+    if not path.exists():
+        pytest.skip(f'{path} not found: the real-data logs live in ../shared/data beside the project')
+    refs, poses = [], []
+    for scan, pose in flaser_scans(path):
+        refs.append(plicp.ReferenceScan.build(preprocess(scan), CONFIG))
+        poses.append(pose)
+    return refs, np.array(poses)
+
+
+def _error(truth, estimate) -> tuple[float, float]:
+    d = se2.between(truth, estimate)
+    return math.hypot(d[0], d[1]), abs(d[2])
+
+
+@pytest.mark.parametrize('name', LOGS)
+def test_consecutive_scans_from_noisy_guesses(name):
+    refs, poses = _load(name)
+    rng = np.random.default_rng(1)
+    errors, failures = [], {}
+    for i in range(1, len(refs)):
+        truth = se2.between(poses[i - 1], poses[i])
+        guess = truth + np.array([rng.normal(0, GUESS_NOISE_XY_M), rng.normal(0, GUESS_NOISE_XY_M),
+                                  rng.normal(0, GUESS_NOISE_THETA_RAD)])
+        result = plicp.match(refs[i - 1], refs[i], guess, CONFIG)
+        if result.ok:
+            errors.append(_error(truth, result.pose))
+        else:
+            failures[result.failure] = failures.get(result.failure, 0) + 1
+            assert np.isnan(result.pose).all()
+    errors = np.array(errors)
+    assert len(errors) >= MIN_SUCCESS_FRACTION * (len(refs) - 1), failures
+    assert np.median(errors[:, 0]) <= MEDIAN_ERR_TOL_M
+    assert np.median(errors[:, 1]) <= MEDIAN_ERR_TOL_RAD
+
+
+@pytest.mark.parametrize('name', LOGS)
+def test_three_matches_close_a_loop(name):
+    refs, poses = _load(name)
+    gaps = []
+    for i in range(0, len(refs) - 2, 3):
+        r01, r12, r02 = (plicp.match(refs[i + a], refs[i + b], se2.between(poses[i + a], poses[i + b]), CONFIG)
+                         for a, b in ((0, 1), (1, 2), (0, 2)))
+        if r01.ok and r12.ok and r02.ok:
+            gaps.append(_error(r02.pose, se2.compose(r01.pose, r12.pose)))
+    gaps = np.array(gaps)
+    assert len(gaps) >= 0.5 * (len(refs) // 3)
+    tol_m, tol_rad = LOOP_TOL[name]
+    assert np.median(gaps[:, 0]) <= tol_m
+    assert np.median(gaps[:, 1]) <= tol_rad
+
+
+@pytest.mark.parametrize('name', LOGS)
+def test_poor_guesses(name):
+    refs, poses = _load(name)
+    rng = np.random.default_rng(2)
+    ok = wrong = 0
+    for i in range(1, len(refs)):
+        truth = se2.between(poses[i - 1], poses[i])
+        guess = truth + np.array([rng.uniform(-BASIN_XY_M, BASIN_XY_M), rng.uniform(-BASIN_XY_M, BASIN_XY_M),
+                                  rng.uniform(-BASIN_THETA_RAD, BASIN_THETA_RAD)])
+        result = plicp.match(refs[i - 1], refs[i], guess, CONFIG)
+        if result.ok:
+            ok += 1
+            wrong += _error(truth, result.pose)[0] > WRONG_TOL_M
+    min_ok, max_wrong = BASIN_RATES[name]
+    assert ok >= min_ok * (len(refs) - 1)
+    assert wrong <= max_wrong * (len(refs) - 1)

@@ -1,0 +1,189 @@
+"""The simulated_robot ROS 2 node with real rclpy: in-process and as a separate process.
+
+Every test has its own rclpy Context, and this test process its own ROS_DOMAIN_ID (derived
+from the pid, also passed to the subprocess), so concurrent test runs do not hear each other.
+"""
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.exceptions import InvalidParameterValueException  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from repo import ROOT
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState, LaserScan  # noqa: E402
+
+from odom_laser_calib.sim import DEFAULT_START_NS  # noqa: E402
+from odom_laser_calib.sim.node import SimulatedRobotNode  # noqa: E402
+
+#: Share of the messages on reliable topics a subscriber must get (discovery may miss the first).
+RELIABLE_SHARE = 0.9
+#: Share of the best-effort scans a subscriber must get.
+BEST_EFFORT_SHARE = 0.7
+#: Wall-clock limit of any spin loop [s].
+SPIN_DEADLINE_S = 8.0
+
+
+@pytest.fixture
+def context():
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+class Listener:
+    """A second node that records every message of the simulator's topics with its arrival time."""
+
+    def __init__(self, context: Context) -> None:
+        self.node = rclpy.create_node('sim_listener', context=context)
+        self.messages: dict[str, list] = defaultdict(list)
+        self.arrival_s: dict[str, list] = defaultdict(list)
+        best_effort = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+        for topic, kind, qos in (('odom', Odometry, 200), ('joint_states', JointState, 200),
+                                 ('scan', LaserScan, best_effort), ('/clock', Clock, 200)):
+            self.node.create_subscription(kind, topic, self._recorder(topic), qos)
+
+    def _recorder(self, topic: str):
+        def record(msg) -> None:
+            self.messages[topic].append(msg)
+            self.arrival_s[topic].append(time.monotonic())
+        return record
+
+
+def _stamp_ns(msg) -> int:
+    stamp = msg.header.stamp if hasattr(msg, 'header') else msg.clock
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _spin(executor: SingleThreadedExecutor, done, *, drain_s: float = 0.3) -> None:
+    deadline = time.monotonic() + SPIN_DEADLINE_S
+    while time.monotonic() < deadline and not done():
+        executor.spin_once(timeout_sec=0.02)
+    drain = time.monotonic() + drain_s
+    while time.monotonic() < drain:
+        executor.spin_once(timeout_sec=0.02)
+
+
+def _run_in_process(context: Context, overrides: dict):
+    listener = Listener(context)
+    sim = SimulatedRobotNode(context=context, parameter_overrides=[
+        Parameter(name, value=value) for name, value in overrides.items()])
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        executor.add_node(sim)
+        executor.add_node(listener.node)
+        _spin(executor, lambda: sim.finished)
+        return sim, listener
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+        listener.node.destroy_node()
+
+
+def test_node_publishes_odometry_joint_states_scans_and_clock_at_the_requested_pace(context):
+    sim, listener = _run_in_process(context, {'duration_s': 3.0, 'rate_factor': 10.0,
+                                              'publish_clock': True, 'start_delay_s': 0.5})
+    assert sim.finished
+    published = sim.publisher.counts
+    assert published['odom'] == published['joint_states'] == 3 * 50 + 1
+    assert published['scan'] == 29
+    got = listener.messages
+    assert len(got['odom']) >= RELIABLE_SHARE * published['odom']
+    assert len(got['joint_states']) >= RELIABLE_SHARE * published['joint_states']
+    assert len(got['scan']) >= BEST_EFFORT_SHARE * published['scan']
+    assert len(got['/clock']) >= RELIABLE_SHARE * published['clock']
+    for topic in ('odom', 'joint_states', 'scan', '/clock'):
+        stamps = np.array([_stamp_ns(m) for m in got[topic]])
+        assert np.all(np.diff(stamps) > 0), topic
+        assert DEFAULT_START_NS <= stamps[0] < DEFAULT_START_NS + 4_000_000_000
+    odom = got['odom'][-1]
+    assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
+    q = odom.pose.pose.orientation
+    assert math.hypot(q.z, q.w) == pytest.approx(1.0) and q.x == q.y == 0.0
+    assert list(got['joint_states'][-1].name) == ['left_wheel_joint', 'right_wheel_joint']
+    scan = got['scan'][0]
+    assert scan.header.frame_id == 'laser' and len(scan.ranges) == 360
+    assert scan.angle_increment == pytest.approx(2 * math.pi / 360, rel=1e-6)
+    assert scan.time_increment == pytest.approx(0.1 / 360, rel=1e-6)
+    assert scan.angle_max == pytest.approx(scan.angle_min + 359 * scan.angle_increment, rel=1e-6)
+    ranges = np.concatenate([np.asarray(m.ranges) for m in got['scan']])
+    assert np.isnan(ranges).any() and np.isinf(ranges).any() and (ranges == 0.0).any()
+    # The clock runs ahead of (or with) every stamp, so sim-time consumers can use the data.
+    assert _stamp_ns(got['/clock'][-1]) >= _stamp_ns(got['scan'][-1])
+    # 3 s of simulated time at 10x: about 0.3 s of wall time between first and last odometry.
+    wall_s = listener.arrival_s['odom'][-1] - listener.arrival_s['odom'][0]
+    assert 0.2 < wall_s < 1.0
+
+
+def test_joint_states_only_reliable_scans_as_fast_as_possible(context):
+    sim, listener = _run_in_process(context, {
+        'duration_s': 2.0, 'rate_factor': 0.0, 'odometry_source': 'joint_states',
+        'scan_reliable': True, 'start_delay_s': 0.5, 'seed': 7, 'scan_beams': 720})
+    published = sim.publisher.counts
+    assert published['odom'] == 0 and published['clock'] == 0
+    assert not listener.messages['odom'] and not listener.messages['/clock']
+    assert len(listener.messages['joint_states']) >= RELIABLE_SHARE * published['joint_states']
+    assert len(listener.messages['scan']) >= RELIABLE_SHARE * published['scan']
+    assert len(listener.messages['scan'][0].ranges) == 720
+
+
+@pytest.mark.parametrize('name, value, error', [
+    ('odometry_source', 'wheels', ValueError),
+    ('scan_beams', 1, InvalidParameterValueException),
+    ('rate_factor', -1.0, InvalidParameterValueException),
+    ('command_min_s', 5.0, ValueError),
+])
+def test_bad_parameters_are_rejected_with_the_parameter_named(context, name, value, error):
+    with pytest.raises(error, match=name):
+        SimulatedRobotNode(context=context, parameter_overrides=[Parameter(name, value=value)])
+
+
+def _simulated_robot_command() -> list[str]:
+    installed = Path(sys.prefix) / 'lib' / 'odom_laser_calib' / 'simulated_robot'
+    if installed.is_file() and os.access(installed, os.X_OK):
+        return [str(installed)]
+    return [sys.executable, '-m', 'odom_laser_calib.sim.node']
+
+
+def test_executable_publishes_and_exits(context, tmp_path):
+    listener = Listener(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener.node)
+    env = dict(os.environ, ROS_LOG_DIR=str(tmp_path), PYTHONUNBUFFERED='1')
+    proc = subprocess.Popen(_simulated_robot_command() + [
+        '--ros-args', '-p', 'duration_s:=2.0', '-p', 'rate_factor:=4.0'],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _spin(executor, lambda: proc.poll() is not None)
+        output, _ = proc.communicate(timeout=5.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        executor.shutdown()
+        listener.node.destroy_node()
+    assert proc.returncode == 0, output
+    assert 'finished 2.0 s' in output
+    got = listener.messages
+    assert len(got['odom']) >= RELIABLE_SHARE * 101
+    assert len(got['joint_states']) >= RELIABLE_SHARE * 101
+    assert len(got['scan']) >= BEST_EFFORT_SHARE * 19
+    assert got['scan'][0].header.frame_id == 'laser'
