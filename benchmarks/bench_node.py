@@ -1,21 +1,29 @@
 """Benchmark (not a test): the calibration node's CPU cost and memory.
 
 Run: .venv/bin/python benchmarks/bench_node.py [--seconds 60] [--hour-seconds 3600]
+                                              [--dds-seconds 60]
 
-1. CPU time per second of data, 40 Hz × 1081-beam 270° scans and 100 Hz odometry: the node's
-   own subscription callbacks (message conversion, odometry buffer, keyframe selection) are
-   called with pre-built messages as fast as they go, the ICP worker thread matches and
-   re-estimates every ``estimator.update_period``; the process CPU time (all threads) is
-   divided by the seconds of data. Below 1.0 means the node keeps up on one core. The rclpy
-   executor's own dispatch cost is not included (measured apart: about 0.1 ms per message).
-2. Memory after an hour of simulated driving (10 Hz × 360 beams, 50 Hz odometry, generated
+1. End to end, honestly counted: ``calibration_node`` in a process of its own, fed over DDS
+   at real time by a publisher in this process (40 Hz × 1081-beam 270° scans, best effort,
+   and 100 Hz odometry); the node process's CPU time (all its threads: rclpy's executor and
+   deserialisation, the callbacks, the ICP worker, the re-estimations) from /proc, divided
+   by the seconds of data. This is what a robot's computer pays.
+2. The pipeline alone: the node's subscription callbacks called with pre-built messages as
+   fast as they go, the ICP worker matching and re-estimating beside them; process CPU time
+   divided by the seconds of data (the rclpy executor's dispatch is not in it).
+3. Memory after an hour of simulated driving (10 Hz × 360 beams, 50 Hz odometry, generated
    in chunks): resident set size before and after, and the samples kept.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import resource
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import rclpy
 from rclpy.context import Context
@@ -79,6 +87,65 @@ def cpu_per_data_second(seconds: float, context: Context) -> None:
         node.destroy_node()
 
 
+def _process_cpu_s(pid: int) -> float:
+    """utime + stime of a process (all threads) [s], from /proc."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def cpu_end_to_end(seconds: float, domain_id: int) -> None:
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from odom_laser_calib.sim.node import StreamPublisher
+
+    cfg = SimConfig(**LIDAR_270_40HZ, odom_rate_hz=100.0)
+    stream = generate(seconds, cfg)
+    events = [e for e in stream if isinstance(e, (OdomEvent, ScanEvent))]
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    exe = Path(sys.prefix) / 'lib' / 'odom_laser_calib' / 'calibration_node'
+    cmd = [str(exe)] if exe.is_file() else [sys.executable, '-m', 'odom_laser_calib.ros.node']
+    if os.environ.get('OLC_BENCH_NODE'):
+        cmd = os.environ['OLC_BENCH_NODE'].split()
+    out = tempfile.mkdtemp(prefix='bench_node_')
+    node = subprocess.Popen(cmd + ['--ros-args', '-p', f'output.directory:={out}'], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    driver = Node('bench_driver', context=context)
+    publisher = StreamPublisher(driver, odometry_source='odom')
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(driver)
+    try:
+        deadline = time.monotonic() + 30.0
+        while not (driver.count_subscribers('/scan') and driver.count_subscribers('/odom')):
+            executor.spin_once(timeout_sec=0.1)
+            if time.monotonic() > deadline:
+                raise TimeoutError('calibration_node never subscribed')
+        time.sleep(1.0)
+        cpu0, wall0 = _process_cpu_s(node.pid), time.monotonic()
+        t0_ns = events[0].available_ns
+        for ev in events:
+            delay = wall0 + (ev.available_ns - t0_ns) * 1e-9 - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            publisher.publish(ev)
+        time.sleep(2.0)  # the queue drains, the last re-estimation runs
+        cpu, wall = _process_cpu_s(node.pid) - cpu0, time.monotonic() - wall0
+    finally:
+        node.terminate()
+        try:
+            node.wait(10)
+        except subprocess.TimeoutExpired:
+            node.kill()
+            node.wait()
+        driver.destroy_node()
+        rclpy.try_shutdown(context=context)
+    print(f'end to end over DDS: {len(events)} messages ({seconds:.0f} s of data at 1x)')
+    print(f'  node process CPU {cpu:.2f} s in {wall:.1f} s: {cpu / seconds:.3f} s per second of '
+          f'data ({100 * cpu / seconds:.1f} % of one core), rclpy dispatch included')
+
+
 def memory_after(seconds: float, context: Context) -> None:
     cfg = SimConfig()
     node = make_node(context, cfg)
@@ -100,7 +167,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--seconds', type=float, default=60.0)
     parser.add_argument('--hour-seconds', type=float, default=3600.0)
+    parser.add_argument('--dds-seconds', type=float, default=60.0)
     args = parser.parse_args()
+    if args.dds_seconds > 0:
+        cpu_end_to_end(args.dds_seconds, domain_id=98)
     context = Context()
     rclpy.init(context=context, domain_id=99)
     try:

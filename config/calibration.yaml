@@ -29,10 +29,17 @@ odom_laser_calib:
     scan.deskew: true  # motion-compensate scans with odometry over the sweep
     scan.min_range: 0.0  # readings below max(range_min, this) are dropped [m]
     scan.max_range: .inf  # readings above min(range_max, this) are dropped [m]
+    input.time_jump_messages: 5  # consecutive messages stamped before the last one that make a time jump (a bag looping); fewer are rejected on their own [messages]
+    input.max_sweep: 1.0  # scans whose beams span more time than this are rejected (wrong timing fields) [s]
+    input.max_scan_lead: 60.0  # scans stamped more than this after the newest odometry are rejected (another clock) [s]
+    input.max_beams: 100000  # scans with more beams are rejected [beams]
+    input.quaternion_norm_tolerance: 0.01  # odometry quaternions whose norm differs from 1 by more are rejected
     base_frame: 'base_link'  # robot base frame; Odometry child_frame_id
     laser_frame: ''  # expected LaserScan frame_id ('' accepts any)
+    executor: 'events'  # rclpy executor of ros2 run: 'events' (EventsExecutor, far less CPU per message) or 'single' (SingleThreadedExecutor)
     worker.queue_size: 16  # keyframes waiting for the ICP worker; more are dropped and counted [keyframes]
     output.directory: '~/.ros/odom_laser_calib'  # ~/save writes into this directory
+    output.save_implausible: false  # ~/save writes a result that fails the plausibility gate (the diagnostics say why)
     initial.laser_x: 0.0  # laser x guess for ICP predictions until the first estimate [m]
     initial.laser_y: 0.0  # laser y guess for ICP predictions until the first estimate [m]
     initial.laser_yaw: 0.0  # laser yaw guess for ICP predictions until the first estimate [rad]

@@ -147,6 +147,62 @@ class OdometryConfig:
 
 
 @dataclass(frozen=True)
+class InputConfig:
+    """Validation of the input streams before anything is buffered (node ``input.*``).
+
+    Each stream's stamps must increase. A message stamped 0 (an unset header) is rejected.
+    A stamp that goes back is rejected on its own (a stray publisher, another clock);
+    only when ``time_jump_messages`` consecutive messages continue from the earlier time, with
+    none on the old timeline in between, is it a jump (recorded data looping, a clock reset):
+    then odometry and the keyframe chain restart on the new timeline.
+    """
+
+    #: Consecutive messages on an earlier timeline that make a time jump.
+    time_jump_messages: int = 5
+    #: A scan whose beams span more than this (``(n − 1) · time_increment``) is rejected: no
+    #: 2D scanner sweeps that slowly, so its timing fields are wrong [s].
+    max_sweep_s: float = 1.0
+    #: A scan stamped more than this after the newest odometry is rejected before its stamp
+    #: counts for the scan timeline: a scan from another clock, hours ahead, must not make
+    #: every later scan look "behind". Generous: odometry delivered in bursts lags for a
+    #: while when data is played faster than real time (scans then wait, see
+    #: ``OdometryConfig.max_wait_s``) [s].
+    max_scan_lead_s: float = 60.0
+    #: Scans with more beams are rejected before any per-beam work (2D scanners give at most
+    #: a few thousand) [beams].
+    max_beams: int = 100_000
+    #: Odometry orientations whose quaternion norm differs from 1 by more than this are
+    #: rejected (a norm of 2 for a whole drive gave an 11σ error) [-].
+    quaternion_norm_tolerance: float = 0.01
+
+
+@dataclass(frozen=True)
+class PlausibilityConfig:
+    """The gate before a result is published or saved (``core.plausibility``): a result that
+    fails it is reported with what to check and is saved only when forced.
+
+    The bounds are wide: a calibrated robot differs from its nominal values by a few percent,
+    and a working scan matcher on a 2D laser has millimetre, sub-degree noise. Results beyond
+    them come from mismatched inputs (rates, stamps, frames, units), not from the robot.
+    """
+
+    #: Largest ratio of an estimated wheel radius or base to its nominal value (or inverse).
+    max_nominal_ratio: float = 1.5
+    #: Largest ratio of the left and right wheel radius (or inverse).
+    max_left_right_ratio: float = 1.2
+    #: Largest estimated scan-matching noise σ_x, σ_y [m] ...
+    max_noise_std_m: float = 0.02
+    #: ... and σ_θ [rad] (1°).
+    max_noise_std_rad: float = 0.0175
+    #: Largest inlier χ² per degree of freedom when the samples carry covariances [-].
+    max_chi2_per_dof: float = 25.0
+    #: Fewest inliers as a fraction of the samples [-].
+    min_inlier_fraction: float = 0.7
+    #: Largest distance of the laser from the robot's origin, in wheel bases [-].
+    max_laser_distance_wheel_bases: float = 10.0
+
+
+@dataclass(frozen=True)
 class KeyframeConfig:
     """Keyframe selection (node ``keyframes.*``): a scan becomes a keyframe when the robot
     moved or turned enough since the last one, predicted with the current estimate."""
@@ -186,8 +242,13 @@ class NodeConfig:
     deskew: bool = True
     #: Keyframes waiting for the ICP worker; more are dropped and counted.
     queue_size: int = 16
+    #: The rclpy executor main() spins: 'events' (EventsExecutor, the cheaper by far) or
+    #: 'single' (SingleThreadedExecutor, the fallback).
+    executor: str = 'events'
     #: Directory ~/save writes into ('~' is expanded).
     output_directory: str = '~/.ros/odom_laser_calib'
+    #: Let ~/save write a result that fails the plausibility gate (PlausibilityConfig).
+    save_implausible: bool = False
     #: Laser pose guess used for ICP predictions until the first estimate [m, m, rad].
     initial_laser_x_m: float = 0.0
     initial_laser_y_m: float = 0.0

@@ -13,9 +13,11 @@ from typing import Any
 from odom_laser_calib.config import (
     EstimatorConfig,
     IcpConfig,
+    InputConfig,
     KeyframeConfig,
     NodeConfig,
     OdometryConfig,
+    PlausibilityConfig,
     ScanConfig,
 )
 
@@ -25,7 +27,8 @@ NODE_NAME = 'odom_laser_calib'
 #: Section name → the dataclass holding that section's defaults.
 SECTIONS: dict[str, type] = {'odometry': OdometryConfig, 'keyframes': KeyframeConfig,
                              'estimator': EstimatorConfig, 'icp': IcpConfig,
-                             'scan': ScanConfig, 'node': NodeConfig}
+                             'scan': ScanConfig, 'input': InputConfig,
+                             'plausibility': PlausibilityConfig, 'node': NodeConfig}
 
 
 @dataclass(frozen=True)
@@ -105,11 +108,29 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        'readings below max(range_min, this) are dropped', 'm', 0.0, 1000.0),
     _p('scan.max_range', 'scan', 'max_range_m',
        'readings above min(range_max, this) are dropped', 'm', 0.0, float('inf')),
+    _p('input.time_jump_messages', 'input', 'time_jump_messages',
+       'consecutive messages stamped before the last one that make a time jump (a bag '
+       'looping); fewer are rejected on their own', 'messages', 1, 1000),
+    _p('input.max_sweep', 'input', 'max_sweep_s',
+       'scans whose beams span more time than this are rejected (wrong timing fields)', 's',
+       0.0, 10.0),
+    _p('input.max_scan_lead', 'input', 'max_scan_lead_s',
+       'scans stamped more than this after the newest odometry are rejected (another clock)',
+       's', 0.0, 3600.0),
+    _p('input.max_beams', 'input', 'max_beams', 'scans with more beams are rejected', 'beams',
+       2, 10000000),
+    _p('input.quaternion_norm_tolerance', 'input', 'quaternion_norm_tolerance',
+       'odometry quaternions whose norm differs from 1 by more are rejected', '', 0.0, 1.0),
     _p('base_frame', 'node', 'base_frame', 'robot base frame; Odometry child_frame_id'),
     _p('laser_frame', 'node', 'laser_frame', "expected LaserScan frame_id ('' accepts any)"),
+    _p('executor', 'node', 'executor',
+       "rclpy executor of ros2 run: 'events' (EventsExecutor, far less CPU per message) or "
+       "'single' (SingleThreadedExecutor)", choices=('events', 'single')),
     _p('worker.queue_size', 'node', 'queue_size',
        'keyframes waiting for the ICP worker; more are dropped and counted', 'keyframes', 1, 10000),
     _p('output.directory', 'node', 'output_directory', '~/save writes into this directory'),
+    _p('output.save_implausible', 'node', 'save_implausible',
+       '~/save writes a result that fails the plausibility gate (the diagnostics say why)'),
     _p('initial.laser_x', 'node', 'initial_laser_x_m',
        'laser x guess for ICP predictions until the first estimate', 'm', -100.0, 100.0),
     _p('initial.laser_y', 'node', 'initial_laser_y_m',

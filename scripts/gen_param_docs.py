@@ -1,6 +1,7 @@
 """Print the node's parameters as the README table or as config/calibration.yaml.
 
-Run: .venv/bin/python scripts/gen_param_docs.py table   # paste into README.md
+Run: .venv/bin/python scripts/gen_param_docs.py table   # print the README's table
+     .venv/bin/python scripts/gen_param_docs.py readme  # replace it in README.md
      .venv/bin/python scripts/gen_param_docs.py yaml > config/calibration.yaml
 Both come from odom_laser_calib.parameters (defaults from odom_laser_calib.config); a test
 checks that README.md and config/calibration.yaml agree with it.
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 from odom_laser_calib.parameters import NODE_NAME, PARAMETERS, RESULT_PARAMETERS
 
@@ -46,6 +48,17 @@ def params_yaml() -> str:
     return '\n'.join(lines) + '\n'
 
 
+def update_readme(path: Path) -> None:
+    """Replace the parameter table and the read-only list in the README with :func:`table`."""
+    text = path.read_text()
+    start = text.index('| parameter | default | unit | range | description |')
+    end = text.index('\n#', start)  # the next heading
+    path.write_text(text[:start] + table() + '\n\n' + text[end:].lstrip('\n'))
+
+
 if __name__ == '__main__':
     what = sys.argv[1] if len(sys.argv) > 1 else 'table'
-    print(table() if what == 'table' else params_yaml(), end='' if what == 'yaml' else '\n')
+    if what == 'readme':
+        update_readme(Path(__file__).resolve().parents[1] / 'README.md')
+    else:
+        print(table() if what == 'table' else params_yaml(), end='' if what == 'yaml' else '\n')

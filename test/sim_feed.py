@@ -1,10 +1,15 @@
-"""Feeding simulator events straight to a Calibrator (the node's pipeline, without DDS)."""
+"""Feeding simulator events straight to a Calibrator (the node's pipeline, without DDS), and
+measuring what comes out against the simulator's ground truth."""
 from __future__ import annotations
 
 from typing import Callable, Iterable
 
+import numpy as np
+
+from odom_laser_calib.core import se2
+from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.pipeline.calibrator import Calibrator
-from odom_laser_calib.sim.stream import JointEvent, OdomEvent, ScanEvent
+from odom_laser_calib.sim.stream import JointEvent, OdomEvent, ScanEvent, laser_poses
 
 
 def feed(calibrator: Calibrator, events: Iterable, *, source: str = 'odom',
@@ -20,3 +25,27 @@ def feed(calibrator: Calibrator, events: Iterable, *, source: str = 'odom',
             calibrator.add_scan(ev.scan)
             if after_scan is not None:
                 after_scan()
+
+
+def truth_array(stream) -> np.ndarray:
+    """The six true parameters of a simulated drive, in PARAM_NAMES order."""
+    return np.array([stream.truth[n] for n in PARAM_NAMES])
+
+
+def z_scores(result, stream) -> np.ndarray:
+    """(estimate − truth) / reported σ, per parameter."""
+    return (result.estimate.params - truth_array(stream)) / result.estimate.std
+
+
+def laser_motion_errors_m(samples, stream) -> np.ndarray:
+    """Per sample, the distance [m] between its scan-matched laser motion and the TRUE laser
+    motion over the interval its wheel steps cover (``start_ns`` plus their duration): large
+    when a sample pairs the wheel motion of one interval with the laser motion of another."""
+    traj, cfg = stream.trajectory, stream.config
+    out = np.empty(len(samples))
+    for k, s in enumerate(samples):
+        t = np.array([s.start_ns, s.start_ns + int(round(s.wheel_steps[:, 2].sum() * 1e9))])
+        t = np.minimum(t, traj.times_ns[-1])
+        a, b = laser_poses(traj.pose_at(t), cfg)
+        out[k] = float(np.hypot(*(s.laser_motion[:2] - se2.between(a, b)[:2])))
+    return out

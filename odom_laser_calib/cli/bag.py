@@ -24,7 +24,7 @@ from typing import Any, TextIO
 
 from odom_laser_calib.cli.args import non_negative_int, positive_float
 from odom_laser_calib.core.likelihood import PARAM_NAMES
-from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.errors import CalibrationError, ImplausibleResultError
 from odom_laser_calib.io.report import format_result
 from odom_laser_calib.parameters import build_configs
 
@@ -91,6 +91,8 @@ def add_arguments(subparsers: Any) -> None:
                      help='directory for calibration.yaml and samples.jsonl '
                           '(default: <bag>_calibration beside the bag)')
     bag.add_argument('--no-progress', action='store_true', help='no progress line')
+    bag.add_argument('--force', action='store_true',
+                     help='write the files even when the result fails the plausibility gate')
     bag.set_defaults(run=run_bag)
 
     from odom_laser_calib.sim.bag import BAG_FORMATS, ODOMETRY_SOURCES
@@ -149,6 +151,12 @@ def run_bag(args: argparse.Namespace) -> int:
     if truth_list is not None:
         run = dataclasses.replace(run, context=dataclasses.replace(
             run.context, truth={n: truth[n] for n in PARAM_NAMES}))
+    if not run.plausibility.ok:
+        print(format_result(run.result, truth=truth_list), file=sys.stderr)
+        message = f'the result is {run.plausibility.summary()}'
+        if not args.force:
+            raise ImplausibleResultError(f'{message}. Nothing written (--force writes it).')
+        print(f'odom-laser-calib bag: {message}; written anyway (--force)', file=sys.stderr)
     paths = save_bag_outputs(output, run)
     read = ', '.join(f'{topic} {n}' for topic, n in run.messages.items())
     rejected = {k: v for k, v in sorted(run.counts.items())
@@ -158,6 +166,9 @@ def run_bag(args: argparse.Namespace) -> int:
     print(format_result(run.result, truth=truth_list))
     print()
     print(f'odometry from {source}; messages read: {read}')
+    lost = ', '.join(f'{k} {v}' for k, v in run.missing.items() if v)
+    if lost:
+        print(f'missing (gaps in the stamps): {lost}')
     if rejected:
         print('rejected: ' + ', '.join(f'{k} {v}' for k, v in rejected.items()))
     print(f'time: {_format_timings(run.timings)}')

@@ -10,6 +10,8 @@ exact complex-step derivatives of the motion model.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -85,24 +87,24 @@ def compose_segments(steps: NDArray, offsets: NDArray[np.int64]) -> NDArray:
                      np.add.reduceat(theta, starts)], axis=-1)
 
 
-def wheel_rotations_from_motion(motion: ArrayLike, *, radius_m: float,
-                                wheel_base_m: float) -> NDArray[np.float64]:
-    """Invert :func:`arc_motion` for equal nominal radii: body motions ``(..., 3)`` → ``(..., 2)``.
+def wheel_rotations_from_motion(motion: tuple[float, float, float], *, radius_m: float,
+                                wheel_base_m: float) -> tuple[float, float]:
+    """Invert :func:`arc_motion` for equal nominal radii: one body motion ``(x, y, θ)`` [m, m,
+    rad] → ``(Δφ_L, Δφ_R)`` [rad].
 
-    Used to recover wheel rotations ``(Δφ_L, Δφ_R)`` [rad] from the pose increments of a robot's
-    own odometry, which was integrated with the nominal ``radius_m`` and ``wheel_base_m``. The
-    arc length is the chord over ``sinc(Δθ/2)``; its sign comes from the chord's direction
+    Used to recover wheel rotations from the pose increments of a robot's own odometry, which
+    was integrated with the nominal ``radius_m`` and ``wheel_base_m``; it runs for every
+    odometry message, so it is plain floats (numpy's per-call cost would dominate). The arc
+    length is the chord over ``sinc(Δθ/2)``; its sign comes from the chord's direction
     relative to the mean heading, so reverse driving gives negative rotations.
     """
-    m = np.asarray(motion, dtype=float)
-    dth = m[..., 2]
+    x, y, dth = (float(v) for v in motion)
     half = 0.5 * dth
-    # Forward component of the chord along the mean heading of the arc.
-    along = m[..., 0] * np.cos(half) + m[..., 1] * np.sin(half)
-    ds = along / sinc(half)
-    dphi_r = (ds + 0.5 * wheel_base_m * dth) / radius_m
-    dphi_l = (ds - 0.5 * wheel_base_m * dth) / radius_m
-    return np.stack([dphi_l, dphi_r], axis=-1)
+    # Forward component of the chord along the mean heading of the arc, over sinc(half).
+    along = x * math.cos(half) + y * math.sin(half)
+    ds = along if half == 0.0 else along * half / math.sin(half)
+    return ((ds - 0.5 * wheel_base_m * dth) / radius_m,
+            (ds + 0.5 * wheel_base_m * dth) / radius_m)
 
 
 def integrate_path(steps: NDArray, *, radius_left_m: float, radius_right_m: float,

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
 from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.outputs import save_outputs
@@ -150,6 +151,10 @@ class BagCalibration:
     #: Messages read per topic.
     messages: dict[str, int]
     timings: BagTimings = field(default_factory=BagTimings)
+    #: The plausibility gate's verdict on ``result`` (see ``core.plausibility``).
+    plausibility: Plausibility = Plausibility(())
+    #: Messages the stamps say never reached the bag, per stream.
+    missing: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass
@@ -286,7 +291,9 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
     context = calibrator.context(source=f'odom-laser-calib bag {p}')
     return BagCalibration(bag_path=p, result=result, samples=samples,
                           counts=calibrator.all_counts(), context=context,
-                          messages=feed.messages, timings=feed.timings)
+                          messages=feed.messages, timings=feed.timings,
+                          plausibility=calibrator.plausibility(result),
+                          missing=calibrator.frontend.missing)
 
 
 def _summary(feed: _Feed, calibrator: Calibrator) -> str:

@@ -2,8 +2,13 @@
 
 One class serves the node (``threaded=True``: keyframes go through the bounded queue to the
 ICP worker thread) and offline use, bags and tests (``threaded=False``: each keyframe is
-processed in the caller), so both run the very same keyframe selection, deskew, PL-ICP and
-estimator. Not thread-safe on the input side: the node calls it under its own lock.
+processed in the caller), so both run the very same input checks, keyframe selection,
+deskew, PL-ICP, estimator and plausibility gate. Not thread-safe on the input side: the node
+calls it under its own lock.
+
+Counters: :attr:`Calibrator.received` (messages per stream), :meth:`Calibrator.all_counts`
+(every rejection by reason), :attr:`Calibrator.ignored` (scans while frozen: not a fault)
+and ``frontend.missing`` (messages the stamps say never arrived).
 """
 from __future__ import annotations
 
@@ -15,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.plausibility import Plausibility, assess_plausibility
 from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.matching.scan import LaserScanData
 from odom_laser_calib.parameters import build_configs
@@ -26,7 +32,6 @@ from odom_laser_calib.pipeline.messages import (
     laser_scan_to_data,
     odometry_pose,
 )
-from odom_laser_calib.pipeline.odom_buffer import WheelAnglesFromPoses
 from odom_laser_calib.pipeline.worker import CalibrationWorker
 
 
@@ -64,10 +69,10 @@ class Calibrator:
         configs = build_configs({}) if configs is None else configs
         odo, node = configs['odometry'], configs['node']
         self.odometry_config, self.node_config = odo, node
+        self.input_config, self.plausibility_config = configs['input'], configs['plausibility']
         self.estimator_config = configs['estimator']
-        self.frontend = Frontend(odo, configs['keyframes'], log=log)
-        self._poses = WheelAnglesFromPoses(nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
-                                           nominal_wheel_base_m=odo.nominal_wheel_base_m)
+        self._keyframe_config, self._log = configs['keyframes'], log
+        self.frontend = Frontend(odo, self._keyframe_config, self.input_config, log=log)
         initial = np.array([odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
                             odo.nominal_wheel_base_m, node.initial_laser_x_m,
                             node.initial_laser_y_m, node.initial_laser_yaw_rad])
@@ -78,11 +83,16 @@ class Calibrator:
                                         queue_size=node.queue_size,
                                         update_period_s=node.update_period_s,
                                         update_min_growth=node.update_min_growth,
-                                        initial_params=initial, log=log)
+                                        initial_params=initial, plausibility=self.plausibility,
+                                        log=log)
         self._threaded = threaded
         self.frozen = False
         self.counts: Counter[str] = Counter()
-        self.laser_frame_seen = 'laser'
+        self.received: Counter[str] = Counter()
+        self.ignored: Counter[str] = Counter()
+        #: The frames the first accepted messages carried: scans and odometry from another
+        #: frame later are a second publisher on the topic, and are rejected.
+        self._frames: dict[str, str] = {}
         if threaded:
             self.worker.start()
 
@@ -103,12 +113,17 @@ class Calibrator:
 
     def add_odometry_message(self, msg: Any) -> str:
         """A nav_msgs/Odometry; returns '' or why it was ignored (and counts the reason)."""
+        self.received['odometry'] += 1
         child, base = str(msg.child_frame_id), self.node_config.base_frame
         if child and child != base:
             return self._reject('odom_wrong_frame', f'Odometry child_frame_id {child!r} is '
                                 f'not base_frame {base!r}: message ignored (set base_frame)')
+        problem = self._frame_changed('odometry', str(msg.header.frame_id), 'header.frame_id')
+        if problem:
+            return self._reject('odom_frame_changed', problem)
         try:
-            stamp_ns, pose = odometry_pose(msg)
+            stamp_ns, pose = odometry_pose(
+                msg, quaternion_norm_tolerance=self.input_config.quaternion_norm_tolerance)
         except MessageError as exc:
             return self._reject('odom_invalid', str(exc))
         self.add_odometry_pose(stamp_ns, pose)
@@ -116,6 +131,7 @@ class Calibrator:
 
     def add_joint_state_message(self, msg: Any) -> str:
         """A sensor_msgs/JointState with the wheel joints; returns '' or why it was ignored."""
+        self.received['joint_states'] += 1
         try:
             stamp_ns, left, right = joint_state_wheels(msg, self.odometry_config.left_wheel_joint,
                                                        self.odometry_config.right_wheel_joint)
@@ -126,15 +142,26 @@ class Calibrator:
 
     def add_scan_message(self, msg: Any) -> str:
         """A sensor_msgs/LaserScan; returns '' or why it was ignored."""
+        self.received['scan'] += 1
         frame, expected = str(msg.header.frame_id), self.node_config.laser_frame
         if expected and frame != expected:
             return self._reject('scan_wrong_frame', f'LaserScan frame_id {frame!r} is not '
                                 f"laser_frame {expected!r}: scan ignored (set laser_frame, or "
                                 "'' for any)")
-        if frame:
-            self.laser_frame_seen = frame
+        problem = self._frame_changed('scan', frame, 'frame_id')
+        if problem:
+            return self._reject('scan_frame_changed', problem + " (set laser_frame to choose "
+                                'the scanner)')
         self.add_scan(laser_scan_to_data(msg))
         return ''
+
+    def _frame_changed(self, stream: str, frame: str, field_name: str) -> str:
+        """'' while a stream keeps the frame of its first message, else why not."""
+        first = self._frames.setdefault(stream, frame)
+        if frame == first:
+            return ''
+        return (f'{stream} {field_name} {frame!r} differs from the {first!r} of the first '
+                f'messages: two publishers on one topic? {frame!r} messages ignored')
 
     def _reject(self, reason: str, message: str) -> str:
         self.counts[reason] += 1
@@ -142,20 +169,21 @@ class Calibrator:
 
     @property
     def laser_frame(self) -> str:
-        """The configured laser frame, else the one the scans carry."""
-        return self.node_config.laser_frame or self.laser_frame_seen
+        """The configured laser frame, else the one the scans carry ('laser' before any)."""
+        return self.node_config.laser_frame or self._frames.get('scan') or 'laser'
 
     # -- inputs ----------------------------------------------------------------------------
     def add_odometry_pose(self, stamp_ns: int, pose: tuple[float, float, float]) -> None:
         """A base pose of the robot's own odometry (x [m], y [m], yaw [rad])."""
-        self.add_wheel_angles(stamp_ns, *self._poses.update(pose))
+        self._submit(self.frontend.add_pose(stamp_ns, pose))
 
     def add_wheel_angles(self, stamp_ns: int, left_rad: float, right_rad: float) -> None:
+        """Cumulative wheel angles [rad] at ``stamp_ns``."""
         self._submit(self.frontend.add_wheels(stamp_ns, left_rad, right_rad))
 
     def add_scan(self, scan: LaserScanData) -> None:
         if self.frozen:
-            self.counts['scans_while_frozen'] += 1
+            self.ignored['scans_while_frozen'] += 1
             return
         self._submit(self.frontend.add_scan(scan))
 
@@ -166,12 +194,10 @@ class Calibrator:
         self.frontend.wheel_params = tuple(float(v) for v in self.worker.prediction_params()[:3])
         for job in jobs:
             if not self._threaded:
-                self.frontend.accept(job)
                 self.worker.process(job)
-            elif self.worker.submit(job):
-                self.frontend.accept(job)
-            else:
+            elif not self.worker.submit(job):
                 self.counts['keyframe_queue_full'] += 1
+                self.frontend.restart_chain()
 
     # -- control ---------------------------------------------------------------------------
     def freeze(self, on: bool) -> None:
@@ -184,14 +210,15 @@ class Calibrator:
     def reset(self) -> None:
         """Drop all samples, odometry, counts and the estimate; collect again."""
         self.frozen = False
-        self.frontend.reset()
-        self.frontend.counts.clear()
-        self.counts.clear()
-        self._poses.reset()
+        self.frontend = Frontend(self.odometry_config, self._keyframe_config, self.input_config,
+                                 log=self._log)
+        for counter in (self.counts, self.received, self.ignored):
+            counter.clear()
+        self._frames.clear()
         self.worker.reset()
 
     def all_counts(self) -> dict[str, int]:
-        """Every counter of the pipeline: front-end, worker and this class's."""
+        """Every rejection counter of the pipeline: front-end, worker and this class's."""
         merged = Counter(self.frontend.counts) + self.counts
         merged.update(self.worker.status().counts)
         return dict(merged)
@@ -213,6 +240,13 @@ class Calibrator:
             source=source, initial_laser_pose=(node.initial_laser_x_m, node.initial_laser_y_m,
                                                node.initial_laser_yaw_rad))
 
+    def plausibility(self, result: CalibrationResult) -> Plausibility:
+        """The plausibility gate (:mod:`odom_laser_calib.core.plausibility`) for ``result``."""
+        odo = self.odometry_config
+        return assess_plausibility(result, nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
+                                   nominal_wheel_base_m=odo.nominal_wheel_base_m,
+                                   config=self.plausibility_config)
+
     def samples(self) -> list[MotionSample]:
         """The motion samples collected so far (after the queued keyframes, when threaded)."""
         if self._threaded:
@@ -222,7 +256,7 @@ class Calibrator:
     def estimate(self, *, refine: bool | None = None) -> CalibrationResult:
         """The estimate on all samples so far; ``refine`` defaults to
         ``estimator.refine_on_save``. Raises CalibrationError (DegenerateDataError says what
-        to drive)."""
+        to drive). Check :meth:`plausibility` before trusting it."""
         refine = self.node_config.refine_on_save if refine is None else refine
         return self.final_estimate(self.samples(), refine=refine)
 
@@ -231,4 +265,3 @@ class Calibrator:
         rejection. Raises CalibrationError (the samples stay)."""
         return self.worker.solve(dataclasses.replace(self.estimator_config, refine=refine),
                                  samples)
-

@@ -4,9 +4,15 @@
 previous keyframe with PL-ICP from the odometry prediction ``⊖ℓ ⊕ r(wheels) ⊕ ℓ`` (Censi et
 al. 2013, eq. 2) under the current estimate, and appends a
 :class:`~odom_laser_calib.core.samples.MotionSample`. Every rejection is counted by its reason.
+
+A sample is made only when the job's wheel steps start at the collector's own reference scan
+(``KeyframeJob.reference_stamp_ns``), so its wheel and laser motions cover one interval. A
+sample whose interval overlaps a kept one's is data time played again (a bag in a loop) and is
+dropped: counting it twice would shrink σ without new information.
 """
 from __future__ import annotations
 
+import bisect
 from collections import Counter, deque
 from dataclasses import dataclass, field
 
@@ -23,6 +29,37 @@ from odom_laser_calib.matching.scan import PreparedScan, deskew, preprocess
 from odom_laser_calib.pipeline.frontend import KeyframeJob
 from odom_laser_calib.pipeline.keyframes import Decision
 
+#: Intervals overlapping by less than this are neighbours, not a replay [ns].
+REPLAY_TOLERANCE_NS = 1_000_000
+
+
+@dataclass
+class CoveredTime:
+    """The data time ``[start, end)`` [ns] of the kept samples, for replay detection."""
+
+    _starts: list[int] = field(default_factory=list)
+    _ends: list[int] = field(default_factory=list)
+
+    def overlaps(self, start_ns: int, end_ns: int) -> bool:
+        """True when ``[start, end)`` overlaps a kept interval by more than the tolerance."""
+        i = bisect.bisect_left(self._starts, end_ns - REPLAY_TOLERANCE_NS)
+        # Kept intervals do not overlap each other, so only the one before i can reach start.
+        return i > 0 and self._ends[i - 1] > start_ns + REPLAY_TOLERANCE_NS
+
+    def add(self, start_ns: int, end_ns: int) -> None:
+        i = bisect.bisect_left(self._starts, start_ns)
+        self._starts.insert(i, start_ns)
+        self._ends.insert(i, end_ns)
+
+    def remove(self, start_ns: int) -> None:
+        i = bisect.bisect_left(self._starts, start_ns)
+        if i < len(self._starts) and self._starts[i] == start_ns:
+            del self._starts[i], self._ends[i]
+
+    def clear(self) -> None:
+        self._starts.clear()
+        self._ends.clear()
+
 
 @dataclass
 class SampleCollector:
@@ -37,11 +74,13 @@ class SampleCollector:
     counts: Counter[str] = field(default_factory=Counter)
     _reference: ReferenceScan | None = None
     _reference_stamp_ns: int = 0
+    _covered: CoveredTime = field(default_factory=CoveredTime)
 
     def reset(self, *, drop_samples: bool) -> None:
         self._reference = None
         if drop_samples:
             self.samples.clear()
+            self._covered.clear()
 
     def restart_chain(self) -> None:
         self._reference = None
@@ -65,6 +104,13 @@ class SampleCollector:
         self._reference, self._reference_stamp_ns = current, job.scan.stamp_ns
         if job.decision is not Decision.KEYFRAME or previous is None or job.steps.shape[0] == 0:
             return 'reference'
+        if previous_stamp != job.reference_stamp_ns:  # e.g. the job in between was dropped
+            self.counts['interval_chain_mismatch'] += 1
+            return 'interval_chain_mismatch'
+        end_ns = job.scan.stamp_ns
+        if self._covered.overlaps(previous_stamp, end_ns):
+            self.counts['samples_replayed'] += 1
+            return 'samples_replayed'
         robot = compose_segments(
             arc_motion(job.steps[:, 0], job.steps[:, 1], radius_left_m=params[0],
                        radius_right_m=params[1], wheel_base_m=params[2]),
@@ -77,8 +123,9 @@ class SampleCollector:
         cov = np.array(result.covariance) if self.use_scan_covariance else None
         self.samples.append(MotionSample(job.steps.copy(), np.array(result.pose), cov,
                                          start_ns=previous_stamp))
+        self._covered.add(previous_stamp, end_ns)
         if len(self.samples) > self.max_samples:
-            self.samples.popleft()
+            self._covered.remove(self.samples.popleft().start_ns)
             self.counts['samples_evicted'] += 1
         self.counts['samples_collected'] += 1
         return 'sample'

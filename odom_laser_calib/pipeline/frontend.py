@@ -1,27 +1,36 @@
 """The front end of the pipeline (cheap, runs in the subscription callbacks).
 
-:class:`Frontend` buffers wheel angles, holds each scan until odometry covers its sweep, and
-selects keyframes, emitting :class:`KeyframeJob` s for the ICP worker
+:class:`Frontend` checks each input stream's stamps (:class:`StampGuard`), buffers wheel
+angles, holds each scan until odometry covers its sweep, and selects keyframes, emitting
+:class:`KeyframeJob` s for the ICP worker
 (:class:`~odom_laser_calib.pipeline.collector.SampleCollector`). Every rejection is counted
 by its reason.
+
+Pairing: every job names the keyframe its wheel steps start at (``reference_stamp_ns``), and
+the reference moves the moment a job is emitted, so that scans released together (odometry
+slower than the laser, a burst, a scan that waited) are each judged against the one before.
+The collector makes a sample only when its own reference scan is that keyframe: the wheel
+motion and the laser motion of a sample always cover the same interval.
 """
 from __future__ import annotations
 
 import math
+import statistics
 from collections import Counter, deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from odom_laser_calib.config import KeyframeConfig, OdometryConfig
+from odom_laser_calib.config import InputConfig, KeyframeConfig, OdometryConfig
 from odom_laser_calib.core.odometry import merge_similar_steps
-from odom_laser_calib.matching.scan import LaserScanData, beam_times_ns
+from odom_laser_calib.matching.scan import LaserScanData
 from odom_laser_calib.pipeline.keyframes import Decision, KeyframeSelector
 from odom_laser_calib.pipeline.odom_buffer import (
     OdometryCoverageError,
     OdometryGapError,
+    WheelAnglesFromPoses,
     WheelOdometryBuffer,
     path_steps,
 )
@@ -36,13 +45,16 @@ def no_log(level: str, message: str) -> None:
 
 @dataclass(frozen=True)
 class KeyframeJob:
-    """A keyframe scan for the ICP worker. ``steps`` (K, 3) are the wheel sub-steps since the
-    previous keyframe (empty when ``decision`` is not KEYFRAME: the scan only becomes the new
-    reference); ``sweep_times_ns`` (J + 1,) and ``sweep_steps`` (J, 3) the odometry from the
-    scan stamp to the end of its sweep, for deskewing."""
+    """A keyframe scan for the ICP worker.
+
+    ``steps`` (K, 3) are the wheel sub-steps from the keyframe stamped ``reference_stamp_ns``
+    to this scan's stamp (``decision`` KEYFRAME; otherwise empty and no reference: the scan
+    only becomes the next reference); ``sweep_times_ns`` (J + 1,) and ``sweep_steps`` (J, 3)
+    the odometry from the scan stamp to the end of its sweep, for deskewing."""
 
     decision: Decision
     scan: LaserScanData
+    reference_stamp_ns: int | None
     steps: NDArray[np.float64]
     sweep_times_ns: NDArray[np.int64]
     sweep_steps: NDArray[np.float64]
@@ -50,95 +62,228 @@ class KeyframeJob:
 
 
 def sweep_end_ns(scan: LaserScanData) -> int:
-    """Time of the last beam, ``stamp + (n − 1) · time_increment`` (as :func:`beam_times_ns`)."""
-    return int(beam_times_ns(scan)[-1]) if scan.n_beams else scan.stamp_ns
+    """Time of the last beam, ``stamp + (n − 1) · time_increment``, rounded to the ns as
+    :func:`~odom_laser_calib.matching.scan.beam_times_ns` rounds it."""
+    if scan.n_beams == 0:
+        return scan.stamp_ns
+    return scan.stamp_ns + int(np.rint((scan.n_beams - 1) * (scan.time_increment_s * 1e9)))
 
 
-def scan_geometry_problem(scan: LaserScanData) -> str:
+def scan_geometry_problem(scan: LaserScanData, config: InputConfig = InputConfig()) -> str:
     """Why the scan's geometry or timing fields are unusable ('' when they are fine)."""
     if not (math.isfinite(scan.angle_min_rad) and math.isfinite(scan.angle_increment_rad)
             and scan.angle_increment_rad != 0.0):
         return (f'angle_min {scan.angle_min_rad} / angle_increment {scan.angle_increment_rad} '
                 'must be finite and the increment non-zero')
+    if scan.n_beams > config.max_beams:
+        return f'{scan.n_beams} beams, more than input.max_beams {config.max_beams}'
+    span_rad = abs(scan.angle_increment_rad) * (scan.n_beams - 1)
+    if span_rad > 2.0 * math.pi + abs(scan.angle_increment_rad) * 1.01:
+        return (f'{scan.n_beams} beams {scan.angle_increment_rad:.6g} rad apart span '
+                f'{math.degrees(span_rad):.1f}°, more than a full turn')
     if not (math.isfinite(scan.time_increment_s) and scan.time_increment_s >= 0.0):
         return f'time_increment {scan.time_increment_s} s must be finite and >= 0'
+    sweep_s = scan.time_increment_s * (scan.n_beams - 1)
+    if sweep_s > config.max_sweep_s:
+        return (f'its {scan.n_beams} beams, time_increment {scan.time_increment_s:.6g} s apart, '
+                f'would take {sweep_s:.3g} s, more than input.max_sweep {config.max_sweep_s} s '
+                f'(scan_time {scan.scan_time_s:.3g} s): the driver\'s timing fields are wrong')
     if math.isnan(scan.range_min_m) or math.isnan(scan.range_max_m):
         return 'range_min / range_max must not be NaN'
     return ''
 
 
-class Frontend:
-    """Odometry buffer, pending scans and keyframe selection. Not thread-safe: one caller."""
+@dataclass
+class StampGuard:
+    """One input stream's timeline: stamps must increase (see :class:`InputConfig`).
 
-    def __init__(self, odometry: OdometryConfig, keyframes: KeyframeConfig, *,
-                 log: Logger = no_log) -> None:
+    :meth:`check` returns '' for a message to use, else the rejection reason: 'stamp_zero',
+    'duplicate_stamp', 'time_backwards' (a message behind the timeline: kept out, nothing
+    reset), or 'time_jump' — the message is the ``jump_messages``-th in a row that continues
+    an earlier timeline with none on the current one in between: the caller restarts on the
+    new timeline (from the next message; :attr:`jump_back_s` says by how much it went back).
+    """
+
+    jump_messages: int
+    last_ns: int | None = None
+    _candidate_ns: int | None = None
+    _candidate_count: int = 0
+    jump_back_s: float = 0.0
+
+    def check(self, stamp_ns: int) -> str:
+        if stamp_ns <= 0:
+            return 'stamp_zero'
+        if self.last_ns is None or stamp_ns > self.last_ns:
+            self.last_ns = stamp_ns
+            self._candidate_ns, self._candidate_count = None, 0
+            return ''
+        if stamp_ns == self.last_ns:
+            return 'duplicate_stamp'
+        if self._candidate_ns is not None and stamp_ns > self._candidate_ns:
+            self._candidate_count += 1
+        else:
+            self._candidate_count = 1
+        self._candidate_ns = stamp_ns
+        if self._candidate_count < self.jump_messages:
+            return 'time_backwards'
+        self.jump_back_s = (self.last_ns - stamp_ns) * 1e-9
+        self.reset()
+        return 'time_jump'
+
+    def reset(self) -> None:
+        self.last_ns, self._candidate_ns, self._candidate_count = None, None, 0
+
+
+@dataclass
+class RateMonitor:
+    """Messages missing from a stream, estimated from gaps in its stamps: a gap longer than
+    1.5 × the median of the last ``window`` periods counts ``round(gap / period) − 1``. The
+    median is renewed every ``renew`` messages (it costs more than the rest of a message)."""
+
+    window: int = 50
+    renew: int = 10
+    missing: int = 0
+    _last_ns: int | None = None
+    _periods: deque = field(default_factory=deque)
+    _median_ns: float | None = None
+    _since_renew: int = 0
+
+    def add(self, stamp_ns: int) -> None:
+        if self._last_ns is not None:
+            period_ns = stamp_ns - self._last_ns
+            if self._median_ns is not None and period_ns > 1.5 * self._median_ns:
+                self.missing += int(round(period_ns / self._median_ns)) - 1
+            self._periods.append(period_ns)
+            if len(self._periods) > self.window:
+                self._periods.popleft()
+            self._since_renew += 1
+            if len(self._periods) >= self.renew and self._since_renew >= self.renew:
+                self._median_ns = float(statistics.median(self._periods))
+                self._since_renew = 0
+        self._last_ns = stamp_ns
+
+    def restart(self) -> None:
+        """After a time jump: forget the last stamp (the period is kept)."""
+        self._last_ns = None
+
+
+class Frontend:
+    """Stamp checks, odometry buffer, pending scans and keyframe selection. Not thread-safe:
+    one caller. ``counts`` holds every rejection by reason; ``missing`` the messages that
+    the stamps say never arrived, per stream ('scan', 'odometry')."""
+
+    def __init__(self, odometry: OdometryConfig, keyframes: KeyframeConfig,
+                 inputs: InputConfig = InputConfig(), *, log: Logger = no_log) -> None:
         self._odometry = odometry
+        self._inputs = inputs
         self._buffer = WheelOdometryBuffer(max_gap_s=odometry.max_gap_s,
                                            buffer_s=odometry.buffer_s)
+        self._poses = WheelAnglesFromPoses(nominal_wheel_radius_m=odometry.nominal_wheel_radius_m,
+                                           nominal_wheel_base_m=odometry.nominal_wheel_base_m)
         self._selector = KeyframeSelector(keyframes)
         self._pending: deque[LaserScanData] = deque()
-        self._last_scan_ns: int | None = None
+        self._guards = {k: StampGuard(inputs.time_jump_messages) for k in ('odometry', 'scan')}
+        self._rates = {k: RateMonitor() for k in ('odometry', 'scan')}
         self._beams: int | None = None
         self._log = log
         self.counts: Counter[str] = Counter()
         self.wheel_params = (odometry.nominal_wheel_radius_m, odometry.nominal_wheel_radius_m,
                              odometry.nominal_wheel_base_m)
 
+    @property
+    def missing(self) -> dict[str, int]:
+        return {k: m.missing for k, m in self._rates.items()}
+
     def reset(self) -> None:
-        """Forget odometry, pending scans and the keyframe chain (not the counts)."""
+        """Forget odometry, pending scans, the stamps and the keyframe chain (not the counts)."""
         self._buffer.clear()
+        self._poses.reset()
         self._selector.reset()
         self._pending.clear()
-        self._last_scan_ns = None
+        for guard in self._guards.values():
+            guard.reset()
+        for rate in self._rates.values():
+            rate.restart()
 
     def restart_chain(self) -> None:
         """The next keyframe starts a new chain (after a freeze, a dropped job, a reset)."""
         self._selector.reset()
 
-    def add_wheels(self, stamp_ns: int, left_rad: float, right_rad: float) -> list[KeyframeJob]:
-        result = self._buffer.append(stamp_ns, left_rad, right_rad)
-        if not result.accepted:
-            self.counts[f'odometry_{result.reason}'] += 1
-            if result.reason == 'time_backwards':
-                self._time_jump('odometry', result.jump_back_s)
+    # -- inputs ----------------------------------------------------------------------------
+    def add_pose(self, stamp_ns: int, pose: tuple[float, float, float]) -> list[KeyframeJob]:
+        """A base pose (x [m], y [m], yaw [rad]) of the robot's own odometry, integrated with
+        the nominal values: turned into wheel angles once its stamp is accepted."""
+        if not self._accept('odometry', stamp_ns):
             return []
-        return self._drain()
+        return self._add_wheels(stamp_ns, *self._poses.update(pose))
+
+    def add_wheels(self, stamp_ns: int, left_rad: float, right_rad: float) -> list[KeyframeJob]:
+        """Cumulative wheel angles [rad] (e.g. sensor_msgs/JointState positions)."""
+        if not self._accept('odometry', stamp_ns):
+            return []
+        return self._add_wheels(stamp_ns, left_rad, right_rad)
 
     def add_scan(self, scan: LaserScanData) -> list[KeyframeJob]:
         if scan.n_beams == 0:
             self.counts['scan_empty'] += 1
             self._log('warn', 'empty LaserScan (no ranges) ignored')
             return []
-        problem = scan_geometry_problem(scan)
+        problem = scan_geometry_problem(scan, self._inputs)
         if problem:
             self.counts['scan_invalid_geometry'] += 1
             self._log('warn', f'LaserScan ignored: {problem}')
             return []
-        if self._last_scan_ns is not None and scan.stamp_ns <= self._last_scan_ns:
-            if scan.stamp_ns == self._last_scan_ns:
-                self.counts['scan_duplicate_stamp'] += 1
-                return []
-            self.counts['scan_time_backwards'] += 1
-            self._time_jump('scan', (self._last_scan_ns - scan.stamp_ns) * 1e-9)
+        latest = self._buffer.latest_ns
+        ahead_s = 0.0 if latest is None else (scan.stamp_ns - latest) * 1e-9
+        if ahead_s > self._inputs.max_scan_lead_s:
+            # Checked before the stamp guard: one scan stamped far in the future must not
+            # become the timeline that every later scan is "behind".
+            self.counts['scan_ahead_of_odometry'] += 1
+            self._log('warn', f'LaserScan stamped {ahead_s:.3f} s after the newest odometry '
+                      f'(more than input.max_scan_lead {self._inputs.max_scan_lead_s} s): scan '
+                      'ignored. Odometry stopped, or the two are stamped on different clocks '
+                      '(use_sim_time on one of them?)')
+            return []
+        if not self._accept('scan', scan.stamp_ns):
+            return []
         if self._beams is not None and scan.n_beams != self._beams:
             self.counts['scan_beam_count_changed'] += 1
             self._log('warn', f'LaserScan beam count changed from {self._beams} to '
                       f'{scan.n_beams}: the keyframe chain restarts with the new scans')
             self._selector.reset()
         self._beams = scan.n_beams
-        self._last_scan_ns = scan.stamp_ns
         self._pending.append(scan)
         return self._drain()
 
-    def accept(self, job: KeyframeJob) -> None:
-        """The job was queued: it is the reference of the next keyframe."""
-        self._selector.accept(job.scan.stamp_ns, job.wheels_rad)
+    def _accept(self, stream: str, stamp_ns: int) -> bool:
+        """The stamp check of one stream; a confirmed time jump resets everything."""
+        guard = self._guards[stream]
+        reason = guard.check(stamp_ns)
+        if not reason:
+            self._rates[stream].add(stamp_ns)
+            return True
+        self.counts[f'{stream}_{reason}'] += 1
+        if reason == 'stamp_zero':
+            self._log('warn', f'{stream} message stamped 0 ignored: its publisher does not set '
+                      'header.stamp (or another publisher shares the topic)')
+        elif reason == 'time_backwards':
+            self._log('warn', f'{stream} message stamped before the last one ignored (another '
+                      'publisher or clock on the topic?); a jump back is accepted after '
+                      f'{guard.jump_messages} consecutive messages on the earlier time')
+        elif reason == 'time_jump':
+            self._log('warn', f'{stream} time jumped back by {guard.jump_back_s:.3f} s '
+                      '(recorded data looping, or a clock reset): odometry and the keyframe '
+                      'chain restart; the samples are kept, and replayed intervals are not '
+                      'counted twice (call ~/reset to drop them)')
+            self.reset()
+        return False
 
-    def _time_jump(self, what: str, back_s: float) -> None:
-        self._log('warn', f'{what} time jumped back by {back_s:.3f} s (recorded data looping, '
-                  'or a clock reset): odometry and the keyframe chain are reset; the samples '
-                  'collected so far are kept (call ~/reset to drop them)')
-        self.reset()
+    def _add_wheels(self, stamp_ns: int, left_rad: float, right_rad: float) -> list[KeyframeJob]:
+        result = self._buffer.append(stamp_ns, left_rad, right_rad)
+        if not result.accepted:  # cannot happen after the stamp guard; counted if it does
+            self.counts[f'odometry_{result.reason}'] += 1
+            return []
+        return self._drain()
 
     def _drain(self) -> list[KeyframeJob]:
         jobs = []
@@ -163,6 +308,11 @@ class Frontend:
     def _select(self, scan: LaserScanData, end_ns: int) -> KeyframeJob | None:
         try:
             wheels = self._buffer.at(scan.stamp_ns)
+            r_l, r_r, b = self.wheel_params
+            decision = self._selector.consider(scan.stamp_ns, wheels, radius_left_m=r_l,
+                                               radius_right_m=r_r, wheel_base_m=b)
+            if decision is Decision.SKIP:  # most scans: no sweep path needed
+                return None
             sweep_times, sweep_wheels = self._buffer.path(scan.stamp_ns, end_ns)
         except OdometryCoverageError:
             self.counts['scan_older_than_odometry'] += 1
@@ -171,20 +321,18 @@ class Frontend:
             self.counts['scan_odometry_gap'] += 1
             self._selector.reset()
             return None
-        r_l, r_r, b = self.wheel_params
-        decision = self._selector.consider(scan.stamp_ns, wheels, radius_left_m=r_l,
-                                           radius_right_m=r_r, wheel_base_m=b)
-        if decision is Decision.SKIP:
-            return None
+        reference = self._selector.reference
+        self._selector.accept(scan.stamp_ns, wheels)  # the next scan is judged against this one
         steps = np.zeros((0, 3))
+        reference_ns = None
         if decision is Decision.KEYFRAME:
             try:
-                steps = merge_similar_steps(
-                    self._buffer.steps(self._selector.reference.stamp_ns, scan.stamp_ns),
-                    tolerance_rad=self._odometry.merge_tolerance_rad)
+                steps = merge_similar_steps(self._buffer.steps(reference.stamp_ns, scan.stamp_ns),
+                                            tolerance_rad=self._odometry.merge_tolerance_rad)
+                reference_ns = reference.stamp_ns
             except (OdometryGapError, OdometryCoverageError) as exc:
                 self.counts['interval_odometry_gap'] += 1
                 self._log('warn', f'keyframe interval dropped: {exc}')
                 decision = Decision.FIRST
-        return KeyframeJob(decision, scan, steps, sweep_times, path_steps(sweep_times, sweep_wheels),
-                           wheels)
+        return KeyframeJob(decision, scan, reference_ns, steps, sweep_times,
+                           path_steps(sweep_times, sweep_wheels), wheels)

@@ -9,13 +9,11 @@ reference, so that a keyframe the ICP queue had no room for does not break the c
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 
-import numpy as np
-
 from odom_laser_calib.config import KeyframeConfig
-from odom_laser_calib.core.odometry import arc_motion
 
 
 class Decision(Enum):
@@ -50,10 +48,14 @@ class KeyframeSelector:
             return Decision.FIRST
         dl = wheels_rad[0] - ref.wheels_rad[0]
         dr = wheels_rad[1] - ref.wheels_rad[1]
-        x, y, th = arc_motion(dl, dr, radius_left_m=radius_left_m,
-                              radius_right_m=radius_right_m, wheel_base_m=wheel_base_m)
+        # The arc of constant wheel speeds (eq. 4): its chord is |ds| sinc(θ/2). Plain floats:
+        # this runs for every scan.
+        ds = 0.5 * (radius_left_m * dl + radius_right_m * dr)
+        th = (radius_right_m * dr - radius_left_m * dl) / wheel_base_m
+        half = 0.5 * th
+        chord = abs(ds) if half == 0.0 else abs(ds * math.sin(half) / half)
         cfg = self._config
-        if np.hypot(x, y) >= cfg.min_translation_m or abs(th) >= cfg.min_rotation_rad:
+        if chord >= cfg.min_translation_m or abs(th) >= cfg.min_rotation_rad:
             return Decision.KEYFRAME
         if (stamp_ns - ref.stamp_ns) * 1e-9 >= cfg.max_interval_s:
             moving = max(abs(dl), abs(dr)) >= cfg.stationary_wheel_rad

@@ -2,6 +2,7 @@
 on rosbags' deserialised ones (``bag``) alike, and imports no message package."""
 from __future__ import annotations
 
+import array
 import math
 from typing import Any
 
@@ -31,15 +32,30 @@ def laser_scan_to_data(msg: Any) -> LaserScanData:
         angle_increment_rad=float(msg.angle_increment),
         time_increment_s=float(msg.time_increment), scan_time_s=float(msg.scan_time),
         range_min_m=float(msg.range_min), range_max_m=float(msg.range_max),
-        ranges_m=np.asarray(msg.ranges, dtype=np.float64), frame_id=str(msg.header.frame_id))
+        ranges_m=_float_array(msg.ranges), frame_id=str(msg.header.frame_id))
 
 
-def odometry_pose(msg: Any) -> tuple[int, tuple[float, float, float]]:
-    """``(stamp_ns, (x [m], y [m], yaw [rad]))`` of a nav_msgs/Odometry's base pose."""
+def _float_array(values: Any) -> np.ndarray:
+    """rclpy's float32[] fields are array.array('f'): read through the buffer (fast), not
+    element by element; rosbags' are numpy arrays already."""
+    if isinstance(values, array.array) and values.typecode == 'f':
+        return np.frombuffer(values, dtype=np.float32).astype(np.float64)
+    return np.asarray(values, dtype=np.float64)
+
+
+def odometry_pose(msg: Any, *, quaternion_norm_tolerance: float = 0.01
+                  ) -> tuple[int, tuple[float, float, float]]:
+    """``(stamp_ns, (x [m], y [m], yaw [rad]))`` of a nav_msgs/Odometry's base pose. Raises
+    MessageError for non-finite values and for an orientation whose quaternion norm is not
+    1 within ``quaternion_norm_tolerance`` (its yaw would be wrong or undefined)."""
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     values = (p.x, p.y, q.x, q.y, q.z, q.w)
     if not all(math.isfinite(v) for v in values):
         raise MessageError('Odometry pose has a non-finite value')
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    if abs(norm - 1.0) > quaternion_norm_tolerance:
+        raise MessageError(f'Odometry orientation quaternion has norm {norm:.4g}, not 1: the '
+                           'publisher does not normalise it (or leaves it unset)')
     return stamp_to_ns(msg.header.stamp), (float(p.x), float(p.y),
                                            yaw_from_quaternion(q.x, q.y, q.z, q.w))
 

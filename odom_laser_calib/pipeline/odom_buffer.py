@@ -9,12 +9,12 @@ motion sample. Times are message stamps in integer nanoseconds.
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from odom_laser_calib.core import se2
 from odom_laser_calib.core.odometry import wheel_rotations_from_motion
 from odom_laser_calib.errors import CalibrationError
 
@@ -135,19 +135,25 @@ class WheelAnglesFromPoses:
     def __init__(self, *, nominal_wheel_radius_m: float, nominal_wheel_base_m: float) -> None:
         self._radius_m = nominal_wheel_radius_m
         self._base_m = nominal_wheel_base_m
-        self._last_pose: NDArray[np.float64] | None = None
-        self._angles = np.zeros(2)
+        self._last_pose: tuple[float, float, float] | None = None
+        self._angles = (0.0, 0.0)
 
     def reset(self) -> None:
         self._last_pose = None
-        self._angles = np.zeros(2)
+        self._angles = (0.0, 0.0)
 
     def update(self, pose: ArrayLike) -> tuple[float, float]:
-        """Wheel angles after this pose (0, 0 at the first pose after a reset)."""
-        p = np.asarray(pose, dtype=float)
+        """Wheel angles after this pose (0, 0 at the first pose after a reset). Plain floats:
+        this runs for every odometry message, where numpy's per-call cost would dominate."""
+        x, y, th = (float(v) for v in pose)
         if self._last_pose is not None:
-            motion = se2.between(self._last_pose, p)
-            self._angles = self._angles + wheel_rotations_from_motion(
-                motion, radius_m=self._radius_m, wheel_base_m=self._base_m)
-        self._last_pose = p
-        return float(self._angles[0]), float(self._angles[1])
+            x0, y0, th0 = self._last_pose
+            c, s = math.cos(th0), math.sin(th0)
+            dx, dy = x - x0, y - y0
+            # The pose increment in the previous base frame (se2.between), then its arc.
+            motion = (c * dx + s * dy, -s * dx + c * dy, math.remainder(th - th0, 2.0 * math.pi))
+            left, right = wheel_rotations_from_motion(motion, radius_m=self._radius_m,
+                                                      wheel_base_m=self._base_m)
+            self._angles = (self._angles[0] + left, self._angles[1] + right)
+        self._last_pose = (x, y, th)
+        return self._angles

@@ -14,12 +14,14 @@ import threading
 import time
 import traceback
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.estimator import CalibrationResult, calibrate
+from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.pipeline.collector import SampleCollector
@@ -36,6 +38,8 @@ class WorkerStatus:
 
     sequence: int
     result: CalibrationResult | None
+    #: The plausibility gate's verdict on ``result`` (None without a result or a gate).
+    plausibility: Plausibility | None
     error: str
     n_samples: int
     counts: dict[str, int]
@@ -51,6 +55,7 @@ class CalibrationWorker:
     def __init__(self, collector: SampleCollector, estimator: EstimatorConfig, *,
                  queue_size: int, update_period_s: float,
                  initial_params: NDArray[np.float64], update_min_growth: float = 0.0,
+                 plausibility: Callable[[CalibrationResult], Plausibility] | None = None,
                  log: Logger = no_log) -> None:
         self._collector = collector
         self._estimator = estimator
@@ -63,6 +68,8 @@ class CalibrationWorker:
         self._collector_lock = threading.Lock()
         self._state_lock = threading.Lock()
         self._result: CalibrationResult | None = None
+        self._check = plausibility
+        self._plausibility: Plausibility | None = None
         self._error = ''
         self._sequence = 0
         self._epoch = 0  # increases with every reset: estimates of older samples are dropped
@@ -108,10 +115,13 @@ class CalibrationWorker:
 
     # -- queries and commands (any thread) -------------------------------------------------
     def prediction_params(self) -> NDArray[np.float64]:
-        """The current estimate if there is one, else the initial guess."""
+        """The current estimate if there is a plausible one, else the initial guess: an
+        implausible estimate must not steer the predictions that start every match."""
         with self._state_lock:
-            result = self._result
-        return self._initial if result is None else result.estimate.params
+            result, plausibility = self._result, self._plausibility
+        if result is None or (plausibility is not None and not plausibility.ok):
+            return self._initial
+        return result.estimate.params
 
     def samples(self) -> list[MotionSample]:
         with self._collector_lock:
@@ -119,7 +129,8 @@ class CalibrationWorker:
 
     def status(self) -> WorkerStatus:
         with self._state_lock:
-            return WorkerStatus(self._sequence, self._result, self._error, self._n_samples,
+            return WorkerStatus(self._sequence, self._result, self._plausibility, self._error,
+                                self._n_samples,
                                 dict(self._counts), self._queue.qsize(), self._last_stamp_ns)
 
     def reset(self) -> None:
@@ -130,6 +141,7 @@ class CalibrationWorker:
             self._collector.counts.clear()
             with self._state_lock:
                 self._result, self._error, self._last_solve_ns = None, '', None
+                self._plausibility = None
                 self._solved_n = 0
                 self._n_samples, self._counts = 0, {}
                 self._sequence += 1
@@ -158,8 +170,9 @@ class CalibrationWorker:
         samples = self.samples() if samples is None else samples
         result = calibrate(MotionSamples.pack(samples, validate=False),
                            config or self._estimator)
+        plausibility = None if self._check is None else self._check(result)
         with self._state_lock:
-            self._result, self._error = result, ''
+            self._result, self._plausibility, self._error = result, plausibility, ''
             self._sequence += 1
         return result
 
@@ -199,8 +212,9 @@ class CalibrationWorker:
         with self._collector_lock:
             self._collector.process(job, params)
             n, counts = len(self._collector.samples), dict(self._collector.counts)
-            due = ((self._last_solve_ns is None
-                    or job.scan.stamp_ns - self._last_solve_ns >= self._update_period_ns)
+            stamp, last = job.scan.stamp_ns, self._last_solve_ns
+            # Data time going back (a bag looping) starts the period again.
+            due = ((last is None or stamp < last or stamp - last >= self._update_period_ns)
                    and n - self._solved_n >= self._update_min_growth * self._solved_n)
             samples = list(self._collector.samples) if due else []
         with self._state_lock:
@@ -219,7 +233,8 @@ class CalibrationWorker:
             with self._state_lock:
                 self._error = str(exc)
             return
+        plausibility = None if self._check is None else self._check(result)
         with self._state_lock:
             if epoch == self._epoch:  # not computed from samples a reset has dropped
-                self._result, self._error = result, ''
+                self._result, self._plausibility, self._error = result, plausibility, ''
                 self._sequence += 1

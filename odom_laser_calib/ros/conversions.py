@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-from typing import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -11,8 +10,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from odom_laser_calib.core.estimator import CalibrationResult
-from odom_laser_calib.core.likelihood import PARAM_NAMES
-from odom_laser_calib.io.report import DISPLAY
+from odom_laser_calib.io.diagnostics import ERROR, OK, WARN, CalibrationStatus
 
 
 def ns_to_stamp(stamp_ns: int) -> Time:
@@ -48,23 +46,18 @@ def laser_pose_message(result: CalibrationResult, *, frame_id: str,
     return msg
 
 
-def diagnostics_message(*, name: str, stamp: Time, state: str, level: bytes, summary: str,
-                        values: Sequence[tuple[str, str]]) -> DiagnosticArray:
-    """One DiagnosticStatus; ``level`` is DiagnosticStatus.OK, WARN or ERROR."""
+#: Diagnostic levels of :mod:`odom_laser_calib.io.diagnostics`.
+LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
+
+
+def diagnostics_message(*, name: str, stamp: Time, report: CalibrationStatus,
+                        hardware_id: str = 'odom_laser_calib') -> DiagnosticArray:
+    """One DiagnosticStatus named ``name``: the report's level, summary, state and values."""
     msg = DiagnosticArray()
     msg.header.stamp = stamp
-    status = DiagnosticStatus(level=level, name=name, message=summary,
-                              hardware_id='odom_laser_calib')
-    status.values = [KeyValue(key='state', value=state)] + \
-        [KeyValue(key=k, value=v) for k, v in values]
+    status = DiagnosticStatus(level=LEVELS[report.level], name=name, message=report.summary,
+                              hardware_id=hardware_id)
+    status.values = [KeyValue(key='state', value=report.state)] + \
+        [KeyValue(key=k, value=v) for k, v in report.values]
     msg.status = [status]
     return msg
-
-
-def estimate_values(result: CalibrationResult) -> list[tuple[str, str]]:
-    """``(name, 'value ± 1σ unit')`` for the six parameters, in display units."""
-    out = []
-    for name, v, s in zip(PARAM_NAMES, result.estimate.params, result.estimate.std):
-        label, unit, k = DISPLAY[name]
-        out.append((name, f'{v * k:.3f} ± {s * k:.3f} {unit}'))
-    return out

@@ -15,7 +15,7 @@ import threading
 import traceback
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -30,6 +30,7 @@ from std_srvs.srv import SetBool, Trigger
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.atomic import OutputPathError
+from odom_laser_calib.io.diagnostics import calibration_status
 from odom_laser_calib.io.outputs import save_outputs
 from odom_laser_calib.parameters import (
     NODE_NAME,
@@ -43,13 +44,12 @@ from odom_laser_calib.pipeline.worker import WorkerStatus
 from odom_laser_calib.ros.conversions import (
     calibration_array,
     diagnostics_message,
-    estimate_values,
     laser_pose_message,
 )
 from odom_laser_calib.ros.util import descriptor, run_node
 
 #: Parameters that may change while running (read at the time they are used).
-MUTABLE_PARAMETERS = frozenset({'output.directory'})
+MUTABLE_PARAMETERS = frozenset({'output.directory', 'output.save_implausible'})
 #: How long ~/save waits for the ICP queue to drain [s].
 SAVE_DRAIN_TIMEOUT_S = 30.0
 #: Output timer period [s]: new estimates are published this often at most.
@@ -170,9 +170,11 @@ class CalibrationNode(Node):
     # -- outputs ---------------------------------------------------------------------------
     def _on_timer(self) -> None:
         status = self._worker.status()
+        plausible = status.plausibility is None or status.plausibility.ok
         if status.result is not None and status.sequence != self._published_sequence:
             self._published_sequence = status.sequence
-            self._publish_result(status.result, status.last_stamp_ns)
+            if plausible:  # an implausible estimate is reported, never published
+                self._publish_result(status.result, status.last_stamp_ns)
         self._diagnostics_pub.publish(self._diagnostics(status))
 
     def _publish_result(self, result: CalibrationResult, stamp_ns: int) -> None:
@@ -201,45 +203,15 @@ class CalibrationNode(Node):
         self._set_result_parameters(
             [Parameter(name, value=_result_default(name)) for name, _ in RESULT_PARAMETERS])
 
-    def _state(self, has_result: bool) -> str:
-        with self._lock:
-            frozen = self._calibrator.frozen
-        return 'frozen' if frozen else 'estimating' if has_result else 'collecting'
-
     def _diagnostics(self, status: WorkerStatus) -> DiagnosticArray:
         with self._lock:
-            counts = self._calibrator.all_counts()
-        result = status.result
-        state = self._state(result is not None)
-        rejected = {k: v for k, v in counts.items()
-                    if k not in ('samples_collected', 'samples_evicted')
-                    and not k.startswith('beams_')}
-        values = [('samples_collected', str(status.n_samples)),
-                  ('samples_evicted', str(counts.get('samples_evicted', 0))),
-                  ('worker', 'running' if self._worker.alive else 'STOPPED')]
-        values += [('samples_used', str(result.n_inliers if result else 0)),
-                  ('samples_used', str(result.n_inliers if result else 0)),
-                  ('samples_rejected_as_outliers',
-                   str(result.n_samples - result.n_inliers if result else 0))]
-        values += [(f'rejected.{k}', str(v)) for k, v in sorted(rejected.items())]
-        values += [(f'invalid_beams.{k[6:]}', str(v)) for k, v in sorted(counts.items())
-                   if k.startswith('beams_')]
-        if result is not None:
-            values += estimate_values(result)
-            advice = result.observability.summary()
-        else:
-            advice = (f'collecting: {status.n_samples} samples so far; drive straight runs, '
-                      'turns in place and arcs')
-        if status.error:  # the last re-estimation failed: say why, beside the older estimate
-            advice = f'{status.error} ({advice})' if result is None else \
-                f'last re-estimation failed: {status.error}; the estimate shown is older'
-            values.append(('last_error', status.error))
-        values.append(('advice', advice))
-        level = DiagnosticStatus.OK if result is not None and result.observability.sufficient \
-            else DiagnosticStatus.WARN
+            c = self._calibrator
+            report = calibration_status(
+                status, frozen=c.frozen, counts=c.all_counts(), received=dict(c.received),
+                missing=c.frontend.missing, ignored=dict(c.ignored),
+                worker_alive=self._worker.alive)
         return diagnostics_message(name=f'{NODE_NAME}: calibration',
-                                   stamp=self.get_clock().now().to_msg(), state=state,
-                                   level=level, summary=f'{state}: {advice}', values=values)
+                                   stamp=self.get_clock().now().to_msg(), report=report)
 
     # -- services --------------------------------------------------------------------------
     def _on_freeze(self, request: SetBool.Request, response: SetBool.Response
@@ -294,6 +266,14 @@ class CalibrationNode(Node):
             response.message = (f'not saved: {exc} The {len(samples)} samples are kept: call '
                                 '~/freeze false, keep driving, then ~/save again.')
             return response
+        plausibility = self._calibrator.plausibility(result)
+        if not plausibility.ok and not self.get_parameter('output.save_implausible').value:
+            response.success = False
+            response.message = (f'not saved: the result is {plausibility.summary()}. The '
+                                f'{len(samples)} samples are kept. To save it anyway: ros2 '
+                                f'param set {self.get_fully_qualified_name()} '
+                                'output.save_implausible true, then ~/save again.')
+            return response
         directory = str(self.get_parameter('output.directory').value)
         status = self._worker.status()
         with self._lock:
@@ -318,11 +298,12 @@ class CalibrationNode(Node):
 def main(args: list[str] | None = None) -> int:
     """``ros2 run odom_laser_calib calibration_node``.
 
-    A SingleThreadedExecutor: the callbacks are cheap (matching and solving run in the worker
-    thread), and rclpy 7.1's MultiThreadedExecutor dispatches far fewer callbacks per second
-    (measured here: it fell behind 120 messages/s, where the single-threaded one kept up with
-    300), which loses odometry at 100 Hz. ~/save blocks the inputs while it solves; it has
-    frozen collection first, and the subscriptions' queues hold what arrives meanwhile.
+    One thread spins the callbacks, which are cheap (matching and solving run in the worker
+    thread), on the executor the ``executor`` parameter names: by default rclpy's
+    EventsExecutor, which dispatches a message for well under half the CPU of the
+    SingleThreadedExecutor (benchmarks/bench_node.py); rclpy 7.1's MultiThreadedExecutor
+    fell behind 120 messages/s here. ~/save blocks the inputs while it solves; it has frozen
+    collection first, and the subscriptions' queues hold what arrives meanwhile.
     """
     return run_node(CalibrationNode, name=NODE_NAME, args=args)
 

@@ -58,7 +58,7 @@ def test_wheel_rotations_invert_nominal_odometry_including_reverse():
     phi = rng.uniform(-3, 3, size=(200, 2))
     motion = arc_motion(phi[:, 0], phi[:, 1], radius_left_m=0.05, radius_right_m=0.05,
                         wheel_base_m=0.3)
-    back = wheel_rotations_from_motion(motion, radius_m=0.05, wheel_base_m=0.3)
+    back = [wheel_rotations_from_motion(m, radius_m=0.05, wheel_base_m=0.3) for m in motion]
     assert np.allclose(back, phi, atol=1e-9)
 
 

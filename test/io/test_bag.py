@@ -318,3 +318,21 @@ def test_progress_bar(stream_cls, live):
     assert text.count('\n') == 1
     assert ('\r' in text) == live
     assert ('50.0 %' in text) == live
+
+
+def test_cli_refuses_an_implausible_result_unless_forced(bags, tmp_path, capsys):
+    """The wheel diameter given as the radius (joint states give absolute wheel angles): the
+    gate names the parameter, nothing is written; --force writes it anyway."""
+    params = tmp_path / 'p.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    odometry.nominal_wheel_radius: 0.1\n')
+    out = tmp_path / 'out'
+    args = ['bag', str(bags['mcap']), '--joint-states-topic', '/joint_states', '--params-file',
+            str(params), '--output', str(out), '--no-progress']
+    assert main(args) == EXIT_UNSOLVABLE
+    err = capsys.readouterr().err
+    assert 'implausible' in err and 'odometry.nominal_wheel_radius' in err
+    assert 'not the diameter' in err and '--force' in err
+    assert not out.exists()
+    assert main(args + ['--force']) == EXIT_OK
+    assert 'written anyway' in capsys.readouterr().err
+    assert (out / 'calibration.yaml').is_file()

@@ -107,8 +107,6 @@ def _drive(fe: Frontend, start_ns: int, seconds: float, speed_rad_s: float = 10.
             jobs += fe.add_wheels(stamp, phi, phi)
         else:
             jobs += fe.add_scan(_scan(stamp))
-        for j in jobs[-1:]:
-            fe.accept(j)
     return jobs
 
 
@@ -137,7 +135,7 @@ def test_frontend_time_jump_back_resets_and_says_so():
     fe, logs = _frontend()
     _drive(fe, T0, 2.0)
     jobs = _drive(fe, T0 - 5_000 * MS, 2.0)  # the recording loops
-    assert fe.counts['odometry_time_backwards'] + fe.counts['scan_time_backwards'] >= 1
+    assert fe.counts['odometry_time_jump'] + fe.counts['scan_time_jump'] >= 1
     assert any('jumped back' in m for m in logs)
     assert jobs and jobs[0].decision is Decision.FIRST
 

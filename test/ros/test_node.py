@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from repo import ROOT
@@ -122,6 +123,32 @@ def test_joint_states_with_reliable_scans(tmp_path, stream):
         _check_against_truth(response.message, stream)
 
 
+def test_an_implausible_estimate_is_reported_not_published_and_saved_only_when_forced(
+        tmp_path, stream):
+    """The wheel diameter given as the nominal radius, with joint states (absolute wheel
+    angles): the diagnostics say ERROR and what to check, ~/calibration stays silent, ~/save
+    refuses until output.save_implausible is set."""
+    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    overrides = _overrides(stream, tmp_path, **{'odometry.source': 'joint_states',
+                                                'odometry.nominal_wheel_radius': 0.1})
+    with Harness(overrides, odometry_source='joint_states', scan_qos=reliable) as h:
+        h.play(stream, rate=10.0)
+        assert h.wait_for(lambda: h.node._worker.status().result is not None, 10.0)
+        h.received['diagnostics'].clear()
+        assert h.wait_for(lambda: h.received['diagnostics'], 5.0)
+        status = h.received['diagnostics'][-1].status[0]
+        values = _status_values(h.received['diagnostics'][-1])
+        assert status.level == DiagnosticStatus.ERROR and values['state'] == 'implausible'
+        assert 'not the diameter' in status.message
+        assert h.received['calibration'] == []
+        response = h.save()
+        assert not response.success and 'output.save_implausible' in response.message
+        assert not (tmp_path / 'calibration.yaml').exists()
+        assert h.set_parameter('output.save_implausible', True)
+        response = h.save()
+        assert response.success, response.message
+
+
 def test_use_sim_time_with_clock(tmp_path, stream):
     """Recorded-data style: /clock drives the node's clock; the calibration only uses stamps."""
     overrides = _overrides(stream, tmp_path, use_sim_time=True)
@@ -148,7 +175,7 @@ def _with_bad_input(stream) -> list:
             ranges = np.array(ev.scan.ranges_m)
             ranges[::2], ranges[1::2] = np.nan, np.inf
             ev = dataclasses.replace(ev, scan=dataclasses.replace(ev.scan, ranges_m=ranges))
-        if isinstance(ev, ScanEvent) and 30.0 <= t < 30.2:
+        if isinstance(ev, ScanEvent) and 30.0 <= t < 31.0:  # 10 scans: best effort may lose some
             s = ev.scan
             ev = dataclasses.replace(ev, scan=dataclasses.replace(
                 s, ranges_m=np.repeat(s.ranges_m, 2), angle_increment_rad=s.angle_increment_rad / 2,
@@ -189,7 +216,7 @@ def test_bad_input_is_counted_and_a_failed_save_loses_nothing(tmp_path, stream):
         values = _status_values(h.received['diagnostics'][-1])
         for key in ('rejected.odom_wrong_frame', 'rejected.scan_beam_count_changed',
                     'invalid_beams.nan', 'invalid_beams.inf'):
-            assert int(values.get(key, 0)) >= 1, (key, values)
+            assert int(values.get(key, 0)) >= 1, (key, sorted(values.items()))
         assert int(values.get('rejected.odometry_time_backwards', 0)) + \
             int(values.get('rejected.scan_time_backwards', 0)) >= 1, values
         assert int(values.get('rejected.interval_odometry_gap', 0)) + \
@@ -203,7 +230,7 @@ def test_freeze_resume_and_reset(tmp_path, stream):
         assert h.freeze(True).success
         h.play(events[:len(events) // 2], rate=10.0)
         # Frozen: the scans arrive (and are counted) but nothing is collected.
-        assert h.wait_for(lambda: h.node._calibrator.counts['scans_while_frozen'] >= 50, 5.0)
+        assert h.wait_for(lambda: h.node._calibrator.ignored['scans_while_frozen'] >= 50, 5.0)
         assert h.node._calibrator.worker.status().n_samples == 0
         assert h.freeze(False).success
         h.play(events[len(events) // 2:], rate=10.0)
