@@ -192,3 +192,15 @@ class NodeConfig:
     initial_laser_x_m: float = 0.0
     initial_laser_y_m: float = 0.0
     initial_laser_yaw_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """How the files of ``~/save`` and ``bag`` are written as one set (``io.atomic``)."""
+
+    #: Hidden directory, inside the output directory, that holds the generations of the file
+    #: set; ``<output>/calibration.yaml`` etc. are symbolic links into its ``current``.
+    state_directory: str = '.odom_laser_calib'
+    #: A save waits this long for another save into the same directory to finish [s].
+    lock_timeout_s: float = 30.0
+
