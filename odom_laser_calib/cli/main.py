@@ -2,8 +2,9 @@
 
 ``odom-laser-calib solve SAMPLES [--outlier-iterations N] [--outlier-fraction F] [--json]
 [--refine | --no-refine] [--both]`` solves a sample file and prints the result table, or one
-JSON object (SI units, radians) with ``--json``. Exit status: 0 solved, 1 the data cannot be
-calibrated (the message says what to drive), 2 unusable input.
+JSON object (SI units, radians) with ``--json``. Exit status:
+0 solved, 1 the data cannot be calibrated (the message says what to drive), 2 unusable input
+(the message names the file and line).
 """
 from __future__ import annotations
 
@@ -16,12 +17,13 @@ import sys
 from typing import Sequence
 
 from odom_laser_calib.cli.args import add_outlier_options
+from odom_laser_calib.cli.inputs import PROG, load_samples, load_truth
 from odom_laser_calib.config import EstimatorConfig
-from odom_laser_calib.core.estimator import calibrate
+from odom_laser_calib.core.estimator import CalibrationResult, calibrate
 from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.core.samples import MotionSamples
 from odom_laser_calib.errors import CalibrationError, DegenerateDataError, ImplausibleResultError
 from odom_laser_calib.io.report import format_result
-from odom_laser_calib.io.samples_file import read_samples
 
 EXIT_OK, EXIT_UNSOLVABLE, EXIT_BAD_INPUT = 0, 1, 2
 #: Modules that add verbs: each has ``add_arguments(subparsers)``, registering its verbs with
@@ -34,10 +36,10 @@ _VERB_MODULES: tuple[str, ...] = tuple(
 def build_parser() -> argparse.ArgumentParser:
     defaults = EstimatorConfig()
     parser = argparse.ArgumentParser(
-        prog='odom-laser-calib',
+        prog=PROG,
         description='Calibrate differential-drive odometry and 2D laser pose (Censi et al. 2013).')
     verbs = parser.add_subparsers(dest='verb', required=True)
-    solve = verbs.add_parser('solve', help='solve a motion sample file (JSON Lines)')
+    solve = verbs.add_parser('solve', help='solve a motion sample file (JSON objects)')
     solve.add_argument('samples', help='sample file: reference format or this package\'s own')
     add_outlier_options(solve)
     solve.add_argument('--refine', action=argparse.BooleanOptionalAction,
@@ -52,19 +54,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def solve_samples(samples: MotionSamples, config: EstimatorConfig) -> CalibrationResult:
+    """The one solve of ``solve``: checks of the result belong here. Raises
+    CalibrationError."""
+    return calibrate(samples, config)
+
+
 def _solve(args: argparse.Namespace) -> int:
-    samples, meta = read_samples(args.samples)
+    sample_file = load_samples(args.samples)
+    truth = load_truth(sample_file)
     config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,
                                  outlier_fraction=args.outlier_fraction,
                                  refine=args.refine or args.both)
-    result = calibrate(samples, config)
-    truth = meta.get('truth')
-    complete = isinstance(truth, dict) and all(n in truth for n in PARAM_NAMES)
-    truth_list = [float(truth[n]) for n in PARAM_NAMES] if complete else None
+    result = solve_samples(sample_file.samples, config)
     if args.json:
         print(json.dumps(result.to_dict(include_closed_form=args.both)))
-    else:
-        print(format_result(result, truth=truth_list, show_closed_form=args.both))
+        return EXIT_OK
+    truth_list = None if truth is None else [truth[n] for n in PARAM_NAMES]
+    print(format_result(result, truth=truth_list, show_closed_form=args.both))
     return EXIT_OK
 
 
@@ -75,10 +82,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _solve(args)
         return int(args.run(args))
     except (DegenerateDataError, ImplausibleResultError) as exc:
-        print(f'odom-laser-calib: cannot calibrate: {exc}', file=sys.stderr)
+        print(f'{PROG}: cannot calibrate: {exc}', file=sys.stderr)
         return EXIT_UNSOLVABLE
     except CalibrationError as exc:
-        print(f'odom-laser-calib: {exc}', file=sys.stderr)
+        print(f'{PROG}: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
 
 

@@ -16,12 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from odom_laser_calib.cli.args import add_outlier_options, positive_float
+from odom_laser_calib.cli.inputs import load_samples, load_truth, note
 from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.estimator import calibrate
-from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.io.atomic import expand_path
 from odom_laser_calib.io.picture import render_report, write_report
-from odom_laser_calib.io.samples_file import read_samples
 
 #: The picture's file name when ``--output`` is not given (next to the samples).
 DEFAULT_PICTURE = 'calibration.png'
@@ -62,7 +62,7 @@ def nominal_values(meta: dict[str, Any], *, wheel_radius_m: float | None,
             continue
         value = nominal.get(key)
         try:
-            value = float(value)
+            value = math.nan if isinstance(value, bool) else float(value)
         except (TypeError, ValueError):
             value = math.nan
         if not (math.isfinite(value) and value > 0.0):
@@ -75,30 +75,35 @@ def nominal_values(meta: dict[str, Any], *, wheel_radius_m: float | None,
     return out[0], out[1]
 
 
-def _truth(meta: dict[str, Any]) -> dict[str, float] | None:
-    """``meta['truth']`` when it gives all six parameters as numbers, else None."""
-    truth = meta.get('truth')
-    if not isinstance(truth, dict):
-        return None
-    try:
-        return {name: float(truth[name]) for name in PARAM_NAMES}
-    except (KeyError, TypeError, ValueError):
-        return None
+def initial_laser_pose(meta: dict[str, Any], *, source: str) -> tuple[float, float, float]:
+    """``meta['initial_laser_pose']`` (x [m], y [m], yaw [rad]); (0, 0, 0) when absent, or
+    when it is not three numbers (said on stderr)."""
+    pose = meta.get('initial_laser_pose')
+    if pose is None:
+        return 0.0, 0.0, 0.0
+    if isinstance(pose, list) and len(pose) == 3 and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in pose):
+        return float(pose[0]), float(pose[1]), float(pose[2])
+    note(f'{source}: meta.initial_laser_pose is not [x, y, yaw]: drawn from (0, 0, 0)')
+    return 0.0, 0.0, 0.0
 
 
 def run(args: argparse.Namespace) -> int:
     """Calibrate ``args.samples`` and write the picture; prints its path. Returns 0."""
-    samples, meta = read_samples(args.samples)
+    sample_file = load_samples(args.samples)
+    samples, meta = sample_file.samples, sample_file.meta
     radius, base = nominal_values(meta, wheel_radius_m=args.nominal_wheel_radius,
                                   wheel_base_m=args.nominal_wheel_base, source=args.samples)
     config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,
                                  outlier_fraction=args.outlier_fraction)
     result = calibrate(samples, config)
-    output = Path(args.output) if args.output else Path(args.samples).parent / DEFAULT_PICTURE
+    output = expand_path(args.output) if args.output else \
+        Path(args.samples).parent / DEFAULT_PICTURE
     image = render_report(samples, result, nominal_wheel_radius_m=radius,
                           nominal_wheel_base_m=base,
-                          initial_laser_pose=meta.get('initial_laser_pose', (0.0, 0.0, 0.0)),
-                          truth=_truth(meta),
+                          initial_laser_pose=initial_laser_pose(meta, source=args.samples),
+                          truth=load_truth(sample_file),
                           title=f'Calibration report: {Path(args.samples).name}')
     print(write_report(output, image))
     return 0

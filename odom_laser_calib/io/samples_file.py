@@ -1,8 +1,11 @@
-"""Motion sample files (JSON Lines): read and write.
+"""Motion sample files: read and write.
 
-Sample files are JSON Lines. Two record forms are read:
+A sample file is UTF-8 text holding a stream of JSON objects: one per line (JSON Lines, as
+this package writes them), several on one line, or one spanning lines (the reference
+implementation's published files concatenate them: ``…] }{ "T": …``). Two record forms are
+read:
 
-- the reference implementation's (Censi et al.), one constant-speed interval per line:
+- the reference implementation's (Censi et al.), one constant-speed interval per record:
   ``{"T": 0.79, "phi_l": 0.495, "phi_r": 0.484, "sm": [dx, dy, dθ]}`` with ``T`` [s], wheel
   angular *velocities* ``phi_l``, ``phi_r`` [rad/s] and the laser motion ``sm`` [m, m, rad];
 - this package's own, which keeps the sub-steps, the covariance and the time stamp:
@@ -10,56 +13,229 @@ Sample files are JSON Lines. Two record forms are read:
   "sm_cov": [[...], [...], [...]]}`` with wheel *rotations* [rad] and sub-step durations [s]
   (``start_ns`` and ``sm_cov`` optional).
 
-An optional first line ``{"format": "odom_laser_calib/samples", "version": 1, "meta": {...}}``
-carries metadata (nominal values, frames, the ground truth of a simulation).
+An optional first object ``{"format": "odom_laser_calib/samples", "version": 1, "meta":
+{...}}`` carries metadata (nominal values, frames, the ground truth of a simulation).
+
+Numbers must be JSON numbers (``true`` or ``"0.5"`` are not). Duplicated records (a bag
+replayed, a file appended twice) are not new information: a record with the ``start_ns`` of
+an earlier one, or without a stamp and identical to an earlier one, is dropped, and
+:func:`read_sample_file` says which. Errors name the file and the line (and column).
 Writes are atomic (:mod:`odom_laser_calib.io.atomic`).
 """
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator
 
 import numpy as np
+from numpy.typing import NDArray
 
+from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.core.samples import MotionSample, MotionSamples, validate_sample
 from odom_laser_calib.errors import SampleFormatError
 from odom_laser_calib.io.atomic import write_text_atomic
 
 FORMAT_NAME = 'odom_laser_calib/samples'
 FORMAT_VERSION = 1
+#: ``start_ns`` is a signed 64-bit integer [ns].
+_INT64 = (-(2 ** 63), 2 ** 63 - 1)
+#: JSON white space between objects.
+_WHITESPACE = re.compile(r'[ \t\n\r]*')
+#: Bytes of a file scanned for NUL to call it binary.
+_BINARY_PROBE = 8192
+#: The types json gives numbers (bool, a subclass of int, is not one).
+_NUMERIC = (int, float)
+#: How the expected shapes of arrays are named in messages.
+_SHAPES = {(3,): '[x, y, theta]', (3, 3): 'a 3x3 list of lists',
+           (None, 3): 'a list of [dphi_l, dphi_r, dt]'}
+
+
+@dataclass(frozen=True)
+class Duplicate:
+    """A dropped record: its ``line``, the ``first_line`` of the record it repeats, and
+    whether the content is the same (False: same ``start_ns``, different values)."""
+
+    line: int
+    first_line: int
+    same_content: bool
+
+
+@dataclass(frozen=True)
+class SampleFile:
+    """What :func:`read_sample_file` read: the samples (duplicates dropped), the header's
+    ``meta``, the line of each sample, the dropped duplicates and other notes."""
+
+    path: Path
+    samples: MotionSamples
+    meta: dict[str, Any]
+    lines: NDArray[np.int64]
+    duplicates: tuple[Duplicate, ...] = ()
+    notes: tuple[str, ...] = ()
+
+    def duplicates_summary(self) -> str:
+        """One sentence on the dropped duplicates ('' when there are none)."""
+        if not self.duplicates:
+            return ''
+        n = len(self.duplicates)
+        differing = sum(not d.same_content for d in self.duplicates)
+        lines = format_line_ranges([d.line for d in self.duplicates])
+        firsts = format_line_ranges(sorted({d.first_line for d in self.duplicates}))
+        detail = (f'; {differing} of them with the same start_ns but other values'
+                  if differing else '')
+        return (f'dropped {n} duplicate sample{"s" * (n != 1)} (a replayed bag or a file '
+                f'written twice is not new information): {lines} repeat {firsts}{detail}')
+
+
+def format_line_ranges(lines: Iterable[int], *, max_ranges: int = 4) -> str:
+    """``[3, 4, 5, 9]`` → ``'lines 3–5, 9'``; at most ``max_ranges`` ranges, then '…'."""
+    ranges: list[list[int]] = []
+    for n in lines:
+        if ranges and n == ranges[-1][1] + 1:
+            ranges[-1][1] = n
+        else:
+            ranges.append([n, n])
+    text = ', '.join(f'{a}' if a == b else f'{a}–{b}' for a, b in ranges[:max_ranges])
+    more = f', … ({len(ranges) - max_ranges} more ranges)' if len(ranges) > max_ranges else ''
+    single = len(ranges) == 1 and ranges[0][0] == ranges[0][1]
+    return f'{"line" if single else "lines"} {text}{more}'
 
 
 def read_samples(path: str | os.PathLike[str]) -> tuple[MotionSamples, dict[str, Any]]:
-    """Read a JSON Lines sample file; returns the packed samples and the header's ``meta``."""
+    """Read a sample file; returns the packed samples and the header's ``meta``. Duplicated
+    records are dropped (:func:`read_sample_file` says which). Raises SampleFormatError."""
+    sample_file = read_sample_file(path)
+    return sample_file.samples, sample_file.meta
+
+
+def read_sample_file(path: str | os.PathLike[str], *,
+                     drop_duplicates: bool = True) -> SampleFile:
+    """Read a sample file (see the module docstring). Raises SampleFormatError naming the
+    file and the line, also for a file without any sample."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise SampleFormatError(f'{p}: cannot read sample file: {exc.strerror}') from exc
-    meta: dict[str, Any] = {}
+    text = _read_text(p)
+    meta: dict[str, Any] | None = None
+    notes: list[str] = []
     items: list[MotionSample] = []
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        if not line.strip():
-            continue
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise SampleFormatError(f'{p}, line {lineno}: not valid JSON: {exc.msg}') from exc
+    lines: list[int] = []
+    duplicates: list[Duplicate] = []
+    seen: dict[Any, tuple[int, bytes]] = {}
+    for lineno, record in iter_json_objects(text, p):
         if not isinstance(record, dict):
-            raise SampleFormatError(f'{p}, line {lineno}: expected a JSON object per line')
+            raise SampleFormatError(f'{p}, line {lineno}: expected a JSON object, got '
+                                    f'{_kind(record)}')
         if 'format' in record:
-            meta = _check_header(record, p, lineno)
+            header_meta = _check_header(record, p, lineno)
+            if meta is None:
+                meta = header_meta
+            elif header_meta != meta:
+                notes.append(f'line {lineno}: another header (files concatenated?); its meta '
+                             'is ignored')
             continue
         try:
-            items.append(sample_from_record(record))
-        except (KeyError, TypeError, ValueError, SampleFormatError) as exc:
+            sample = sample_from_record(record)
+        except (KeyError, SampleFormatError) as exc:
             raise SampleFormatError(f'{p}, line {lineno}: {_describe(exc)}') from exc
+        key, content = _identity(sample)
+        if drop_duplicates and key in seen:
+            first_line, first_content = seen[key]
+            duplicates.append(Duplicate(lineno, first_line, content == first_content))
+            continue
+        seen[key] = (lineno, content)
+        items.append(sample)
+        lines.append(lineno)
+    if not items:
+        what = 'only a header' if meta is not None else 'no JSON object'
+        raise SampleFormatError(f'{p}: no motion samples in the file ({what}); expected one '
+                                'JSON object per keyframe interval')
     try:
-        return MotionSamples.pack(items), meta
+        samples = MotionSamples.pack(items, validate=False)  # each one was validated
     except SampleFormatError as exc:
         raise SampleFormatError(f'{p}: {exc}') from exc
+    return SampleFile(p, samples, meta or {}, np.array(lines, dtype=np.int64),
+                      tuple(duplicates), tuple(notes))
+
+
+def _read_text(p: Path) -> str:
+    """The file as text; a binary or non-UTF-8 file is named with the position of the first
+    byte that is not UTF-8."""
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise SampleFormatError(f'{p}: cannot read sample file: {exc.strerror}') from exc
+    try:
+        return data.decode('utf-8-sig')
+    except UnicodeDecodeError as exc:
+        offset = exc.start + (3 if data.startswith(b'\xef\xbb\xbf') else 0)
+        line = data.count(b'\n', 0, offset) + 1
+        column = offset - (data.rfind(b'\n', 0, offset) + 1) + 1
+        where = f'{p}, line {line}, column {column} (byte {offset})'
+        if b'\0' in data[:_BINARY_PROBE]:
+            raise SampleFormatError(f'{where}: a binary file, not a JSON sample file') from exc
+        raise SampleFormatError(
+            f'{where}: not UTF-8 text (byte 0x{data[offset]:02x}); sample files are UTF-8 '
+            'JSON (a Latin-1 file converts with iconv -f latin1 -t utf-8)') from exc
+
+
+def iter_json_objects(text: str, path: str | os.PathLike[str] = '<text>'
+                      ) -> Iterator[tuple[int, Any]]:
+    """The JSON values of ``text`` in order, each with the line it starts on: one per line,
+    several on a line or one over several lines, separated by white space or nothing.
+    Raises SampleFormatError with the line and column of bad JSON."""
+    decoder = json.JSONDecoder()
+    position = _Position(text)
+    pos, end = 0, len(text)
+    while True:
+        pos = _WHITESPACE.match(text, pos).end()
+        if pos >= end:
+            return
+        start_line, _ = position.at(pos)
+        try:
+            value, pos_next = decoder.raw_decode(text, pos)
+        except json.JSONDecodeError as exc:
+            line, column = position.at(exc.pos)
+            where = 'end of file' if exc.pos >= end else f'line {line}, column {column}'
+            started = f' (in the object that starts on line {start_line})' \
+                if line != start_line or exc.pos >= end else ''
+            raise SampleFormatError(f'{path}, {where}: not valid JSON: {exc.msg}{started}') \
+                from exc
+        except RecursionError as exc:
+            raise SampleFormatError(f'{path}, line {start_line}: not valid JSON: nested too '
+                                    'deeply (a sample is a flat object of short lists)') from exc
+        yield start_line, value
+        pos = pos_next
+
+
+class _Position:
+    """Line and column (1-based) of character offsets that only grow: O(length) in all."""
+
+    def __init__(self, text: str) -> None:
+        self._text = text
+        self._pos = 0
+        self._line = 1
+        self._line_start = 0
+
+    def at(self, pos: int) -> tuple[int, int]:
+        if pos < self._pos:  # an error position before the last object's start: recount
+            self._pos, self._line, self._line_start = 0, 1, 0
+        newlines = self._text.count('\n', self._pos, pos)
+        if newlines:
+            self._line += newlines
+            self._line_start = self._text.rfind('\n', self._pos, pos) + 1
+        self._pos = pos
+        return self._line, pos - self._line_start + 1
+
+
+def _identity(sample: MotionSample) -> tuple[Any, bytes]:
+    """Duplicate key (the stamp, or the content without one) and the content."""
+    cov = b'' if sample.laser_covariance is None else np.asarray(sample.laser_covariance).tobytes()
+    content = (np.asarray(sample.wheel_steps).tobytes() + np.asarray(sample.laser_motion).tobytes()
+               + cov)
+    return (('start_ns', sample.start_ns) if sample.start_ns is not None else content), content
 
 
 def _describe(exc: Exception) -> str:
@@ -79,40 +255,109 @@ def _check_header(record: dict[str, Any], path: Path, lineno: int) -> dict[str, 
     return meta
 
 
+def truth_from_meta(meta: dict[str, Any]) -> tuple[dict[str, float] | None, str]:
+    """``meta['truth']`` as the six parameters [m, rad], or None and why it cannot be used
+    ('' when the file has no truth at all)."""
+    if 'truth' not in meta:
+        return None, ''
+    truth = meta['truth']
+    if not isinstance(truth, dict):
+        return None, f'meta.truth is {_kind(truth)}, not a mapping of the six parameters'
+    missing = [n for n in PARAM_NAMES if n not in truth]
+    if missing:
+        return None, f'meta.truth lacks {", ".join(missing)}'
+    out = {}
+    for name in PARAM_NAMES:
+        try:
+            out[name] = _number(truth[name], f'meta.truth.{name}')
+        except SampleFormatError as exc:
+            return None, str(exc)
+        if not math.isfinite(out[name]):
+            return None, f'meta.truth.{name} is not finite ({out[name]})'
+    return out, ''
+
+
 def sample_from_record(record: dict[str, Any]) -> MotionSample:
-    """One sample from either record form (see the module docstring)."""
-    sm = _vector(record['sm'], 'sm')
-    cov = None if record.get('sm_cov') is None else _matrix(record['sm_cov'], 'sm_cov')
+    """One sample from either record form (see the module docstring). Raises
+    SampleFormatError (or KeyError for a missing field)."""
+    sm = _array(record['sm'], 'sm', (3,))
+    cov = None if record.get('sm_cov') is None else _array(record['sm_cov'], 'sm_cov', (3, 3))
     if 'steps' in record:
-        steps = np.asarray(record['steps'], dtype=float)
-        if steps.ndim != 2 or steps.shape[1] != 3 or steps.shape[0] == 0:
+        steps = _array(record['steps'], 'steps', (None, 3))
+        if steps.shape[0] == 0:
             raise SampleFormatError('"steps" must be a non-empty list of [dphi_l, dphi_r, dt]')
-        start = record.get('start_ns')
-        sample = MotionSample(steps, sm, cov, None if start is None else int(start))
+        sample = MotionSample(steps, sm, cov, _stamp(record.get('start_ns')))
     else:
-        duration = float(record['T'])
+        duration = _number(record['T'], 'T')
         if not duration > 0.0:
             raise SampleFormatError(f'"T" must be > 0 s, got {duration}')
         sample = MotionSample.constant_speed(duration_s=duration,
-                                             left_rad_s=float(record['phi_l']),
-                                             right_rad_s=float(record['phi_r']),
+                                             left_rad_s=_number(record['phi_l'], 'phi_l'),
+                                             right_rad_s=_number(record['phi_r'], 'phi_r'),
                                              laser_motion=sm, laser_covariance=cov)
     validate_sample(sample)
     return sample
 
 
-def _vector(value: Any, name: str) -> np.ndarray:
-    v = np.asarray(value, dtype=float)
-    if v.shape != (3,):
-        raise SampleFormatError(f'"{name}" must be [x, y, theta], got shape {v.shape}')
-    return v
+def _kind(value: Any) -> str:
+    """How a JSON value is named in messages."""
+    if value is None:
+        return 'null'
+    if isinstance(value, bool):
+        return f'a boolean ({str(value).lower()})'
+    if isinstance(value, str):
+        return f'a string ({value[:20]!r})'
+    if isinstance(value, list):
+        return 'a list'
+    if isinstance(value, dict):
+        return 'an object'
+    return f'{value!r}'
 
 
-def _matrix(value: Any, name: str) -> np.ndarray:
-    m = np.asarray(value, dtype=float)
-    if m.shape != (3, 3):
-        raise SampleFormatError(f'"{name}" must be a 3x3 list of lists, got shape {m.shape}')
-    return m
+def _number(value: Any, name: str) -> float:
+    """A JSON number as float; booleans, strings and null are not numbers."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SampleFormatError(f'"{name}" must be a number, got {_kind(value)}')
+    try:
+        return float(value)
+    except OverflowError as exc:
+        raise SampleFormatError(f'"{name}" is too large for a float') from exc
+
+
+def _array(value: Any, name: str, shape: tuple[int | None, ...]) -> NDArray[np.float64]:
+    """A list (of lists) of JSON numbers of ``shape`` (None: any length) as a float array."""
+    rows = value if len(shape) == 2 else [value]
+    if not (isinstance(value, list) and (shape[0] is None or len(value) == shape[0])
+            and all(isinstance(r, list) and len(r) == shape[-1] for r in rows)):
+        raise SampleFormatError(f'"{name}" must be {_SHAPES[shape]}, got {_size(value, shape)}')
+    flat = [x for r in rows for x in r]
+    if not all(type(x) in _NUMERIC for x in flat):  # JSON numbers are exactly int or float
+        _number(next(x for x in flat if type(x) not in _NUMERIC), name)
+    try:
+        return np.array(value, dtype=float).reshape([len(value) if d is None else d
+                                                     for d in shape])
+    except OverflowError as exc:
+        raise SampleFormatError(f'"{name}" holds a number too large for a float') from exc
+
+
+def _size(value: Any, shape: tuple[int | None, ...]) -> str:
+    """What a list of the wrong shape holds, for the message."""
+    if not isinstance(value, list):
+        return _kind(value)
+    if len(shape) == 2 and (shape[0] is None or len(value) == shape[0]):
+        bad = next(r for r in value if not (isinstance(r, list) and len(r) == shape[1]))
+        return f'{len(bad)} elements' if isinstance(bad, list) else _kind(bad)
+    return f'{len(value)} elements'
+
+
+def _stamp(value: Any) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) \
+            or not _INT64[0] <= value <= _INT64[1]:
+        raise SampleFormatError(f'"start_ns" must be an integer in the int64 range [ns], got '
+                                f'{_kind(value) if not isinstance(value, int) else value}')
+    return value
 
 
 def sample_to_record(sample: MotionSample) -> dict[str, Any]:

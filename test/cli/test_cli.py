@@ -81,3 +81,88 @@ def test_console_script_runs_the_shipped_demo_file():
     est = np.array([out[n] for n in PARAM_NAMES])
     assert np.all(np.abs(est - TRUE_PARAMS) < SIGMA_TOL * np.array(
         [out['std'][n] for n in PARAM_NAMES]))
+
+
+HEADER = '{"format": "odom_laser_calib/samples", "version": 1, "meta": {}}\n'
+GOOD = '{"T": 1.0, "phi_l": 1.0, "phi_r": 1.0, "sm": [0, 0, 0]}\n'
+
+
+@pytest.mark.parametrize('content, message', [
+    (b'\x89PNG\r\n\x1a\n\0\0\0\rIHDR', 'line 1, column 1 (byte 0): a binary file'),
+    (GOOD.encode() + b'{"T": 1.0, "note": "Caf\xe9"}\n', 'line 2, column 24 (byte 79): not UTF-8'),
+    (GOOD.encode() + b'{"start_ns": 99999999999999999999, "steps": [[1, 1, 0.1]], '
+                     b'"sm": [0, 0, 0]}\n', 'line 2: "start_ns" must be an integer in the int64'),
+    (GOOD.encode() + b'{"sm": ' + b'[' * 100_000 + b']' * 100_000 + b'}\n',
+     'line 2: not valid JSON: nested too deeply'),
+    (b'', 'no motion samples in the file (no JSON object)'),
+    (HEADER.encode(), 'no motion samples in the file (only a header)'),
+    (GOOD.encode() + b'{"T": 1.0, "phi_l": true, "phi_r": 1.0, "sm": [0, 0, 0]}\n',
+     'line 2: "phi_l" must be a number, got a boolean (true)'),
+])
+@pytest.mark.parametrize('verb', ['solve', 'report'])
+def test_unusable_input_exits_2_naming_file_and_position(tmp_path, capsys, content, message,
+                                                         verb):
+    path = tmp_path / 'bad.jsonl'
+    path.write_bytes(content)
+    assert main([verb, str(path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert f'odom-laser-calib: {path}, ' in err or f'odom-laser-calib: {path}: ' in err
+    assert message in err
+
+
+@pytest.mark.parametrize('truth, reason', [
+    (None, 'meta.truth is null'),
+    ({'wheel_base': 'abc'}, 'meta.truth lacks'),
+    (dict(zip(PARAM_NAMES, ['x'] * 6)), '"meta.truth.wheel_radius_left" must be a number'),
+])
+def test_unusable_truth_is_no_truth_and_said_on_stderr(tmp_path, capsys, truth, reason):
+    d = draw(np.random.default_rng(21), 100)
+    path = write_samples(tmp_path / 's.jsonl', d.samples.to_list(), meta={'truth': truth})
+    assert main(['solve', str(path)]) == EXIT_OK
+    captured = capsys.readouterr()
+    assert reason in captured.err and 'treated as no ground truth' in captured.err
+    assert 'err/σ' not in captured.out and 'wheel radius left' in captured.out
+    assert main(['report', str(path), '--nominal-wheel-radius', '0.05',
+                 '--nominal-wheel-base', '0.3', '-o', str(tmp_path / 'r.png')]) == EXIT_OK
+    assert 'treated as no ground truth' in capsys.readouterr().err
+
+
+#: Copies of each line in the duplication test.
+DUPLICATION = 10
+
+
+def test_duplicated_lines_are_dropped_and_sigma_does_not_shrink(sample_file, tmp_path, capsys):
+    """Each line ten times (a bag replayed): the same estimate and σ as the file once."""
+    assert main(['solve', str(sample_file), '--json']) == EXIT_OK
+    once = json.loads(capsys.readouterr().out)
+    lines = sample_file.read_text().splitlines()
+    repeated = tmp_path / 'repeated.jsonl'
+    repeated.write_text('\n'.join(lines[:1] + [x for x in lines[1:] for _ in range(DUPLICATION)]))
+    assert main(['solve', str(repeated), '--json']) == EXIT_OK
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == once
+    dropped = (len(lines) - 1) * (DUPLICATION - 1)
+    assert f'{repeated}: dropped {dropped} duplicate samples' in captured.err
+    assert 'lines 3–11, 13–21, 23–31, 33–41, … (296 more ranges) repeat lines 2, 12, 22, 32, …' \
+        in captured.err
+    est = np.array([once[n] for n in PARAM_NAMES])
+    std = np.array([once['std'][n] for n in PARAM_NAMES])
+    assert np.all(np.abs(est - TRUE_PARAMS) < SIGMA_TOL * std)
+
+
+def test_solve_reads_a_concatenated_json_object_stream(tmp_path, capsys):
+    """The reference implementation's published `.tuple` files: `…] }{ "T": …`."""
+    d = draw(np.random.default_rng(5), 400, max_sub_steps=1)
+    records = []
+    for s in d.samples.to_list():
+        (left, right, dt), = s.wheel_steps
+        records.append(json.dumps({'T': dt, 'phi_l': left / dt, 'phi_r': right / dt,
+                                   'sm': s.laser_motion.tolist()}))
+    path = tmp_path / 'lstraight.tuple'
+    path.write_text('\n'.join(records[:150]) + ''.join(records[150:]) + '\n')
+    assert main(['solve', str(path), '--json']) == EXIT_OK
+    out = json.loads(capsys.readouterr().out)
+    assert out['samples'] == 400
+    est = np.array([out[n] for n in PARAM_NAMES])
+    std = np.array([out['std'][n] for n in PARAM_NAMES])
+    assert np.all(np.abs(est - TRUE_PARAMS) < SIGMA_TOL * std)
