@@ -204,3 +204,16 @@ class OutputConfig:
     #: A save waits this long for another save into the same directory to finish [s].
     lock_timeout_s: float = 30.0
 
+
+@dataclass(frozen=True)
+class FoldsConfig:
+    """``odom-laser-calib solve --folds K``: is the reported σ honest? (``cli.folds``)
+
+    The K fold estimates of a parameter, if its σ is honest, scatter with a sample variance
+    s² such that (K−1)·s²/σ² is χ²_{K−1}; the verdict is 'honest' while s/σ lies inside the
+    two-sided ``band_probability`` band of that distribution, Bonferroni-corrected over the
+    six parameters (so all six are inside with at least that probability when σ is honest).
+    """
+
+    #: Probability that all six parameters of honestly computed σ get 'honest' [0..1).
+    band_probability: float = 0.95

@@ -38,3 +38,11 @@ def add_outlier_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--outlier-fraction', type=fraction, default=defaults.outlier_fraction,
                         help='fraction of the inliers dropped per round, by largest chi^2 '
                              f'(default {defaults.outlier_fraction})')
+
+
+def fold_count(text: str) -> int:
+    """A number of folds K >= 2 (a spread needs two estimates)."""
+    value = int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f'must be >= 2, got {value}')
+    return value

@@ -1,8 +1,9 @@
 """The ``odom-laser-calib`` command line.
 
 ``odom-laser-calib solve SAMPLES [--outlier-iterations N] [--outlier-fraction F] [--json]
-[--refine | --no-refine] [--both]`` solves a sample file and prints the result table, or one
-JSON object (SI units, radians) with ``--json``. Exit status:
+[--refine | --no-refine] [--both] [--folds K]`` solves a sample file and prints the result
+table, or one JSON object (SI units, radians) with ``--json``; ``--folds K`` adds the check
+of the reported σ against the spread of K subset estimates (:mod:`.folds`). Exit status:
 0 solved, 1 the data cannot be calibrated (the message says what to drive), 2 unusable input
 (the message names the file and line).
 """
@@ -16,7 +17,8 @@ import json
 import sys
 from typing import Sequence
 
-from odom_laser_calib.cli.args import add_outlier_options
+from odom_laser_calib.cli.args import add_outlier_options, fold_count
+from odom_laser_calib.cli.folds import format_folds, run_folds
 from odom_laser_calib.cli.inputs import PROG, load_samples, load_truth
 from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.estimator import CalibrationResult, calibrate
@@ -48,6 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
                             f'(default {"on" if defaults.refine else "off"})')
     solve.add_argument('--both', action='store_true',
                        help='refine and report the closed-form estimate as well')
+    solve.add_argument('--folds', type=fold_count, default=None, metavar='K',
+                       help='also solve K interleaved subsets and compare the spread of their '
+                            'estimates with the reported sigma (honest / optimistic / '
+                            'pessimistic)')
     solve.add_argument('--json', action='store_true', help='print one JSON object')
     for module in _VERB_MODULES:
         importlib.import_module(module).add_arguments(verbs)
@@ -55,8 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def solve_samples(samples: MotionSamples, config: EstimatorConfig) -> CalibrationResult:
-    """The one solve of ``solve``: checks of the result belong here. Raises
-    CalibrationError."""
+    """The one solve of ``solve``, for all samples and for each fold: checks of the result
+    belong here. Raises CalibrationError."""
     return calibrate(samples, config)
 
 
@@ -67,11 +73,19 @@ def _solve(args: argparse.Namespace) -> int:
                                  outlier_fraction=args.outlier_fraction,
                                  refine=args.refine or args.both)
     result = solve_samples(sample_file.samples, config)
+    folds = None if args.folds is None else run_folds(
+        sample_file.samples, args.folds, lambda subset: solve_samples(subset, config))
     if args.json:
-        print(json.dumps(result.to_dict(include_closed_form=args.both)))
+        out = result.to_dict(include_closed_form=args.both)
+        if folds is not None:
+            out['folds'] = folds.to_dict()
+        print(json.dumps(out))
         return EXIT_OK
     truth_list = None if truth is None else [truth[n] for n in PARAM_NAMES]
     print(format_result(result, truth=truth_list, show_closed_form=args.both))
+    if folds is not None:
+        print()
+        print(format_folds(folds))
     return EXIT_OK
 
 
