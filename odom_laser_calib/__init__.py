@@ -38,6 +38,7 @@ _EXPORTS = {
     'LaserScanData': 'odom_laser_calib.matching.scan',
     'Calibrator': 'odom_laser_calib.pipeline.calibrator',
     'read_samples': 'odom_laser_calib.io.samples_file',
+    'read_sample_file': 'odom_laser_calib.io.samples_file',
     'write_samples': 'odom_laser_calib.io.samples_file',
     'format_result': 'odom_laser_calib.io.report',
     'calibrate_bag': 'odom_laser_calib.io.bag',
@@ -45,6 +46,7 @@ _EXPORTS = {
     'EstimatorConfig': 'odom_laser_calib.config',
     'CalibrationError': 'odom_laser_calib.errors',
     'DegenerateDataError': 'odom_laser_calib.errors',
+    'assess_plausibility': 'odom_laser_calib.core.plausibility',
 }
 __all__ = sorted(_EXPORTS)
 
@@ -52,11 +54,16 @@ if TYPE_CHECKING:  # the names for type checkers and editors
     from odom_laser_calib.config import EstimatorConfig  # noqa: F401
     from odom_laser_calib.core.estimator import CalibrationResult, calibrate  # noqa: F401
     from odom_laser_calib.core.likelihood import PARAM_NAMES  # noqa: F401
+    from odom_laser_calib.core.plausibility import assess_plausibility  # noqa: F401
     from odom_laser_calib.core.samples import MotionSample, MotionSamples  # noqa: F401
     from odom_laser_calib.errors import CalibrationError, DegenerateDataError  # noqa: F401
     from odom_laser_calib.io.bag import calibrate_bag  # noqa: F401
     from odom_laser_calib.io.report import format_result  # noqa: F401
-    from odom_laser_calib.io.samples_file import read_samples, write_samples  # noqa: F401
+    from odom_laser_calib.io.samples_file import (  # noqa: F401
+        read_sample_file,
+        read_samples,
+        write_samples,
+    )
     from odom_laser_calib.matching.scan import LaserScanData  # noqa: F401
     from odom_laser_calib.parameters import build_configs  # noqa: F401
     from odom_laser_calib.pipeline.calibrator import Calibrator  # noqa: F401

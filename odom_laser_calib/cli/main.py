@@ -17,12 +17,14 @@ import json
 import sys
 from typing import Sequence
 
-from odom_laser_calib.cli.args import add_outlier_options, fold_count
+from odom_laser_calib.cli.args import add_outlier_options, fold_count, positive_float
 from odom_laser_calib.cli.folds import format_folds, run_folds
-from odom_laser_calib.cli.inputs import PROG, load_samples, load_truth
+from odom_laser_calib.cli.inputs import PROG, load_samples, load_truth, note
+from odom_laser_calib.cli.report import nominal_values
 from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.estimator import CalibrationResult, calibrate
 from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.core.plausibility import assess_plausibility
 from odom_laser_calib.core.samples import MotionSamples
 from odom_laser_calib.errors import CalibrationError, DegenerateDataError, ImplausibleResultError
 from odom_laser_calib.io.report import format_result
@@ -55,6 +57,13 @@ def build_parser() -> argparse.ArgumentParser:
                             'estimates with the reported sigma (honest / optimistic / '
                             'pessimistic)')
     solve.add_argument('--json', action='store_true', help='print one JSON object')
+    solve.add_argument('--nominal-wheel-radius', type=positive_float, default=None, metavar='M',
+                       help="wheel radius the robot's odometry uses [m], for the plausibility "
+                            "gate (default: the sample file's meta.nominal)")
+    solve.add_argument('--nominal-wheel-base', type=positive_float, default=None, metavar='M',
+                       help="wheel base the robot's odometry uses [m] (default: meta.nominal)")
+    solve.add_argument('--force', action='store_true',
+                       help='print the result even when it fails the plausibility gate')
     for module in _VERB_MODULES:
         importlib.import_module(module).add_arguments(verbs)
     return parser
@@ -66,6 +75,27 @@ def solve_samples(samples: MotionSamples, config: EstimatorConfig) -> Calibratio
     return calibrate(samples, config)
 
 
+def _gate(result: CalibrationResult, meta: dict, args: argparse.Namespace) -> None:
+    """The plausibility gate (``core.plausibility``), with the nominal values of the options
+    or the file's meta (the checks against them are skipped when neither has them). Raises
+    ImplausibleResultError unless ``--force``."""
+    try:
+        radius, base = nominal_values(meta, wheel_radius_m=args.nominal_wheel_radius,
+                                      wheel_base_m=args.nominal_wheel_base, source=args.samples)
+    except CalibrationError:
+        radius = args.nominal_wheel_radius
+        base = args.nominal_wheel_base
+    verdict = assess_plausibility(result, nominal_wheel_radius_m=radius,
+                                  nominal_wheel_base_m=base)
+    if verdict.ok:
+        return
+    if not args.force:
+        print(format_result(result), file=sys.stderr)
+        raise ImplausibleResultError(f'the result is {verdict.summary()}. (--force prints it '
+                                     'anyway.)')
+    note(f'the result is {verdict.summary()}; printed anyway (--force)')
+
+
 def _solve(args: argparse.Namespace) -> int:
     sample_file = load_samples(args.samples)
     truth = load_truth(sample_file)
@@ -73,6 +103,7 @@ def _solve(args: argparse.Namespace) -> int:
                                  outlier_fraction=args.outlier_fraction,
                                  refine=args.refine or args.both)
     result = solve_samples(sample_file.samples, config)
+    _gate(result, sample_file.meta, args)
     folds = None if args.folds is None else run_folds(
         sample_file.samples, args.folds, lambda subset: solve_samples(subset, config))
     if args.json:

@@ -43,21 +43,24 @@ class Plausibility:
         return 'plausible' if self.ok else 'implausible: ' + '; '.join(self.problems)
 
 
-def assess_plausibility(result: CalibrationResult, *, nominal_wheel_radius_m: float,
-                        nominal_wheel_base_m: float,
+def assess_plausibility(result: CalibrationResult, *, nominal_wheel_radius_m: float | None,
+                        nominal_wheel_base_m: float | None,
                         config: PlausibilityConfig = PlausibilityConfig()) -> Plausibility:
-    """Check ``result`` against the nominal values [m] its odometry was integrated with."""
+    """Check ``result`` against the nominal values [m] its odometry was integrated with
+    (None when unknown, e.g. a sample file of the reference format: those checks are
+    skipped)."""
     r_l, r_r, b, lx, ly, _ = (float(v) for v in result.estimate.params)
     problems = []
     k = config.max_nominal_ratio
-    radius_ratios = (r_l / nominal_wheel_radius_m, r_r / nominal_wheel_radius_m)
+    radius_ratios = (1.0, 1.0) if nominal_wheel_radius_m is None else \
+        (r_l / nominal_wheel_radius_m, r_r / nominal_wheel_radius_m)
     if not all(1.0 / k <= q <= k for q in radius_ratios):
         problems.append(f'the wheel radii {r_l * 1e3:.1f} / {r_r * 1e3:.1f} mm are '
                         f'{radius_ratios[0]:.2f}× / {radius_ratios[1]:.2f}× the nominal '
                         f'{nominal_wheel_radius_m * 1e3:.1f} mm: check '
                         'odometry.nominal_wheel_radius (the radius, not the diameter, in '
                         'metres, as the robot\'s odometry uses it)')
-    base_ratio = b / nominal_wheel_base_m
+    base_ratio = 1.0 if nominal_wheel_base_m is None else b / nominal_wheel_base_m
     if not 1.0 / k <= base_ratio <= k:
         problems.append(f'the wheel base {b * 1e3:.1f} mm is {base_ratio:.2f}× the nominal '
                         f'{nominal_wheel_base_m * 1e3:.1f} mm: check odometry.nominal_wheel_base '

@@ -166,3 +166,16 @@ def test_solve_reads_a_concatenated_json_object_stream(tmp_path, capsys):
     est = np.array([out[n] for n in PARAM_NAMES])
     std = np.array([out['std'][n] for n in PARAM_NAMES])
     assert np.all(np.abs(est - TRUE_PARAMS) < SIGMA_TOL * std)
+
+
+def test_solve_refuses_an_implausible_result_unless_forced(capsys):
+    """The shipped demo file against a nominal radius of twice the truth (a diameter)."""
+    demo = str(ROOT / 'data' / 'demo_samples.jsonl')
+    assert main(['solve', demo, '--nominal-wheel-radius', '0.1']) == EXIT_UNSOLVABLE
+    err = capsys.readouterr().err
+    assert 'implausible' in err and 'not the diameter' in err and '--force' in err
+    assert main(['solve', demo, '--nominal-wheel-radius', '0.1', '--force', '--json']) == EXIT_OK
+    captured = capsys.readouterr()
+    assert 'printed anyway' in captured.err
+    assert json.loads(captured.out)['wheel_radius_left'] == pytest.approx(0.0486, abs=1e-3)
+    assert main(['solve', demo]) == EXIT_OK  # the file's own meta.nominal: plausible
