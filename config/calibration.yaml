@@ -34,6 +34,9 @@ odom_laser_calib:
     input.max_scan_lead: 60.0  # scans stamped more than this after the newest odometry are rejected (another clock) [s]
     input.max_beams: 100000  # scans with more beams are rejected [beams]
     input.quaternion_norm_tolerance: 0.01  # odometry quaternions whose norm differs from 1 by more are rejected
+    time_offset.estimate: true  # estimate the laser-odometry time offset (laser stamp minus capture time) with the six parameters
+    time_offset.initial: 0.0  # time offset assumed until estimated (or for good with estimation off) [s]
+    time_offset.max: 0.2  # the time offset is searched within +/- this; odometry is kept this long around each keyframe [s]
     base_frame: 'base_link'  # robot base frame; Odometry child_frame_id
     laser_frame: ''  # expected LaserScan frame_id ('' accepts any)
     executor: 'events'  # rclpy executor of ros2 run: 'events' (EventsExecutor, far less CPU per message) or 'single' (SingleThreadedExecutor)

@@ -203,6 +203,39 @@ class PlausibilityConfig:
 
 
 @dataclass(frozen=True)
+class TimeOffsetConfig:
+    """The time offset δ of the laser stamps against the odometry's clock (node
+    ``time_offset.*``; ``core.time_offset``): δ = laser stamp − true capture time.
+
+    Every sample keeps the odometry within ``max_s`` of both its ends, on a grid of
+    ``edge_step_s``, so that δ can be searched over ``[−max_s, max_s]`` and applied exactly.
+    """
+
+    #: Estimate δ with the six parameters (else ``initial_s`` is used as known).
+    estimate: bool = True
+    #: δ assumed until estimated, or for good with ``estimate`` off [s].
+    initial_s: float = 0.0
+    #: The search range is ±this; also the odometry kept around each end of a sample [s].
+    max_s: float = 0.2
+    #: Grid of the odometry kept around the ends of samples [s].
+    edge_step_s: float = 0.005
+    #: Grid of the profile search over the range [s] ...
+    search_step_s: float = 0.01
+    #: ... then Brent's method to this tolerance [s].
+    tolerance_s: float = 1.0e-4
+    #: A new estimate searches at least ±this around the previous δ [s].
+    min_search_width_s: float = 0.02
+    #: δ is determined when its σ is below this, from at least ``min_samples`` inliers;
+    #: otherwise the advice says what to drive [s]. Only a determined δ steers the deskew.
+    target_std_s: float = 0.002
+    #: Fewest inlier samples for a determined δ.
+    min_samples: int = 50
+    #: Samples whose scans were deskewed with a δ farther than this from the estimate are
+    #: left out of it (at 2 ms the deskew error of 0.6 m/s² is 0.1 mm over a 100 ms sweep) [s].
+    deskew_tolerance_s: float = 0.002
+
+
+@dataclass(frozen=True)
 class KeyframeConfig:
     """Keyframe selection (node ``keyframes.*``): a scan becomes a keyframe when the robot
     moved or turned enough since the last one, predicted with the current estimate."""

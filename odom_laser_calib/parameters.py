@@ -19,6 +19,7 @@ from odom_laser_calib.config import (
     OdometryConfig,
     PlausibilityConfig,
     ScanConfig,
+    TimeOffsetConfig,
 )
 
 #: The calibration node's default name (``ros2 run … --ros-args -r __node:=other`` renames it).
@@ -28,6 +29,7 @@ NODE_NAME = 'odom_laser_calib'
 SECTIONS: dict[str, type] = {'odometry': OdometryConfig, 'keyframes': KeyframeConfig,
                              'estimator': EstimatorConfig, 'icp': IcpConfig,
                              'scan': ScanConfig, 'input': InputConfig,
+                             'time_offset': TimeOffsetConfig,
                              'plausibility': PlausibilityConfig, 'node': NodeConfig}
 
 
@@ -121,6 +123,14 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        2, 10000000),
     _p('input.quaternion_norm_tolerance', 'input', 'quaternion_norm_tolerance',
        'odometry quaternions whose norm differs from 1 by more are rejected', '', 0.0, 1.0),
+    _p('time_offset.estimate', 'time_offset', 'estimate',
+       'estimate the laser-odometry time offset (laser stamp minus capture time) with the '
+       'six parameters'),
+    _p('time_offset.initial', 'time_offset', 'initial_s',
+       'time offset assumed until estimated (or for good with estimation off)', 's', -1.0, 1.0),
+    _p('time_offset.max', 'time_offset', 'max_s',
+       'the time offset is searched within +/- this; odometry is kept this long around each '
+       'keyframe', 's', 0.0, 1.0),
     _p('base_frame', 'node', 'base_frame', 'robot base frame; Odometry child_frame_id'),
     _p('laser_frame', 'node', 'laser_frame', "expected LaserScan frame_id ('' accepts any)"),
     _p('executor', 'node', 'executor',
@@ -148,6 +158,9 @@ RESULT_PARAMETERS: tuple[tuple[str, str], ...] = (
     ('calibration.laser_y', 'estimated laser y in base_frame [m]'),
     ('calibration.laser_yaw', 'estimated laser yaw in base_frame [rad]'),
     ('calibration.covariance', 'covariance of the six, row-major 6x6 [SI units]'),
+    ('calibration.time_offset', 'estimated time offset, laser stamp minus capture time on the '
+                                'odometry clock [s]'),
+    ('calibration.time_offset_std', '1 sigma of calibration.time_offset [s]'),
     ('calibration.samples', 'motion samples used by the estimate'),
 )
 

@@ -21,11 +21,12 @@ from odom_laser_calib.cli.args import add_outlier_options, fold_count, positive_
 from odom_laser_calib.cli.folds import format_folds, run_folds
 from odom_laser_calib.cli.inputs import PROG, load_samples, load_truth, note
 from odom_laser_calib.cli.report import nominal_values
-from odom_laser_calib.config import EstimatorConfig
-from odom_laser_calib.core.estimator import CalibrationResult, calibrate
+from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
+from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.core.plausibility import assess_plausibility
 from odom_laser_calib.core.samples import MotionSamples
+from odom_laser_calib.core.time_offset import calibrate_with_time_offset
 from odom_laser_calib.errors import CalibrationError, DegenerateDataError, ImplausibleResultError
 from odom_laser_calib.io.report import format_result
 
@@ -71,8 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def solve_samples(samples: MotionSamples, config: EstimatorConfig) -> CalibrationResult:
     """The one solve of ``solve``, for all samples and for each fold: checks of the result
-    belong here. Raises CalibrationError."""
-    return calibrate(samples, config)
+    belong here. The time offset is estimated when the samples carry the odometry around
+    their ends (the node's and ``bag``'s do). Raises CalibrationError."""
+    return calibrate_with_time_offset(samples, config, TimeOffsetConfig())
 
 
 def _gate(result: CalibrationResult, meta: dict, args: argparse.Namespace) -> None:

@@ -10,6 +10,7 @@ inlier residuals, corrected for the trimming.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,7 +22,8 @@ from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.closed_form import solve_closed_form
 from odom_laser_calib.core.likelihood import (
     PARAM_NAMES,
-    fisher_information,
+    chain_covariance,
+    jacobian,
     refine_maximum_likelihood,
     residuals,
 )
@@ -75,8 +77,28 @@ class Estimate:
 
 
 @dataclass(frozen=True)
+class TimeOffsetEstimate:
+    """The laser-odometry time offset δ [s] and its 1σ [s] (``core.time_offset``).
+    ``estimated``: found from the data (else the configured initial value, e.g. estimation
+    off); ``determined``: its σ is below the configured target; ``note``: what to drive or
+    do, '' when nothing."""
+
+    value_s: float
+    std_s: float
+    estimated: bool
+    determined: bool
+    note: str = ''
+
+    def to_dict(self) -> dict[str, Any]:
+        return {'value': self.value_s, 'std': self.std_s, 'estimated': self.estimated,
+                'determined': self.determined, 'note': self.note}
+
+
+@dataclass(frozen=True)
 class CalibrationResult:
-    """The outcome of :func:`calibrate`. ``estimate`` is the refined one when refinement ran."""
+    """The outcome of :func:`calibrate`. ``estimate`` is the refined one when refinement ran.
+    ``time_offset`` is set by ``core.time_offset.calibrate_with_time_offset`` (then
+    ``estimate.covariance`` includes what δ's uncertainty costs)."""
 
     estimate: Estimate
     closed_form: Estimate
@@ -86,6 +108,9 @@ class CalibrationResult:
     noise: NoiseEstimate
     observability: ObservabilityReport
     diagnostics: dict[str, float] = field(default_factory=dict)
+    time_offset: TimeOffsetEstimate | None = None
+    #: (N,) samples left out before the solve (``calibrate(exclude=...)``), or None.
+    excluded_mask: NDArray[np.bool_] | None = None
 
     @property
     def n_samples(self) -> int:
@@ -95,6 +120,11 @@ class CalibrationResult:
     def n_inliers(self) -> int:
         return int(self.inlier_mask.sum())
 
+    @property
+    def n_excluded(self) -> int:
+        """Samples left out before the solve (not outliers)."""
+        return 0 if self.excluded_mask is None else int(self.excluded_mask.sum())
+
     def to_dict(self, *, include_closed_form: bool = False) -> dict[str, Any]:
         """JSON-ready: SI units and radians; covariance rows/columns in PARAM_NAMES order."""
         out: dict[str, Any] = dict(self.estimate.as_dict())
@@ -103,19 +133,24 @@ class CalibrationResult:
         out['samples'] = self.n_samples
         out['inliers'] = self.n_inliers
         out['outlier_indices'] = np.flatnonzero(~self.inlier_mask).tolist()
+        if self.n_excluded:
+            out['excluded_indices'] = np.flatnonzero(self.excluded_mask).tolist()
         out['chi2'] = self.chi2.tolist()
         out['noise'] = self.noise.to_dict()
         out['observability'] = self.observability.to_dict()
         out['refined'] = self.refined
+        if self.time_offset is not None:
+            out['time_offset'] = self.time_offset.to_dict()
         if include_closed_form:
             out['closed_form'] = dict(self.closed_form.as_dict(),
                                       covariance=self.closed_form.covariance.tolist())
         return out
 
 
-def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig()
-              ) -> CalibrationResult:
-    """Estimate the six parameters from motion samples.
+def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(), *,
+              exclude: NDArray[np.bool_] | None = None) -> CalibrationResult:
+    """Estimate the six parameters from motion samples; ``exclude`` (N,) marks samples known
+    to be unusable beforehand (never inliers).
 
     Raises a DegenerateDataError subclass naming what the driver must add when the data cannot
     determine them, and ImplausibleResultError instead of returning a negative radius.
@@ -127,17 +162,21 @@ def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(
     given = None if samples.laser_covariance is None else \
         SampleNoise.from_covariance(samples.laser_covariance)
     noise = given or SampleNoise.diagonal(np.ones(3), n)
-    inliers = np.ones(n, dtype=bool)
+    allowed = np.ones(n, dtype=bool) if exclude is None else ~np.asarray(exclude, dtype=bool)
+    if allowed.sum() < config.min_samples:
+        raise TooFewSamplesError(f'{int(allowed.sum())} usable motion samples, at least '
+                                 f'{config.min_samples} needed.')
+    inliers = allowed.copy()
     for _ in range(config.outlier_iterations):
         drop = int(np.ceil(config.outlier_fraction * inliers.sum()))
         if drop == 0 or inliers.sum() - drop < config.min_samples:
             break
-        chi2, noise = _fit_chi2(samples, inliers, noise, given, config)
+        chi2, noise = _fit_chi2(samples, inliers, noise, given, config, allowed)
         ranked = np.flatnonzero(inliers)[np.argsort(chi2[inliers])]
         inliers[ranked[-drop:]] = False
     kept = 1.0
-    if not inliers.all():
-        inliers, noise, kept = _readmit(samples, inliers, noise, given, config)
+    if not np.array_equal(inliers, allowed):
+        inliers, noise, kept = _readmit(samples, inliers, noise, given, config, allowed)
 
     sol = solve_closed_form(samples, noise, inliers, config=config)
     _check_plausible(sol.params)
@@ -155,7 +194,8 @@ def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(
     return CalibrationResult(
         estimate=final, closed_form=closed, refined=config.refine, inlier_mask=inliers,
         chi2=noise.chi2(e), noise=summary, observability=report,
-        diagnostics={'j21': sol.j21, 'j22': sol.j22, 'step2_cost': sol.step2_cost})
+        diagnostics={'j21': sol.j21, 'j22': sol.j22, 'step2_cost': sol.step2_cost},
+        excluded_mask=None if exclude is None else ~allowed)
 
 
 def _check_motion_content(samples: MotionSamples, config: EstimatorConfig) -> None:
@@ -178,19 +218,25 @@ def _check_motion_content(samples: MotionSamples, config: EstimatorConfig) -> No
 
 
 def _fit_chi2(samples: MotionSamples, inliers: NDArray[np.bool_], noise: SampleNoise,
-              given: SampleNoise | None, config: EstimatorConfig
+              given: SampleNoise | None, config: EstimatorConfig, allowed: NDArray[np.bool_]
               ) -> tuple[NDArray[np.float64], SampleNoise]:
-    """Closed form on the inliers; χ² of every sample and the (re-estimated) noise."""
+    """Closed form on the inliers; χ² of every sample and the (re-estimated) noise, corrected
+    for the trimming of the ``allowed`` samples down to the inliers."""
     sol = solve_closed_form(samples, noise, inliers, config=config, rotate_weights=False)
     e = residuals(sol.params, samples, sol.robot_motion)
     if given is None:
-        noise = SampleNoise.diagonal(_noise_std(e[inliers], float(inliers.mean()), config),
+        noise = SampleNoise.diagonal(_noise_std(e[inliers], _kept(inliers, allowed), config),
                                      len(samples))
     return noise.chi2(e), noise
 
 
+def _kept(inliers: NDArray[np.bool_], allowed: NDArray[np.bool_]) -> float:
+    """The fraction of the allowed samples that the trimming kept."""
+    return float(inliers.sum() / max(int(allowed.sum()), 1))
+
+
 def _readmit(samples: MotionSamples, trimmed: NDArray[np.bool_], noise: SampleNoise,
-             given: SampleNoise | None, config: EstimatorConfig
+             given: SampleNoise | None, config: EstimatorConfig, allowed: NDArray[np.bool_]
              ) -> tuple[NDArray[np.bool_], SampleNoise, float]:
     """One-step reweighting after the trimming rounds (as in reweighted least trimmed squares):
     solve on the trimmed set, then keep every sample whose χ² is below the
@@ -199,13 +245,13 @@ def _readmit(samples: MotionSamples, trimmed: NDArray[np.bool_], noise: SampleNo
     show; re-admitting them makes the reported covariance match the actual spread. Returns
     the inliers, the noise and the χ² quantile they were cut at (for the consistency
     factor)."""
-    chi2, noise = _fit_chi2(samples, trimmed, noise, given, config)
+    chi2, noise = _fit_chi2(samples, trimmed, noise, given, config, allowed)
     # Robust to optimistic scan-matcher covariances: normalise by the trimmed set's χ² level.
     scale = 1.0 if given is None else \
-        chi2[trimmed].mean() / 3.0 / _trim_consistency(float(trimmed.mean()))
-    inliers = chi2 / scale < chi2_dist.ppf(config.inlier_chi2_quantile, 3)
+        chi2[trimmed].mean() / 3.0 / _trim_consistency(_kept(trimmed, allowed))
+    inliers = (chi2 / scale < chi2_dist.ppf(config.inlier_chi2_quantile, 3)) & allowed
     if inliers.sum() < config.min_samples:
-        return trimmed, noise, float(trimmed.mean())
+        return trimmed, noise, _kept(trimmed, allowed)
     return inliers, noise, config.inlier_chi2_quantile
 
 
@@ -225,9 +271,10 @@ def _with_uncertainty(params: NDArray, samples: MotionSamples, inliers: NDArray[
     chi2_per_dof = noise.chi2(e)[inliers].mean() / 3.0 / _trim_consistency(kept_fraction)
     summary = NoiseEstimate(given is None, (float(std[0]), float(std[1]), float(std[2])),
                             float(chi2_per_dof))
-    fisher = fisher_information(params, samples, noise, inliers)
+    jw = noise.whiten(jacobian(params, samples)) * inliers[:, None, None]
+    chained = samples.continues_previous() & inliers & np.roll(inliers, 1)
     try:
-        covariance = np.linalg.inv(fisher)
+        covariance = chain_covariance(jw, noise.whiten(e), chained)
     except np.linalg.LinAlgError as exc:
         raise ImplausibleResultError('The Fisher information is singular.') from exc
     if given is not None and chi2_per_dof > 1.0:
@@ -248,6 +295,7 @@ def _noise_std(e_inliers: NDArray, kept_fraction: float,
     return np.maximum(np.sqrt(var), floor)
 
 
+@functools.lru_cache(maxsize=256)
 def _trim_consistency(kept_fraction: float) -> float:
     """``F₅(c) / F₃(c)`` with ``F₃(c)`` = kept fraction: the shrinkage of a Gaussian's
     per-component variance when its largest-χ² tail is cut (1 when nothing is):

@@ -129,6 +129,46 @@ def fisher_information(params: NDArray, samples: MotionSamples, noise: SampleNoi
     return jw.T @ jw
 
 
+#: Fewest pairs of consecutive samples for the correlation of their residuals.
+MIN_CHAIN_PAIRS = 20
+
+
+def chain_covariance(jw: NDArray[np.float64], ew: NDArray[np.float64],
+                     chained: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """The covariance of the estimate when consecutive samples' errors are correlated.
+
+    Consecutive keyframe intervals share a scan, so the scan-matching errors of samples k − 1
+    and k are correlated (about −0.3 per component here: the shared scan's error enters one
+    as the end and the other as the start). The estimators weight samples as independent;
+    their covariance is then the sandwich ``F⁻¹ M F⁻¹`` (Huber–White with one lag, as in
+    Newey–West): ``F = Σ_k J̃_kᵀ J̃_k`` (the Fisher information of eq. 25, ``J̃`` whitened
+    Jacobians ``(N, 3, P)``, zero outside the inliers) and
+    ``M = F + Σ_pairs (J̃_{k−1}ᵀ R J̃_k + J̃_kᵀ Rᵀ J̃_{k−1})``, R the 3×3 cross-correlation of
+    the whitened residuals ``ew`` (N, 3) of the pairs (``chained[k]``: sample k continues
+    k − 1, both inliers). For a scale, errors telescope and F⁻¹ is pessimistic; for a time
+    offset, seen in differences of consecutive samples, optimistic. Without enough pairs,
+    ``F⁻¹``. Raises numpy.linalg.LinAlgError when F is singular.
+    """
+    p = jw.shape[2]
+    flat = jw.reshape(-1, p)
+    fisher = flat.T @ flat
+    f_inv = np.linalg.inv(fisher)
+    k = np.flatnonzero(chained)
+    if k.size < MIN_CHAIN_PAIRS:
+        return f_inv
+    used = np.any(jw != 0.0, axis=(1, 2))
+    rms = np.sqrt(np.mean(ew[used] ** 2, axis=0))
+    e = ew / np.maximum(rms, 1e-300)
+    r = e[k - 1].T @ e[k] / k.size                      # 3×3 lag-1 cross-correlation
+    cross = np.einsum('nip,ij,njq->pq', jw[k - 1], r, jw[k])
+    for _ in range(4):
+        meat = fisher + cross + cross.T
+        if np.linalg.eigvalsh(0.5 * (meat + meat.T))[0] > 0.0:
+            return f_inv @ meat @ f_inv
+        cross = 0.5 * cross  # an estimated R beyond what a chain allows: shrink it
+    return f_inv
+
+
 def refine_maximum_likelihood(params0: NDArray, samples: MotionSamples,
                               noise: SampleNoise) -> NDArray[np.float64]:
     """Levenberg–Marquardt on ``Σ_k ε_kᵀ Σ_k⁻¹ ε_k`` from the closed form.

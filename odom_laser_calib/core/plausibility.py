@@ -80,7 +80,7 @@ def assess_plausibility(result: CalibrationResult, *, nominal_wheel_radius_m: fl
     if not noise.estimated and noise.chi2_per_dof > config.max_chi2_per_dof:
         problems.append(f'the residuals are {noise.chi2_per_dof:.1f}× the given covariances '
                         '(χ²/dof): the model does not fit; ' + _INPUT_HINT)
-    fraction = result.n_inliers / max(result.n_samples, 1)
+    fraction = result.n_inliers / max(result.n_samples - result.n_excluded, 1)
     if fraction < config.min_inlier_fraction:
         problems.append(f'only {fraction:.0%} of the samples fit the model (inliers): wheel '
                         'slip on most of the drive, or ' + _INPUT_HINT)

@@ -4,6 +4,11 @@ One sample is one keyframe interval: the wheel rotations over it, as one or more
 constant-speed sub-steps ``(Δφ_L [rad], Δφ_R [rad], Δt [s])``, its duration ``T`` [s], and the
 laser's rigid motion ``s = (x [m], y [m], θ [rad])`` over it, expressed in the laser frame at the
 start of the interval, optionally with its 3×3 covariance.
+
+Optionally, the odometry around both ends of the interval (``edges``): the cumulative wheel
+angles on a regular grid of times around each end, relative to the angles at that end. With
+them the wheel motion over the interval shifted by a time offset δ (laser stamps against the
+odometry's clock) is known exactly, for :mod:`odom_laser_calib.core.time_offset`.
 """
 from __future__ import annotations
 
@@ -16,15 +21,45 @@ from numpy.typing import ArrayLike, NDArray
 
 from odom_laser_calib.errors import SampleFormatError
 
+#: A sample continues the chain when it starts within this of the previous one's end [ns].
+CHAIN_TOLERANCE_NS = 1_000_000
+
+
+@dataclass(frozen=True)
+class EdgeGrid:
+    """The times of the ``edges`` of samples: ``−half_width_s + g · step_s`` [s] for
+    ``g = 0 .. n − 1`` relative to an end of the interval (``n = 2 · half_width / step + 1``;
+    the end itself is the middle point)."""
+
+    step_s: float
+    n: int
+
+    @property
+    def half_width_s(self) -> float:
+        return 0.5 * (self.n - 1) * self.step_s
+
+    @property
+    def centre(self) -> int:
+        return (self.n - 1) // 2
+
 
 @dataclass(frozen=True)
 class MotionSample:
-    """One keyframe interval. ``wheel_steps`` is ``(K, 3)``: Δφ_L [rad], Δφ_R [rad], Δt [s]."""
+    """One keyframe interval. ``wheel_steps`` is ``(K, 3)``: Δφ_L [rad], Δφ_R [rad], Δt [s].
+
+    ``edges`` (2, n, 2), optional: the cumulative wheel angles (left, right) [rad] at the times
+    of ``edge_grid`` around the start (row 0) and the end (row 1) of the interval, relative to
+    the angles at that end (so the middle point is zero)."""
 
     wheel_steps: NDArray[np.float64]
     laser_motion: NDArray[np.float64]
     laser_covariance: NDArray[np.float64] | None = None
     start_ns: int | None = None
+    edges: NDArray[np.float64] | None = None
+    edge_grid: EdgeGrid | None = None
+    #: The time offset [s] the scans of this sample were deskewed with (None: not deskewed,
+    #: or unknown). A sample deskewed with another δ than the final one is excluded.
+    deskew_offset_s: float | None = None
 
     @property
     def duration_s(self) -> float:
@@ -54,6 +89,11 @@ class MotionSamples:
     laser_motion: NDArray[np.float64]
     laser_covariance: NDArray[np.float64] | None = None
     start_ns: NDArray[np.int64] | None = field(default=None)
+    #: ``(N, 2, n, 2)`` edges of every sample (see :class:`MotionSample`), or None.
+    edges: NDArray[np.float64] | None = None
+    edge_grid: EdgeGrid | None = None
+    #: ``(N,)`` the time offset each sample was deskewed with [s], NaN where unknown; or None.
+    deskew_offset_s: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return int(self.laser_motion.shape[0])
@@ -66,6 +106,18 @@ class MotionSamples:
     @property
     def duration_s(self) -> NDArray[np.float64]:
         return np.add.reduceat(self.steps[:, 2], self.offsets[:-1])
+
+    def continues_previous(self, tolerance_ns: int = CHAIN_TOLERANCE_NS) -> NDArray[np.bool_]:
+        """``(N,)``: True where a sample starts where the one before it ended (within
+        ``tolerance_ns``): the two share a keyframe scan. False for the first sample and for
+        samples without stamps (the reference format)."""
+        out = np.zeros(len(self), dtype=bool)
+        if self.start_ns is None or len(self) < 2:
+            return out
+        start = np.asarray(self.start_ns, dtype=np.int64)
+        expected = start[:-1] + np.round(self.duration_s[:-1] * 1e9).astype(np.int64)
+        out[1:] = np.abs(start[1:] - expected) <= tolerance_ns
+        return out
 
     def subset(self, mask_or_index: ArrayLike) -> 'MotionSamples':
         """The samples selected by a boolean mask or an index array, in order."""
@@ -81,6 +133,9 @@ class MotionSamples:
             laser_motion=self.laser_motion[idx],
             laser_covariance=None if self.laser_covariance is None else self.laser_covariance[idx],
             start_ns=None if self.start_ns is None else self.start_ns[idx],
+            edges=None if self.edges is None else self.edges[idx],
+            edge_grid=self.edge_grid,
+            deskew_offset_s=None if self.deskew_offset_s is None else self.deskew_offset_s[idx],
         )
 
     def to_list(self) -> list[MotionSample]:
@@ -88,8 +143,12 @@ class MotionSamples:
         for k in range(len(self)):
             cov = None if self.laser_covariance is None else self.laser_covariance[k]
             start = None if self.start_ns is None else int(self.start_ns[k])
+            edges = None if self.edges is None else self.edges[k]
+            deskew = None if self.deskew_offset_s is None or \
+                np.isnan(self.deskew_offset_s[k]) else float(self.deskew_offset_s[k])
             out.append(MotionSample(self.steps[self.offsets[k]:self.offsets[k + 1]],
-                                    self.laser_motion[k], cov, start))
+                                    self.laser_motion[k], cov, start, edges,
+                                    None if edges is None else self.edge_grid, deskew))
         return out
 
     @staticmethod
@@ -107,6 +166,11 @@ class MotionSamples:
             raise SampleFormatError(
                 f'{with_cov.count(True)} of {len(items)} samples carry a laser covariance: '
                 'give it for all samples or for none')
+        grids = {s.edge_grid for s in items}
+        with_edges = grids != {None}
+        if with_edges and (len(grids) != 1 or any(s.edges is None for s in items)):
+            raise SampleFormatError('samples with odometry edges must all have them, on one '
+                                    f'grid (found {len(grids)} grids)')
         counts = [s.wheel_steps.shape[0] for s in items]
         starts = [s.start_ns for s in items]
         return MotionSamples(
@@ -117,6 +181,11 @@ class MotionSamples:
                               if all(with_cov) else None),
             start_ns=(np.array(starts, dtype=np.int64) if all(t is not None for t in starts)
                       else None),
+            edges=np.stack([s.edges for s in items]).astype(float) if with_edges else None,
+            edge_grid=items[0].edge_grid if with_edges else None,
+            deskew_offset_s=(np.array([np.nan if s.deskew_offset_s is None else s.deskew_offset_s
+                                       for s in items])
+                             if any(s.deskew_offset_s is not None for s in items) else None),
         )
 
 
@@ -132,6 +201,11 @@ def validate_sample(s: MotionSample, *, label: str = '') -> None:
         raise SampleFormatError(f'{label}non-finite wheel rotation or laser motion')
     if np.any(steps[:, 2] <= 0.0):
         raise SampleFormatError(f'{label}every sub-step needs a duration > 0 s')
+    if s.edges is not None:
+        grid = s.edge_grid
+        edges = np.asarray(s.edges)
+        if grid is None or edges.shape != (2, grid.n, 2) or not np.all(np.isfinite(edges)):
+            raise SampleFormatError(f'{label}edges must be finite, (2, n, 2) on an edge grid')
     if s.laser_covariance is not None:
         cov = np.asarray(s.laser_covariance)
         if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):

@@ -54,9 +54,31 @@ def calibration_document(result: 'CalibrationResult', *, nominal_wheel_radius_m:
             f'ros2 run tf2_ros static_transform_publisher --x {x:.6f} --y {y:.6f} --z 0.0 '
             f'--yaw {yaw:.6f} --frame-id {base_frame} --child-frame-id {laser_frame}'),
     }
+    if result.time_offset is not None:
+        doc['time_offset'] = time_offset_block(result)
     doc['observability'] = result.observability.summary()
     doc['noise'] = result.noise.to_dict()
     return doc
+
+
+def time_offset_block(result: 'CalibrationResult') -> dict[str, Any]:
+    """δ [s] (laser stamp minus capture time, on the odometry's clock), its σ, how it was
+    found, and what to do with it."""
+    t = result.time_offset
+    block: dict[str, Any] = {'value': float(t.value_s), 'std': float(t.std_s),
+                             'estimated': bool(t.estimated), 'determined': bool(t.determined)}
+    if t.note:
+        block['note'] = t.note
+    if t.estimated:
+        ms = t.value_s * 1e3
+        late = 'after' if ms > 0 else 'before'
+        block['what_to_do'] = (
+            f'the laser stamps are {abs(ms):.1f} ms {late} the capture (against the odometry '
+            f'clock): correct them where they are made, e.g. the laser driver\'s time-offset '
+            f'parameter (urg_node time_offset, sick_scan time_offset, ...) set to '
+            f'{-t.value_s:+.4f} s, or the odometry stamps by {t.value_s:+.4f} s; SLAM, '
+            'localization and costmaps suffer from the same offset')
+    return block
 
 
 def calibration_yaml(document: dict[str, Any]) -> str:

@@ -33,6 +33,10 @@ def estimate_values(result) -> list[tuple[str, str]]:
     for name, v, s in zip(PARAM_NAMES, result.estimate.params, result.estimate.std):
         _, unit, k = DISPLAY[name]
         out.append((name, f'{v * k:.3f} ± {s * k:.3f} {unit}'))
+    t = result.time_offset
+    if t is not None:
+        out.append(('time_offset', f'{t.value_s * 1e3:.2f} ± {t.std_s * 1e3:.2f} ms'
+                    if t.estimated else f'{t.value_s * 1e3:.2f} ms (not estimated)'))
     return out
 
 

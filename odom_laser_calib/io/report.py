@@ -37,6 +37,19 @@ def format_table(params: Sequence[float], std: Sequence[float], *,
     return '\n'.join(lines)
 
 
+def time_offset_line(result: CalibrationResult) -> str:
+    """One line on the laser-odometry time offset δ (laser stamp minus capture time)."""
+    t = result.time_offset
+    if t is None:
+        return 'time offset: not estimated'
+    if t.estimated:
+        text = f'time offset (laser stamp − capture, odometry clock): {t.value_s * 1e3:+.2f} ± ' \
+               f'{t.std_s * 1e3:.2f} ms'
+        return text if t.determined else f'{text} ({t.note})'
+    return f'time offset: {t.value_s * 1e3:+.2f} ms assumed ({t.note})' if t.note else \
+        f'time offset: {t.value_s * 1e3:+.2f} ms assumed'
+
+
 def format_result(result: CalibrationResult, *, truth: Sequence[float] | None = None,
                   show_closed_form: bool = False) -> str:
     """The result table plus samples, noise and the observability advice."""
@@ -53,6 +66,7 @@ def format_result(result: CalibrationResult, *, truth: Sequence[float] | None = 
               f'{result.n_samples - result.n_inliers} rejected as outliers)',
               f'scan-matching noise {kind}: σx {n.std[0] * 1e3:.2f} mm, σy {n.std[1] * 1e3:.2f} mm, '
               f'σθ {np.rad2deg(n.std[2]):.3f} deg; χ²/dof {n.chi2_per_dof:.2f}',
+              time_offset_line(result),
               f'observability: {result.observability.summary()} (linear step condition '
               f'{result.observability.linear_condition:.3g}, Fisher condition '
               f'{result.observability.fisher_condition:.3g})']

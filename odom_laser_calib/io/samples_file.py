@@ -36,7 +36,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from odom_laser_calib.core.likelihood import PARAM_NAMES
-from odom_laser_calib.core.samples import MotionSample, MotionSamples, validate_sample
+from odom_laser_calib.core.samples import (
+    EdgeGrid,
+    MotionSample,
+    MotionSamples,
+    validate_sample,
+)
 from odom_laser_calib.errors import SampleFormatError
 from odom_laser_calib.io.atomic import write_text_atomic
 
@@ -52,7 +57,9 @@ _BINARY_PROBE = 8192
 _NUMERIC = (int, float)
 #: How the expected shapes of arrays are named in messages.
 _SHAPES = {(3,): '[x, y, theta]', (3, 3): 'a 3x3 list of lists',
-           (None, 3): 'a list of [dphi_l, dphi_r, dt]'}
+           (None, 3): 'a list of [dphi_l, dphi_r, dt]', (None, 2): 'a list of [phi_l, phi_r]'}
+#: Decimals of the edges' wheel angles written [rad] (their interpolation error is ~1e-4).
+_EDGE_DECIMALS = 7
 
 
 @dataclass(frozen=True)
@@ -286,7 +293,10 @@ def sample_from_record(record: dict[str, Any]) -> MotionSample:
         steps = _array(record['steps'], 'steps', (None, 3))
         if steps.shape[0] == 0:
             raise SampleFormatError('"steps" must be a non-empty list of [dphi_l, dphi_r, dt]')
-        sample = MotionSample(steps, sm, cov, _stamp(record.get('start_ns')))
+        edges, grid = _edges(record.get('edges'))
+        deskew = record.get('deskew_offset')
+        sample = MotionSample(steps, sm, cov, _stamp(record.get('start_ns')), edges, grid,
+                              None if deskew is None else _number(deskew, 'deskew_offset'))
     else:
         duration = _number(record['T'], 'T')
         if not duration > 0.0:
@@ -297,6 +307,23 @@ def sample_from_record(record: dict[str, Any]) -> MotionSample:
                                              laser_motion=sm, laser_covariance=cov)
     validate_sample(sample)
     return sample
+
+
+def _edges(value: Any) -> tuple[NDArray[np.float64] | None, EdgeGrid | None]:
+    """The optional ``"edges": {"dt": step [s], "start": [[φ_L, φ_R], ...], "end": [...]}``:
+    the odometry around both ends of the interval, for the time offset."""
+    if value is None:
+        return None, None
+    if not isinstance(value, dict):
+        raise SampleFormatError(f'"edges" must be an object, got {_kind(value)}')
+    step = _number(value.get('dt'), 'edges.dt')
+    start = _array(value.get('start'), 'edges.start', (None, 2))
+    end = _array(value.get('end'), 'edges.end', (None, 2))
+    n = start.shape[0]
+    if not (step > 0.0 and n >= 3 and n % 2 == 1 and end.shape[0] == n):
+        raise SampleFormatError('"edges" needs dt > 0 and "start" and "end" of one odd length '
+                                f'(>= 3), got dt {step}, {n} and {end.shape[0]} points')
+    return np.stack([start, end]), EdgeGrid(step_s=step, n=n)
 
 
 def _kind(value: Any) -> str:
@@ -368,6 +395,12 @@ def sample_to_record(sample: MotionSample) -> dict[str, Any]:
     record['sm'] = np.asarray(sample.laser_motion, dtype=float).tolist()
     if sample.laser_covariance is not None:
         record['sm_cov'] = np.asarray(sample.laser_covariance, dtype=float).tolist()
+    if sample.edges is not None and sample.edge_grid is not None:
+        edges = np.round(np.asarray(sample.edges, dtype=float), _EDGE_DECIMALS)
+        record['edges'] = {'dt': sample.edge_grid.step_s, 'start': edges[0].tolist(),
+                           'end': edges[1].tolist()}
+    if sample.deskew_offset_s is not None:
+        record['deskew_offset'] = float(sample.deskew_offset_s)
     return record
 
 

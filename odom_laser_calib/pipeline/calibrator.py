@@ -13,15 +13,17 @@ and ``frontend.missing`` (messages the stamps say never arrived).
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from odom_laser_calib.config import TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.plausibility import Plausibility, assess_plausibility
-from odom_laser_calib.core.samples import MotionSample
+from odom_laser_calib.core.samples import EdgeGrid, MotionSample
 from odom_laser_calib.matching.scan import LaserScanData
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.collector import SampleCollector
@@ -52,6 +54,16 @@ class CalibrationContext:
     truth: dict[str, float] | None = None
 
 
+def edge_grid(config: TimeOffsetConfig) -> EdgeGrid | None:
+    """The grid of the odometry kept around the ends of samples: ±``max_s`` when δ is
+    estimated, ±|``initial_s``| when it is only applied, none when δ is 0 for good."""
+    half_s = config.max_s if config.estimate else abs(config.initial_s)
+    if half_s <= 0.0:
+        return None
+    n_half = int(math.ceil(half_s / config.edge_step_s - 1e-9))
+    return EdgeGrid(step_s=config.edge_step_s, n=2 * n_half + 1)
+
+
 #: How long :meth:`Calibrator.samples` waits for the worker thread's queue [s].
 WAIT_IDLE_S = 60.0
 #: Counter name prefixes of events that each lose one keyframe interval.
@@ -72,14 +84,19 @@ class Calibrator:
         self.input_config, self.plausibility_config = configs['input'], configs['plausibility']
         self.estimator_config = configs['estimator']
         self._keyframe_config, self._log = configs['keyframes'], log
-        self.frontend = Frontend(odo, self._keyframe_config, self.input_config, log=log)
+        self.time_offset_config = offset = configs['time_offset']
+        grid = edge_grid(offset)
+        self._margin_s = 0.0 if grid is None else grid.half_width_s
+        self.frontend = Frontend(odo, self._keyframe_config, self.input_config,
+                                 margin_s=self._margin_s, log=log)
         initial = np.array([odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
                             odo.nominal_wheel_base_m, node.initial_laser_x_m,
                             node.initial_laser_y_m, node.initial_laser_yaw_rad])
         collector = SampleCollector(scan_config=configs['scan'], icp_config=configs['icp'],
                                     max_samples=node.max_samples, deskew=node.deskew,
-                                    use_scan_covariance=node.use_scan_covariance)
-        self.worker = CalibrationWorker(collector, self.estimator_config,
+                                    use_scan_covariance=node.use_scan_covariance,
+                                    edge_grid=grid)
+        self.worker = CalibrationWorker(collector, self.estimator_config, time_offset=offset,
                                         queue_size=node.queue_size,
                                         update_period_s=node.update_period_s,
                                         update_min_growth=node.update_min_growth,
@@ -211,7 +228,7 @@ class Calibrator:
         """Drop all samples, odometry, counts and the estimate; collect again."""
         self.frozen = False
         self.frontend = Frontend(self.odometry_config, self._keyframe_config, self.input_config,
-                                 log=self._log)
+                                 margin_s=self._margin_s, log=self._log)
         for counter in (self.counts, self.received, self.ignored):
             counter.clear()
         self._frames.clear()

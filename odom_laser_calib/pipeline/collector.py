@@ -22,12 +22,13 @@ from numpy.typing import NDArray
 from odom_laser_calib.config import IcpConfig, ScanConfig
 from odom_laser_calib.core import se2
 from odom_laser_calib.core.odometry import arc_motion, compose_segments, integrate_path
-from odom_laser_calib.core.samples import MotionSample
+from odom_laser_calib.core.samples import EdgeGrid, MotionSample
 from odom_laser_calib.errors import DeskewError
 from odom_laser_calib.matching.plicp import ReferenceScan, match
 from odom_laser_calib.matching.scan import PreparedScan, deskew, preprocess
 from odom_laser_calib.pipeline.frontend import KeyframeJob
 from odom_laser_calib.pipeline.keyframes import Decision
+from odom_laser_calib.pipeline.odom_buffer import OdometryCoverageError, path_steps, sub_path
 
 #: Intervals overlapping by less than this are neighbours, not a replay [ns].
 REPLAY_TOLERANCE_NS = 1_000_000
@@ -72,12 +73,23 @@ class SampleCollector:
     use_scan_covariance: bool = False
     samples: deque[MotionSample] = field(default_factory=deque)
     counts: Counter[str] = field(default_factory=Counter)
+    #: The grid of the odometry kept around both ends of a sample (None: no edges).
+    edge_grid: EdgeGrid | None = None
     _reference: ReferenceScan | None = None
     _reference_stamp_ns: int = 0
+    _reference_edges: NDArray[np.float64] | None = None
+    #: The δ the reference scan was deskewed with: a sample records its older scan's (the
+    #: live δ converges, so the older one is the farther from the final δ).
+    _reference_offset_s: float | None = None
     _covered: CoveredTime = field(default_factory=CoveredTime)
+    #: Keyframes processed since the deskew used a provisional δ, in order, to do again.
+    max_redo_keyframes: int = 1000
+    _redo: list[KeyframeJob] = field(default_factory=list)
+    _redo_offset_s: float | None = None
 
     def reset(self, *, drop_samples: bool) -> None:
         self._reference = None
+        self._redo.clear()
         if drop_samples:
             self.samples.clear()
             self._covered.clear()
@@ -85,23 +97,76 @@ class SampleCollector:
     def restart_chain(self) -> None:
         self._reference = None
 
-    def process(self, job: KeyframeJob, params: NDArray[np.float64]) -> str:
+    def process(self, job: KeyframeJob, params: NDArray[np.float64], *,
+                time_offset_s: float = 0.0, provisional: bool = False) -> str:
         """Handle one keyframe with ``params`` = (r_L, r_R, b, ℓ_x, ℓ_y, ℓ_θ) for the
-        predictions; returns 'sample', 'reference' or the reason the keyframe gave nothing."""
+        predictions and the current time offset δ [s] (laser stamps minus capture times, on
+        the odometry's clock) for the deskew; returns 'sample', 'reference' or the reason the
+        keyframe gave nothing. ``provisional``: δ is not determined yet, so the keyframe is
+        kept for :meth:`redeskew` (and so is every later one until then)."""
+        if (provisional or self._redo) and len(self._redo) < self.max_redo_keyframes:
+            if not self._redo:
+                self._redo_offset_s = time_offset_s
+            self._redo.append(job)
+        return self._process(job, params, time_offset_s)
+
+    @property
+    def redo_offset_s(self) -> float | None:
+        """The δ the kept keyframes were deskewed with (None: none kept)."""
+        return self._redo_offset_s if self._redo else None
+
+    def redeskew(self, params: NDArray[np.float64], time_offset_s: float) -> int:
+        """Deskew and match the kept keyframes again with ``time_offset_s`` (now determined),
+        replacing the samples they gave; returns how many samples came out. The chain goes on
+        from the last of them, deskewed anew."""
+        jobs, self._redo = self._redo, []
+        if not jobs:
+            return 0
+        stamps = {job.scan.stamp_ns for job in jobs}
+        kept = [s for s in self.samples if s.start_ns not in stamps]
+        for s in self.samples:
+            if s.start_ns in stamps:
+                self._covered.remove(s.start_ns)
+        again = SampleCollector(scan_config=self.scan_config, icp_config=self.icp_config,
+                                max_samples=self.max_samples, deskew=self.deskew,
+                                use_scan_covariance=self.use_scan_covariance,
+                                edge_grid=self.edge_grid, _covered=self._covered)
+        for job in jobs:
+            again._process(job, params, time_offset_s)
+        self.samples = deque(sorted(kept + list(again.samples), key=lambda s: s.start_ns))
+        while len(self.samples) > self.max_samples:
+            self._covered.remove(self.samples.popleft().start_ns)
+        self._reference, self._reference_stamp_ns = again._reference, again._reference_stamp_ns
+        self._reference_edges, self._reference_offset_s = (again._reference_edges,
+                                                           again._reference_offset_s)
+        self.counts['samples_redeskewed'] += len(again.samples)
+        return len(again.samples)
+
+    def redeskew_not_needed(self) -> None:
+        """The provisional δ was close enough: forget the kept keyframes."""
+        self._redo.clear()
+
+    def _process(self, job: KeyframeJob, params: NDArray[np.float64],
+                 time_offset_s: float) -> str:
         prepared = preprocess(job.scan, self.scan_config)
         for reason, n in prepared.rejected.items():
             if n:
                 self.counts[f'beams_{reason}'] += n
         if prepared.n_points < self.icp_config.min_correspondences:
             return self._fail('scan_too_few_points')
-        if self.deskew and job.sweep_steps.shape[0] > 0:
+        deskewed = self.deskew and job.scan.time_increment_s > 0.0
+        if deskewed:
             try:
-                prepared = self._deskew(prepared, job, params)
-            except DeskewError:
+                prepared = self._deskew(prepared, job, params, time_offset_s)
+            except (DeskewError, OdometryCoverageError):
                 return self._fail('scan_deskew_failed')
         current = ReferenceScan.build(prepared, self.icp_config)
+        edges = self._edges(job)
         previous, previous_stamp = self._reference, self._reference_stamp_ns
+        previous_edges, previous_offset = self._reference_edges, self._reference_offset_s
         self._reference, self._reference_stamp_ns = current, job.scan.stamp_ns
+        self._reference_edges = edges
+        self._reference_offset_s = time_offset_s if deskewed else None
         if job.decision is not Decision.KEYFRAME or previous is None or job.steps.shape[0] == 0:
             return 'reference'
         if previous_stamp != job.reference_stamp_ns:  # e.g. the job in between was dropped
@@ -121,8 +186,12 @@ class SampleCollector:
             self.counts[f'icp_{result.failure}'] += 1
             return f'icp_{result.failure}'
         cov = np.array(result.covariance) if self.use_scan_covariance else None
+        both = None if edges is None or previous_edges is None else \
+            np.stack([previous_edges, edges])
         self.samples.append(MotionSample(job.steps.copy(), np.array(result.pose), cov,
-                                         start_ns=previous_stamp))
+                                         start_ns=previous_stamp, edges=both,
+                                         edge_grid=None if both is None else self.edge_grid,
+                                         deskew_offset_s=previous_offset))
         self._covered.add(previous_stamp, end_ns)
         if len(self.samples) > self.max_samples:
             self._covered.remove(self.samples.popleft().start_ns)
@@ -136,11 +205,30 @@ class SampleCollector:
         self._reference = None
         return reason
 
+    def _edges(self, job: KeyframeJob) -> NDArray[np.float64] | None:
+        """The job's odometry on the edge grid around its stamp, relative to the wheel angles
+        at the stamp, ``(n, 2)``; None without an edge grid or enough odometry."""
+        grid = self.edge_grid
+        if grid is None or job.margin_s + 1e-9 < grid.half_width_s:
+            return None
+        rel = (job.odometry_times_ns - job.scan.stamp_ns) * 1e-9
+        at = np.linspace(-grid.half_width_s, grid.half_width_s, grid.n)
+        wheels = job.odometry_wheels_rad
+        edge = np.column_stack([np.interp(at, rel, wheels[:, 0]), np.interp(at, rel, wheels[:, 1])])
+        return edge - edge[grid.centre]
+
     @staticmethod
-    def _deskew(prepared: PreparedScan, job: KeyframeJob, params: NDArray) -> PreparedScan:
-        """Sensor poses over the sweep from the wheels (in the robot frame at the stamp):
-        ``r(t) ⊕ ℓ``, then :func:`scan.deskew`."""
-        robot = integrate_path(job.sweep_steps, radius_left_m=params[0],
+    def _deskew(prepared: PreparedScan, job: KeyframeJob, params: NDArray,
+                time_offset_s: float) -> PreparedScan:
+        """Sensor poses over the sweep from the wheels: the odometry from ``stamp − δ`` to
+        ``end − δ`` (the capture times on the odometry's clock), ``r(t) ⊕ ℓ`` in the robot frame
+        at the capture of the first beam, at the scan's times; then :func:`scan.deskew`."""
+        shift_ns = int(round(time_offset_s * 1e9))
+        start = job.scan.stamp_ns
+        end = start + int(prepared.time_offset_ns[-1]) if prepared.n_points else start
+        times, wheels = sub_path(job.odometry_times_ns, job.odometry_wheels_rad,
+                                 start - shift_ns, end - shift_ns)
+        robot = integrate_path(path_steps(times, wheels), radius_left_m=params[0],
                                radius_right_m=params[1], wheel_base_m=params[2])
         sensor = se2.compose(robot, np.broadcast_to(params[3:6], robot.shape))
-        return deskew(prepared, job.sweep_times_ns, sensor)
+        return deskew(prepared, times + shift_ns, sensor)

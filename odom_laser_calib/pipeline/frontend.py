@@ -32,7 +32,6 @@ from odom_laser_calib.pipeline.odom_buffer import (
     OdometryGapError,
     WheelAnglesFromPoses,
     WheelOdometryBuffer,
-    path_steps,
 )
 
 #: Log callback: (severity 'info' | 'warn', message).
@@ -49,16 +48,19 @@ class KeyframeJob:
 
     ``steps`` (K, 3) are the wheel sub-steps from the keyframe stamped ``reference_stamp_ns``
     to this scan's stamp (``decision`` KEYFRAME; otherwise empty and no reference: the scan
-    only becomes the next reference); ``sweep_times_ns`` (J + 1,) and ``sweep_steps`` (J, 3)
-    the odometry from the scan stamp to the end of its sweep, for deskewing."""
+    only becomes the next reference). ``odometry_times_ns`` (J,) and ``odometry_wheels_rad``
+    (J, 2) are the odometry from ``margin_s`` before the stamp to ``margin_s`` after the end of
+    the sweep: for deskewing and for the edges of the samples (with a time offset applied,
+    both look up the odometry at other times than the stamps)."""
 
     decision: Decision
     scan: LaserScanData
     reference_stamp_ns: int | None
     steps: NDArray[np.float64]
-    sweep_times_ns: NDArray[np.int64]
-    sweep_steps: NDArray[np.float64]
+    odometry_times_ns: NDArray[np.int64]
+    odometry_wheels_rad: NDArray[np.float64]
     wheels_rad: tuple[float, float]
+    margin_s: float = 0.0
 
 
 def sweep_end_ns(scan: LaserScanData) -> int:
@@ -173,8 +175,11 @@ class Frontend:
     the stamps say never arrived, per stream ('scan', 'odometry')."""
 
     def __init__(self, odometry: OdometryConfig, keyframes: KeyframeConfig,
-                 inputs: InputConfig = InputConfig(), *, log: Logger = no_log) -> None:
+                 inputs: InputConfig = InputConfig(), *, margin_s: float = 0.0,
+                 log: Logger = no_log) -> None:
         self._odometry = odometry
+        #: Odometry kept in every job around its scan (the time offset's search range) [s].
+        self._margin_ns = int(round(margin_s * 1e9))
         self._inputs = inputs
         self._buffer = WheelOdometryBuffer(max_gap_s=odometry.max_gap_s,
                                            buffer_s=odometry.buffer_s)
@@ -293,7 +298,7 @@ class Frontend:
             scan = self._pending[0]
             end = sweep_end_ns(scan)
             latest = self._buffer.latest_ns
-            if latest is None or latest < end:
+            if latest is None or latest < end + self._margin_ns:
                 if newest - scan.stamp_ns > wait_ns:
                     self._pending.popleft()
                     self.counts['scan_odometry_timeout'] += 1
@@ -313,7 +318,8 @@ class Frontend:
                                                radius_right_m=r_r, wheel_base_m=b)
             if decision is Decision.SKIP:  # most scans: no sweep path needed
                 return None
-            sweep_times, sweep_wheels = self._buffer.path(scan.stamp_ns, end_ns)
+            times, wheels_path = self._buffer.path(scan.stamp_ns - self._margin_ns,
+                                                   end_ns + self._margin_ns)
         except OdometryCoverageError:
             self.counts['scan_older_than_odometry'] += 1
             return None
@@ -334,5 +340,5 @@ class Frontend:
                 self.counts['interval_odometry_gap'] += 1
                 self._log('warn', f'keyframe interval dropped: {exc}')
                 decision = Decision.FIRST
-        return KeyframeJob(decision, scan, reference_ns, steps, sweep_times,
-                           path_steps(sweep_times, sweep_wheels), wheels)
+        return KeyframeJob(decision, scan, reference_ns, steps, times, wheels_path, wheels,
+                           self._margin_ns * 1e-9)

@@ -117,6 +117,24 @@ class WheelOdometryBuffer:
         return l0 + w * (l1 - l0), r0 + w * (r1 - r0)
 
 
+def sub_path(times_ns: NDArray[np.int64], wheels_rad: NDArray[np.float64], start_ns: int,
+             end_ns: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """The part ``[start_ns, end_ns]`` of a path (times ``(K,)`` increasing, wheel angles
+    ``(K, 2)``), its ends interpolated, as :meth:`WheelOdometryBuffer.path` gives it. The
+    path must cover the part (OdometryCoverageError otherwise)."""
+    if not (times_ns[0] <= start_ns <= end_ns <= times_ns[-1]):
+        raise OdometryCoverageError(f'the path covers [{times_ns[0]}, {times_ns[-1]}] ns, '
+                                    f'need [{start_ns}, {end_ns}]')
+    inside = (times_ns > start_ns) & (times_ns < end_ns)
+    t = np.concatenate([[start_ns], times_ns[inside], [end_ns]]).astype(np.int64)
+    rel = (t - times_ns[0]).astype(float)
+    base = (times_ns - times_ns[0]).astype(float)
+    phi = np.column_stack([np.interp(rel, base, wheels_rad[:, 0]),
+                           np.interp(rel, base, wheels_rad[:, 1])])
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    return t[keep], phi[keep]
+
+
 def path_steps(times_ns: NDArray[np.int64], wheels_rad: NDArray[np.float64]
                ) -> NDArray[np.float64]:
     """``(K, 3)`` sub-steps ``[Δφ_L, Δφ_R, Δt [s]]`` between consecutive path points."""

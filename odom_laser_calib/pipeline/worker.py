@@ -19,10 +19,11 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from odom_laser_calib.config import EstimatorConfig
-from odom_laser_calib.core.estimator import CalibrationResult, calibrate
+from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
+from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
+from odom_laser_calib.core.time_offset import calibrate_with_time_offset
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.pipeline.collector import SampleCollector
 from odom_laser_calib.pipeline.frontend import KeyframeJob, Logger, no_log
@@ -53,12 +54,14 @@ class CalibrationWorker:
     snapshot), so that readers such as the input callbacks never wait for a PL-ICP match."""
 
     def __init__(self, collector: SampleCollector, estimator: EstimatorConfig, *,
+                 time_offset: TimeOffsetConfig = TimeOffsetConfig(),
                  queue_size: int, update_period_s: float,
                  initial_params: NDArray[np.float64], update_min_growth: float = 0.0,
                  plausibility: Callable[[CalibrationResult], Plausibility] | None = None,
                  log: Logger = no_log) -> None:
         self._collector = collector
         self._estimator = estimator
+        self._time_offset = time_offset
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
         self._update_period_ns = int(update_period_s * 1e9)
         self._update_min_growth = update_min_growth
@@ -123,6 +126,30 @@ class CalibrationWorker:
             return self._initial
         return result.estimate.params
 
+    def time_offset_s(self) -> float:
+        """δ of the current plausible estimate once it is determined (its σ below the target:
+        an early, uncertain δ would deskew scans with a wrong one), else the configured
+        initial value [s]."""
+        with self._state_lock:
+            result, plausibility = self._result, self._plausibility
+        offset = None if result is None or (plausibility is not None and not plausibility.ok) \
+            else result.time_offset
+        if offset is None or not (offset.estimated and offset.determined):
+            return self._time_offset.initial_s
+        return offset.value_s
+
+    def _calibrate(self, samples: list[MotionSample], config: EstimatorConfig, *,
+                   quick: bool = False) -> CalibrationResult:
+        """The estimator with the time offset (the last estimate's δ narrows the search;
+        ``quick``: one step from it, for the periodic re-estimates)."""
+        with self._state_lock:
+            last = None if self._result is None else self._result.time_offset
+        known = last is not None and last.estimated
+        return calibrate_with_time_offset(
+            MotionSamples.pack(samples, validate=False), config, self._time_offset,
+            previous_s=last.value_s if known else None,
+            previous_std_s=last.std_s if known else None, quick=quick)
+
     def samples(self) -> list[MotionSample]:
         with self._collector_lock:
             return list(self._collector.samples)
@@ -168,8 +195,7 @@ class CalibrationWorker:
         """Estimate now (in the caller's thread) on ``samples``, by default all collected.
         Raises CalibrationError."""
         samples = self.samples() if samples is None else samples
-        result = calibrate(MotionSamples.pack(samples, validate=False),
-                           config or self._estimator)
+        result = self._calibrate(samples, config or self._estimator)
         plausibility = None if self._check is None else self._check(result)
         with self._state_lock:
             self._result, self._plausibility, self._error = result, plausibility, ''
@@ -209,8 +235,10 @@ class CalibrationWorker:
 
     def _process(self, job: KeyframeJob) -> None:
         params = self.prediction_params()
+        offset = self.time_offset_s()
+        provisional = self._time_offset.estimate and not self._offset_determined()
         with self._collector_lock:
-            self._collector.process(job, params)
+            self._collector.process(job, params, time_offset_s=offset, provisional=provisional)
             n, counts = len(self._collector.samples), dict(self._collector.counts)
             stamp, last = job.scan.stamp_ns, self._last_solve_ns
             # Data time going back (a bag looping) starts the period again.
@@ -228,7 +256,7 @@ class CalibrationWorker:
 
     def _estimate(self, samples: list[MotionSample], epoch: int) -> None:
         try:
-            result = calibrate(MotionSamples.pack(samples, validate=False), self._estimator)
+            result = self._calibrate(samples, self._estimator, quick=True)
         except CalibrationError as exc:
             with self._state_lock:
                 self._error = str(exc)
@@ -238,3 +266,26 @@ class CalibrationWorker:
             if epoch == self._epoch:  # not computed from samples a reset has dropped
                 self._result, self._plausibility, self._error = result, plausibility, ''
                 self._sequence += 1
+        self._redeskew_if_known()
+
+    def _offset_determined(self) -> bool:
+        with self._state_lock:
+            result, plausibility = self._result, self._plausibility
+        offset = None if result is None or (plausibility is not None and not plausibility.ok) \
+            else result.time_offset
+        return offset is not None and offset.estimated and offset.determined
+
+    def _redeskew_if_known(self) -> None:
+        """Once δ is determined: the keyframes deskewed with a provisional δ farther from it
+        than ``deskew_tolerance_s`` are deskewed and matched again (else just let go)."""
+        if not self._offset_determined():
+            return
+        delta = self.time_offset_s()
+        with self._collector_lock:
+            was = self._collector.redo_offset_s
+            if was is None:
+                return
+            if abs(was - delta) > self._time_offset.deskew_tolerance_s:
+                self._collector.redeskew(self.prediction_params(), delta)
+            else:
+                self._collector.redeskew_not_needed()

@@ -187,6 +187,10 @@ class CalibrationNode(Node):
         params.append(Parameter('calibration.covariance',
                                 value=[float(v) for v in result.estimate.covariance.ravel()]))
         params.append(Parameter('calibration.samples', value=int(result.n_inliers)))
+        offset = result.time_offset
+        if offset is not None:
+            params.append(Parameter('calibration.time_offset', value=float(offset.value_s)))
+            params.append(Parameter('calibration.time_offset_std', value=float(offset.std_s)))
         self._set_result_parameters(params)
 
     def _set_result_parameters(self, params: list[Parameter]) -> None:

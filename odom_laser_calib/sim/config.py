@@ -67,6 +67,12 @@ class SimConfig:
     range_noise_std_m: float = _param(0.01, 'Gaussian range noise, 1 sigma [m]', lo=0.0, hi=1.0)
     invalid_beam_fraction: float = _param(0.03, 'Fraction of beams replaced by NaN, +inf or 0',
                                           lo=0.0, hi=1.0)
+    # --- stamps (a driver's timing errors) ---
+    scan_stamp_offset_s: float = _param(0.0, 'Added to each scan header stamp: its first beam\'s '
+                                             'true time plus this (+0.03: stamped on receipt) [s]',
+                                        lo=-1.0, hi=1.0)
+    odom_stamp_offset_s: float = _param(0.0, 'Added to each odometry and joint-state header '
+                                             'stamp [s]', lo=-1.0, hi=1.0)
     # --- the teleop driver ---
     max_linear_speed_m_s: float = _param(0.5, 'Fastest forward or backward speed [m/s]', lo=0.01, hi=5.0)
     max_angular_speed_rad_s: float = _param(1.2, 'Fastest turn rate [rad/s]', lo=0.01, hi=10.0)
@@ -129,6 +135,14 @@ class SimConfig:
     @property
     def physics_step_ns(self) -> int:
         return int(round(1e9 / (self.odom_rate_hz * self.physics_substeps)))
+
+    @property
+    def scan_stamp_offset_ns(self) -> int:
+        return int(round(self.scan_stamp_offset_s * 1e9))
+
+    @property
+    def odom_stamp_offset_ns(self) -> int:
+        return int(round(self.odom_stamp_offset_s * 1e9))
 
     @property
     def scan_period_ns(self) -> int:

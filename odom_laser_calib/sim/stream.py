@@ -51,10 +51,13 @@ class OdomEvent:
     pose: tuple[float, float, float]
     #: (v [m/s], ω [rad/s]) in the base frame, over the last odometry period.
     twist: tuple[float, float]
+    #: The header stamp minus the true time of the reading (SimConfig.odom_stamp_offset_s).
+    stamp_offset_ns: int = 0
 
     @property
     def available_ns(self) -> int:
-        return self.stamp_ns
+        """The true time of the reading, when a driver publishes it [ns]."""
+        return self.stamp_ns - self.stamp_offset_ns
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,23 +69,30 @@ class JointEvent:
     positions_rad: tuple[float, float]
     #: Encoder increments over the last odometry period / period [rad/s].
     velocities_rad_s: tuple[float, float]
+    #: The header stamp minus the true time of the reading (SimConfig.odom_stamp_offset_s).
+    stamp_offset_ns: int = 0
 
     @property
     def available_ns(self) -> int:
-        return self.stamp_ns
+        """The true time of the reading, when a driver publishes it [ns]."""
+        return self.stamp_ns - self.stamp_offset_ns
 
 
 @dataclass(frozen=True, slots=True)
 class ScanEvent:
-    """``sensor_msgs/LaserScan``: one sweep, stamped with the time of its first beam."""
+    """``sensor_msgs/LaserScan``: one sweep, stamped with the time of its first beam (plus
+    ``stamp_offset_ns``, SimConfig.scan_stamp_offset_s, as a driver that stamps late does)."""
 
     stamp_ns: int
     scan: LaserScanData
+    #: The header stamp minus the true time of the first beam.
+    stamp_offset_ns: int = 0
 
     @property
     def available_ns(self) -> int:
-        """Time of the last beam, when a driver can publish the sweep [ns]."""
-        return self.stamp_ns + int(round((self.scan.n_beams - 1) * self.scan.time_increment_s * 1e9))
+        """True time of the last beam, when a driver can publish the sweep [ns]."""
+        return self.stamp_ns - self.stamp_offset_ns + \
+            int(round((self.scan.n_beams - 1) * self.scan.time_increment_s * 1e9))
 
 
 Event = Union[OdomEvent, JointEvent, ScanEvent]
@@ -242,8 +252,10 @@ class Simulator:
         events: list[Event] = []
         for t, p, tw, q, qd in zip(stamps.tolist(), poses.tolist(), twists.tolist(),
                                    positions.tolist(), velocities.tolist()):
-            events.append(OdomEvent(t, tuple(p), tuple(tw)))
-            events.append(JointEvent(t, tuple(q), tuple(qd)))
+            events.append(OdomEvent(t + c.odom_stamp_offset_ns, tuple(p), tuple(tw),
+                                    c.odom_stamp_offset_ns))
+            events.append(JointEvent(t + c.odom_stamp_offset_ns, tuple(q), tuple(qd),
+                                     c.odom_stamp_offset_ns))
         return events
 
     # --- the laser ---
@@ -267,7 +279,9 @@ class Simulator:
         poses = laser_poses(span.pose_at(beam_times.reshape(-1)), c)
         angles = np.tile(self._beam_angles, len(stamps))
         ranges = laser.true_ranges_m(self.world, poses, angles).reshape(len(stamps), -1)
-        return [ScanEvent(stamp, laser.make_scan(stamp, laser.corrupt(r, c, self._laser_rng), c))
+        off = c.scan_stamp_offset_ns
+        return [ScanEvent(stamp + off, laser.make_scan(stamp + off,
+                                                       laser.corrupt(r, c, self._laser_rng), c), off)
                 for stamp, r in zip(stamps, ranges)]
 
 

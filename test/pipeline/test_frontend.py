@@ -118,7 +118,8 @@ def test_frontend_emits_keyframes_with_sub_steps_after_odometry_covers_the_sweep
     assert decisions.count(Decision.KEYFRAME) >= 6
     k = next(j for j in jobs if j.decision is Decision.KEYFRAME)
     assert k.steps.shape[0] >= 10  # one sub-step per 20 ms odometry interval
-    assert k.sweep_times_ns[0] == k.scan.stamp_ns and k.sweep_times_ns[-1] >= k.scan.stamp_ns + 99 * MS
+    assert k.odometry_times_ns[0] == k.scan.stamp_ns and \
+        k.odometry_times_ns[-1] >= k.scan.stamp_ns + 99 * MS
     merged = _drive(_frontend()[0], T0, 3.0)  # straight at constant speed: one arc per sample
     assert all(j.steps.shape[0] == 1 for j in merged if j.decision is Decision.KEYFRAME)
 

@@ -20,6 +20,9 @@ SIGMA_TOL = 3.0
 #: An attack costs at most this fraction of the samples of the clean drive.
 MAX_SAMPLE_LOSS = 0.1
 DRIVE_S = 90.0
+#: σ after the loops within this factor of one play's (another sample set: the chain restarts
+#: elsewhere; counting every interval three times would give 1/√3 = 0.58).
+SIGMA_RATIO_TOL = 1.3
 #: A sample this far from the true laser motion over its wheel interval is mispaired [m].
 MISPAIRED_ERROR_M = 0.05
 
@@ -141,7 +144,8 @@ def test_a_bag_in_a_loop_keeps_calibrating_without_counting_data_twice(stream, c
     samples = calibrator.samples()
     assert (1.0 - MAX_SAMPLE_LOSS) * clean[1] <= len(samples) <= (1.0 + MAX_SAMPLE_LOSS) * clean[1]
     result = calibrator.estimate()
-    assert np.allclose(result.estimate.std, clean[0].estimate.std, rtol=0.1)
+    ratio = result.estimate.std / clean[0].estimate.std  # counted three times: 1/√3 = 0.58
+    assert np.all((ratio > 1.0 / SIGMA_RATIO_TOL) & (ratio < SIGMA_RATIO_TOL)), ratio
     assert np.all(np.abs(z_scores(result, stream)) < SIGMA_TOL)
 
 

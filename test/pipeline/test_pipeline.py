@@ -60,11 +60,11 @@ def test_worker_survives_an_internal_error_and_says_so(stream):
     collector = calibrator.worker._collector
     original, calls = collector.process, []
 
-    def broken_once(job, params):
+    def broken_once(job, params, **kwargs):
         calls.append(job)
         if len(calls) == 3:
             raise IndexError('simulated defect')
-        return original(job, params)
+        return original(job, params, **kwargs)
 
     collector.process = broken_once
     try:

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.likelihood import PARAM_NAMES, residuals
-from odom_laser_calib.core.samples import MotionSamples
+from odom_laser_calib.core.samples import CHAIN_TOLERANCE_NS, MotionSamples  # noqa: F401
 from odom_laser_calib.io.atomic import OutputPathError, write_bytes_atomic
 from odom_laser_calib.io.picture.draw import Box, put_text
 from odom_laser_calib.io.picture.histograms import RESIDUALS, draw_histogram, draw_histogram_legend

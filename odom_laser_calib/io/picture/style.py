@@ -14,8 +14,6 @@ HISTOGRAM_PANELS = ((975, 160, 1575, 268), (975, 326, 1575, 434), (975, 492, 157
 RIGHT_X = 925
 #: The parameter table and the lines below it.
 TABLE_PANEL = (RIGHT_X, 656, 1575, 976)
-#: A sample continues the chain when it starts within this of the previous one's end [ns].
-CHAIN_TOLERANCE_NS = 1_000_000
 
 # Colours, BGR. Every plot element has its own, so that a test can find its pixels.
 BACKGROUND = (255, 255, 255)

@@ -18,7 +18,7 @@ from odom_laser_calib.io.picture.style import (
     TEXT_COLOR,
     TITLE_FONT,
 )
-from odom_laser_calib.io.report import DISPLAY
+from odom_laser_calib.io.report import DISPLAY, time_offset_line
 
 
 def draw_table(img: NDArray, box: Box, result: CalibrationResult, initial: NDArray,
@@ -66,6 +66,7 @@ def draw_table(img: NDArray, box: Box, result: CalibrationResult, initial: NDArr
         (f'scan-matching noise ({kind}) sigma: x {n.std[0] * 1e3:.2f} mm, '
          f'y {n.std[1] * 1e3:.2f} mm, theta {np.rad2deg(n.std[2]):.3f} deg; '
          f'chi2/dof {n.chi2_per_dof:.2f}', TEXT_COLOR),
+        (time_offset_line(result), TEXT_COLOR),
         (f'observability: {result.observability.summary()}',
          TEXT_COLOR if ok else HIST_OUTLIER_COLOR)]
     y += 14

@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 from odom_laser_calib.core import se2
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.likelihood import predict_laser_motion
-from odom_laser_calib.core.samples import MotionSamples
+from odom_laser_calib.core.samples import CHAIN_TOLERANCE_NS, MotionSamples
 from odom_laser_calib.io.picture.draw import (
     Box,
     circle,
@@ -28,7 +28,6 @@ from odom_laser_calib.io.picture.style import (
     BACKGROUND,
     BEFORE_COLOR,
     BREAK_COLOR,
-    CHAIN_TOLERANCE_NS,
     FRAME_COLOR,
     GRID_COLOR,
     HIST_OUTLIER_COLOR,
@@ -74,18 +73,17 @@ class Trajectories:
 
 def chain_segment_starts(samples: MotionSamples, *,
                          tolerance_ns: int = CHAIN_TOLERANCE_NS) -> NDArray[np.int64]:
-    """Indices of the samples that start a chain: 0 and every sample whose ``start_ns`` is
-    not the previous sample's ``start_ns`` plus its duration (within ``tolerance_ns``).
-    Samples without stamps (the reference format) are one chain."""
+    """Indices of the samples that start a chain: 0 and every sample that does not continue
+    the one before it (:meth:`MotionSamples.continues_previous`). Samples without stamps (the
+    reference format) are one chain."""
     n = len(samples)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
     if samples.start_ns is None or n == 1:
         return np.zeros(1, dtype=np.int64)
-    start = np.asarray(samples.start_ns, dtype=np.int64)
-    expected = start[:-1] + np.round(samples.duration_s[:-1] * 1e9).astype(np.int64)
-    broken = np.abs(start[1:] - expected) > tolerance_ns
-    return np.concatenate([[0], np.flatnonzero(broken) + 1]).astype(np.int64)
+    broken = ~samples.continues_previous(tolerance_ns)
+    broken[0] = True
+    return np.flatnonzero(broken).astype(np.int64)
 
 
 def chain_poses(motions: ArrayLike) -> NDArray[np.float64]:

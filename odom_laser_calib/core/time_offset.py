@@ -1,0 +1,313 @@
+"""The time offset δ between laser and odometry stamps, estimated with the six parameters.
+
+δ is the laser stamp minus the true capture time, on the odometry's clock (a driver that
+stamps a scan when it receives it has δ > 0; odometry stamped late gives δ < 0). A sample's
+laser motion is then that of the wheel interval ``[s − δ, e − δ]``, not ``[s, e]``, where s
+and e are the scan stamps. Its wheel motion over the shifted interval is the stored one with
+an edge piece added or removed at each end (:func:`shifted`): a piece driven backwards is the
+inverse motion of the arc (reversed wheel rotations retrace it), so the exact-arc model of
+:mod:`odom_laser_calib.core.odometry` composes either way.
+
+Estimation (:func:`calibrate_with_time_offset`): δ enters the measurement model of Censi et
+al. (2013), eq. (2), through the robot motion ``r_k(p, δ)`` only. It is found by minimising
+the profile cost ``f(δ) = Σ_k e_kᵀ Σ_k⁻¹ e_k`` of the closed form (Sec. IV) at fixed inliers
+and noise over ``[−max, max]`` (a grid, then Brent's method), alternated with the full
+estimator at the new δ. Its uncertainty and the six parameters' come from the 7×7 Fisher
+information of (p, δ) (Sec. VI), ``∂s/∂δ`` by central differences, with the correlation of
+consecutive samples: the reported 6×6 covariance is the marginal block, so it includes what
+δ's uncertainty costs. δ is visible only while the
+robot accelerates or decelerates; when the data do not determine it, it stays at its initial
+value and the result says what to drive.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
+
+from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
+from odom_laser_calib.core.closed_form import solve_closed_form
+from odom_laser_calib.core.estimator import (
+    CalibrationResult,
+    Estimate,
+    TimeOffsetEstimate,
+    calibrate,
+)
+from odom_laser_calib.core.likelihood import (
+    N_PARAMS,
+    chain_covariance,
+    jacobian,
+    predict_laser_motion,
+    residuals,
+)
+from odom_laser_calib.core.noise import SampleNoise
+from odom_laser_calib.core.samples import EdgeGrid, MotionSamples
+from odom_laser_calib.errors import CalibrationError
+
+#: Central-difference step of ∂s/∂δ [s].
+_DIFF_STEP_S = 5.0e-4
+#: The alternation of the δ search and the full estimator stops when δ moves less [s].
+_CONVERGED_S = 2.0e-4
+_MAX_ROUNDS = 4
+#: Samples deskewed with another δ are left out only while they are at most this fraction.
+_MAX_LEFT_OUT = 0.5
+#: A quick step of δ below this many of its σ keeps the estimate at the previous δ.
+_NEGLIGIBLE_STEP = 0.25
+
+
+def shifted(samples: MotionSamples, delta_s: float) -> MotionSamples:
+    """The samples with every wheel interval ``[s, e]`` moved to ``[s − δ, e − δ]``.
+
+    Each sample's sub-steps become: the start piece from ``−δ`` to 0 (relative to s), the
+    stored sub-steps, the end piece from 0 to ``−δ`` (relative to e). A piece runs on the
+    edge grid's points between its ends, its ends interpolated; run backwards in time (δ < 0
+    at the start, δ > 0 at the end) its wheel rotations and durations are negative. Requires
+    ``samples.edges``; ``|δ|`` at most the grid's half width. Durations are unchanged.
+    """
+    if samples.edges is None or samples.edge_grid is None:
+        raise CalibrationError('the samples carry no odometry around their ends: a time offset '
+                               'cannot be applied (collect them with time_offset.max > 0)')
+    grid = samples.edge_grid
+    if abs(delta_s) > grid.half_width_s * (1.0 + 1e-9):
+        raise CalibrationError(f'time offset {delta_s * 1e3:.1f} ms is beyond the samples\' '
+                               f'odometry edges (±{grid.half_width_s * 1e3:.0f} ms)')
+    if delta_s == 0.0 or len(samples) == 0:
+        return samples
+    boundary = _piece_boundaries(-delta_s, grid)          # grid indices from −δ to 0
+    start = _piece_steps(samples.edges[:, 0], boundary, grid.step_s)
+    end = _piece_steps(samples.edges[:, 1], boundary[::-1], grid.step_s)
+    return _insert_edge_steps(samples, start, end)
+
+
+def _piece_boundaries(u_s: float, grid: EdgeGrid) -> NDArray[np.float64]:
+    """Fractional grid indices from the time ``u_s`` to 0 (relative to an end), through the
+    grid points strictly between them."""
+    u = (u_s + grid.half_width_s) / grid.step_s
+    c = grid.centre
+    if u < c:
+        inner = np.arange(math.floor(u) + 1, c, dtype=float)
+    else:
+        inner = np.arange(math.ceil(u) - 1, c, -1, dtype=float)
+    return np.concatenate([[u], inner, [float(c)]])
+
+
+def _piece_steps(edge: NDArray[np.float64], boundary: NDArray[np.float64],
+                 step_s: float) -> NDArray[np.float64]:
+    """``(N, m, 3)`` sub-steps ``[Δφ_L, Δφ_R, Δt]`` along ``boundary`` (fractional indices)
+    of ``edge`` (N, n, 2), linearly interpolated."""
+    lo = np.minimum(np.floor(boundary).astype(np.intp), edge.shape[1] - 2)
+    w = (boundary - lo)[None, :, None]
+    phi = edge[:, lo] * (1.0 - w) + edge[:, lo + 1] * w        # (N, m + 1, 2)
+    d = np.diff(phi, axis=1)
+    dt = np.broadcast_to(np.diff(boundary) * step_s, d.shape[:2])[..., None]
+    return np.concatenate([d, dt], axis=-1)
+
+
+def _insert_edge_steps(samples: MotionSamples, start: NDArray[np.float64],
+                       end: NDArray[np.float64]) -> MotionSamples:
+    """Each sample's sub-steps with ``start[k]`` before and ``end[k]`` after them."""
+    n, m1, m2 = len(samples), start.shape[1], end.shape[1]
+    counts = np.diff(samples.offsets)
+    offsets = samples.offsets + np.arange(n + 1) * (m1 + m2)
+    steps = np.empty((samples.steps.shape[0] + n * (m1 + m2), 3))
+    owner = np.repeat(np.arange(n), counts)
+    steps[np.arange(samples.steps.shape[0]) + owner * (m1 + m2) + m1] = samples.steps
+    first = offsets[:-1, None]
+    steps[(first + np.arange(m1)).ravel()] = start.reshape(-1, 3)
+    steps[(offsets[1:, None] - m2 + np.arange(m2)).ravel()] = end.reshape(-1, 3)
+    return dataclasses.replace(samples, steps=steps, offsets=offsets.astype(np.int64))
+
+
+def offset_jacobian(params: NDArray[np.float64], samples: MotionSamples,
+                    delta_s: float) -> NDArray[np.float64]:
+    """``(N, 3)`` ∂s_k/∂δ of the predicted laser motions at ``params`` and ``δ``, by central
+    differences (the wheel path is piecewise linear in δ)."""
+    h = _DIFF_STEP_S
+    limit = samples.edge_grid.half_width_s
+    lo, hi = max(delta_s - h, -limit), min(delta_s + h, limit)
+    a = predict_laser_motion(params, shifted(samples, lo))
+    b = predict_laser_motion(params, shifted(samples, hi))
+    d = b - a
+    d[:, 2] = np.remainder(d[:, 2] + np.pi, 2.0 * np.pi) - np.pi
+    return d / (hi - lo)
+
+
+def profile_cost(samples: MotionSamples, delta_s: float, noise: SampleNoise,
+                 inliers: NDArray[np.bool_], config: EstimatorConfig) -> float:
+    """``Σ_inliers e_kᵀ Σ_k⁻¹ e_k`` of the closed form at δ (inliers and noise fixed)."""
+    moved = shifted(samples, delta_s)
+    try:
+        sol = solve_closed_form(moved, noise, inliers, config=config, rotate_weights=False)
+    except CalibrationError:
+        return math.inf
+    return float(np.sum(noise.chi2(residuals(sol.params, moved, sol.robot_motion))[inliers]))
+
+
+def search_time_offset(samples: MotionSamples, result: CalibrationResult, config: TimeOffsetConfig,
+                       estimator: EstimatorConfig, *, around_s: float | None = None,
+                       width_s: float | None = None) -> float:
+    """δ minimising :func:`profile_cost` with ``result``'s inliers and noise: a grid over the
+    range (``config.max_s``, or ``around_s ± width_s``), then Brent's method between the
+    best grid point's neighbours."""
+    noise = _noise_of(result, samples)
+    lo, hi = -config.max_s, config.max_s
+    if around_s is not None and width_s is not None:
+        lo, hi = max(lo, around_s - width_s), min(hi, around_s + width_s)
+    n = max(3, int(math.ceil((hi - lo) / config.search_step_s)) + 1)
+    grid = np.linspace(lo, hi, n)
+    costs = [profile_cost(samples, float(d), noise, result.inlier_mask, estimator) for d in grid]
+    best = int(np.argmin(costs))
+    a, b = grid[max(best - 1, 0)], grid[min(best + 1, n - 1)]
+    found = minimize_scalar(lambda d: profile_cost(samples, float(d), noise, result.inlier_mask,
+                                                   estimator),
+                            bounds=(a, b), method='bounded',
+                            options={'xatol': config.tolerance_s})
+    return float(found.x) if found.fun <= costs[best] else float(grid[best])
+
+
+def _noise_of(result: CalibrationResult, samples: MotionSamples) -> SampleNoise:
+    if samples.laser_covariance is not None:
+        return SampleNoise.from_covariance(samples.laser_covariance)
+    return SampleNoise.diagonal(np.asarray(result.noise.std), len(samples))
+
+
+def joint_covariance(result: CalibrationResult, samples: MotionSamples, delta_s: float
+                     ) -> NDArray[np.float64]:
+    """The 7×7 covariance of ``(p, δ)`` over ``result``'s inliers: the inverse Fisher
+    information with the correlation of consecutive samples (the sandwich of
+    :func:`~odom_laser_calib.core.likelihood.chain_covariance`), scaled as the estimator
+    scales the 6×6 one (χ²/dof with given covariances)."""
+    moved = shifted(samples, delta_s)
+    params = result.estimate.params
+    j = np.concatenate([jacobian(params, moved), offset_jacobian(params, samples, delta_s)[..., None]],
+                       axis=2)
+    noise = _noise_of(result, samples)
+    inliers = result.inlier_mask
+    jw = noise.whiten(j) * inliers[:, None, None]
+    ew = noise.whiten(residuals(params, moved))
+    chained = samples.continues_previous() & inliers & np.roll(inliers, 1)
+    try:
+        covariance = chain_covariance(jw, ew, chained)
+    except np.linalg.LinAlgError:
+        return np.full((N_PARAMS + 1, N_PARAMS + 1), np.inf)
+    if not result.noise.estimated and result.noise.chi2_per_dof > 1.0:
+        covariance = covariance * result.noise.chi2_per_dof
+    return 0.5 * (covariance + covariance.T)
+
+
+def calibrate_with_time_offset(samples: MotionSamples, estimator: EstimatorConfig,
+                               config: TimeOffsetConfig, *, previous_s: float | None = None,
+                               previous_std_s: float | None = None,
+                               quick: bool = False) -> CalibrationResult:
+    """The estimator (:func:`~odom_laser_calib.core.estimator.calibrate`) with δ as a
+    seventh unknown (see the module docstring). ``previous_s`` / ``previous_std_s``, from the
+    last estimate of a growing sample set, narrow the search; with ``quick`` and a previous δ
+    that was determined, one parabola step of the profile around it replaces the search (the
+    live re-estimates). Samples without edges, or ``config.estimate`` off, give δ =
+    ``config.initial_s`` applied (edges needed unless 0). Raises CalibrationError as
+    ``calibrate`` does.
+    """
+    if not config.estimate or samples.edges is None:
+        delta = config.initial_s
+        result = calibrate(shifted(samples, delta) if delta else samples, estimator)
+        note = '' if config.estimate else 'not estimated (time_offset.estimate is off)'
+        if config.estimate and samples.edges is None:
+            note = 'not estimated: the samples carry no odometry around their ends'
+        return dataclasses.replace(result, time_offset=TimeOffsetEstimate(
+            delta, 0.0, estimated=False, determined=False, note=note))
+    known = previous_s is not None and previous_std_s is not None and \
+        math.isfinite(previous_std_s)
+    delta = previous_s if known else config.initial_s
+
+    def solve(d: float) -> CalibrationResult:
+        return calibrate(shifted(samples, d), estimator,
+                         exclude=deskewed_otherwise(samples, d, config))
+
+    result = solve(delta)
+    if quick and known and previous_std_s <= config.target_std_s:
+        step = _parabola_step(samples, result, delta, previous_std_s, config, estimator) - delta
+        if abs(step) > _NEGLIGIBLE_STEP * previous_std_s:  # else the result at δ stands
+            delta += step
+            result = solve(delta)
+    else:
+        width = max(3.0 * previous_std_s, config.min_search_width_s) if known else None
+        for _ in range(_MAX_ROUNDS):
+            new = search_time_offset(samples, result, config, estimator, around_s=delta,
+                                     width_s=width)
+            moved = abs(new - delta)
+            delta = new
+            result = solve(delta)
+            width = config.min_search_width_s
+            if moved < _CONVERGED_S:
+                break
+    return _with_offset_uncertainty(result, samples, delta, config, estimator)
+
+
+def deskewed_otherwise(samples: MotionSamples, delta_s: float, config: TimeOffsetConfig
+                       ) -> NDArray[np.bool_] | None:
+    """Samples whose scans were deskewed with a δ more than ``config.deskew_tolerance_s``
+    from ``delta_s`` (collected before δ was known): their laser motion carries the deskew
+    error of the wrong δ, which is largest where δ is seen (the robot accelerating), so they
+    are left out — once they are fewer than half the samples (until then the estimate needs
+    them). None when none is left out."""
+    if samples.deskew_offset_s is None:
+        return None
+    with np.errstate(invalid='ignore'):
+        mask = np.abs(samples.deskew_offset_s - delta_s) > config.deskew_tolerance_s
+    return mask if 0 < mask.sum() <= _MAX_LEFT_OUT * len(samples) else None
+
+
+def _parabola_step(samples: MotionSamples, result: CalibrationResult, delta_s: float,
+                   std_s: float, config: TimeOffsetConfig, estimator: EstimatorConfig) -> float:
+    """The vertex of the parabola through the profile cost at ``δ − w, δ, δ + w``, w from
+    the last σ, moved at most 2w; δ itself when the profile is not convex there."""
+    w = min(max(2.0 * std_s, 1.0e-3), 1.0e-2)
+    limit = config.max_s
+    noise = _noise_of(result, samples)
+    points = [min(max(delta_s + k * w, -limit), limit) for k in (-1, 0, 1)]
+    f_lo, f_0, f_hi = (profile_cost(samples, d, noise, result.inlier_mask, estimator)
+                       for d in points)
+    curvature = f_lo - 2.0 * f_0 + f_hi
+    if not (math.isfinite(curvature) and curvature > 0.0):
+        return delta_s
+    step = -0.5 * w * (f_hi - f_lo) / curvature
+    return float(min(max(delta_s + max(min(step, 2.0 * w), -2.0 * w), -limit), limit))
+
+
+def _with_offset_uncertainty(result: CalibrationResult, samples: MotionSamples, delta_s: float,
+                             config: TimeOffsetConfig, estimator: EstimatorConfig
+                             ) -> CalibrationResult:
+    """``result`` (solved at δ) with the joint covariance: the six parameters' marginal
+    block and σ_δ; δ left at its initial value when the data do not determine it."""
+    covariance = joint_covariance(result, samples, delta_s)
+    variance = covariance[-1, -1]
+    std = float(math.sqrt(variance)) if np.isfinite(variance) and variance > 0 else math.inf
+    if not std < config.max_s / 2.0:
+        # The data do not determine δ (constant speeds): keep the initial value.
+        result = calibrate(shifted(samples, config.initial_s), estimator,
+                           exclude=deskewed_otherwise(samples, config.initial_s, config))
+        return _advised(dataclasses.replace(result, time_offset=TimeOffsetEstimate(
+            config.initial_s, std, estimated=False, determined=False, note=_ADVICE)))
+    estimate = Estimate(result.estimate.params, covariance[:N_PARAMS, :N_PARAMS])
+    # Early, from few samples, σ is not to be trusted yet (nor the deskew it would steer).
+    determined = std <= config.target_std_s and result.n_inliers >= config.min_samples
+    offset = TimeOffsetEstimate(delta_s, std, estimated=True, determined=determined,
+                                note='' if determined else _ADVICE)
+    result = dataclasses.replace(result, estimate=estimate, time_offset=offset)
+    return result if determined else _advised(result)
+
+
+def _advised(result: CalibrationResult) -> CalibrationResult:
+    """The observability report with δ among the weak parameters and its advice."""
+    report = result.observability
+    report = dataclasses.replace(report, weak_parameters=report.weak_parameters + ('time_offset',),
+                                 advice=report.advice + (_ADVICE,))
+    return dataclasses.replace(result, observability=report)
+
+
+#: What to drive when δ is not determined.
+_ADVICE = ('the laser-odometry time offset is not determined yet: drive starts and stops, and '
+           'turns that begin and end (it shows only while the wheel speeds change)')
