@@ -61,6 +61,9 @@ class SimConfig:
                                  lo=0.01, hi=2.0 * math.pi)
     scan_start_offset_s: float = _param(0.0037, 'Delay of the first sweep after the first '
                                                 'odometry message [s]', lo=0.0, hi=10.0)
+    sweep_time_fraction: float = _param(1.0, 'Time between beams as a fraction of the spinning '
+                                             'mirror value, angle_increment / (2 pi scan_rate): '
+                                             '0 = every beam at the stamp (no sweep)', lo=0.0, hi=1.0)
     range_min_m: float = _param(0.05, 'Shortest valid range [m]', lo=0.0, hi=10.0)
     range_max_m: float = _param(12.0, 'Longest valid range; farther walls give +inf [m]',
                                 lo=0.1, hi=1000.0)
@@ -149,8 +152,9 @@ class SimConfig:
 
     @property
     def time_increment_s(self) -> float:
-        """Time between beams [s]: a spinning mirror sweeps 2π per scan period whatever the FOV."""
-        return self.angle_increment_rad / (2.0 * math.pi) / self.scan_rate_hz
+        """Time between beams [s]: a spinning mirror sweeps 2π per scan period whatever the FOV
+        (times ``sweep_time_fraction``, 1 by default)."""
+        return self.sweep_time_fraction * self.angle_increment_rad / (2.0 * math.pi) / self.scan_rate_hz
 
     @property
     def laser_pose(self) -> tuple[float, float, float]:
