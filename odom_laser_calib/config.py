@@ -100,6 +100,13 @@ class IcpConfig:
     #: segment's length), at least 1 (0 = always the line through the two points, Censi 2008).
     #: Dense scans need it: with 1 cm range noise, two points 1 cm apart give a random line [m].
     line_fit_length_m: float = 0.2
+    #: A line fit (see ``line_fit_length_m``) is straight when its RMS residual is at most
+    #: this many ``range_noise_std_m``: more is not noise but a bend. Else a shorter or
+    #: one-sided window is tried, and a segment with no straight fit spans a corner or an edge
+    #: and gets no line: a line bent across a corner biases the match. Measured on a 20-minute
+    #: drive (270°, 1081 beams, 1 cm noise), mean error along the laser's x per keyframe pair:
+    #: +0.22 mm with no test, +0.106 mm at 2, +0.050 mm at 1.5, -0.006 mm at 1.05 (± 0.018) [-].
+    max_line_rms_sigma: float = 1.05
     #: The same length for the smoother line fits that the degeneracy test uses [m].
     degeneracy_fit_length_m: float = 0.5
     #: Standard deviation of the range noise, for the covariance [m].

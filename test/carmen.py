@@ -10,8 +10,19 @@ import numpy as np
 
 from odom_laser_calib.matching.scan import LaserScanData
 
+
+def _data_dir() -> Path:
+    """``shared/data`` beside the project root, or beside one of its ancestors (a git worktree
+    such as ``/work/wt/NAME`` finds ``/work/shared/data``)."""
+    root = Path(__file__).resolve().parents[1]
+    for folder in root.parents:
+        if (folder / 'shared' / 'data').is_dir():
+            return folder / 'shared' / 'data'
+    return root.parent / 'shared' / 'data'
+
+
 #: Where the real-data logs live, relative to the project root (absent in a user's clone).
-DATA_DIR = Path(__file__).resolve().parents[1].parent / 'shared' / 'data'
+DATA_DIR = _data_dir()
 #: Readings at the logs' 81.83 m "no return" are dropped by this range limit [m].
 RANGE_MAX_M = 50.0
 

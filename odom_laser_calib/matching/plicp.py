@@ -40,6 +40,8 @@ _CYCLE_MEMORY = 8
 _QUANTILE_SAMPLE = 256
 #: Points of the other end padded to each end of a 360° scan for the line fits.
 _WRAP_PAD = 64
+#: Line fits of at most this many points pass the straightness test: too few to tell a bend.
+_ALWAYS_STRAIGHT_POINTS = 4
 #: Bearing lookup bins per reference beam spacing.
 _BINS_PER_BEAM = 4
 
@@ -182,14 +184,33 @@ def _segment_lines(zs: NDArray[np.complex128], *, full_circle: bool, config: Icp
     np.minimum(k, pad or _WRAP_PAD, out=k)
     k = k.astype(np.intp)
     seg_end = np.arange(pad + 1, pad + n_seg + 1)  # the second point of each segment
-    lo = np.maximum(seg_end - k, lo_limit)
-    hi = np.minimum(seg_end + k, hi_limit)
-    centroid, minus_scatter = _window_scatter(ze, lo, hi)
-    magnitude = np.abs(minus_scatter)
+    # The metric's line (Censi 2008 fits the two points; dense scans need more): the first
+    # straight one of windows of 2k, k/2 and k/4 points holding both of the segment's points,
+    # each centred, else ending at its second or starting at its first point, the straighter
+    # of those two. Straight: RMS residual within max_line_rms_sigma range-noise σ. So a
+    # fit bends neither across a corner nor, on a straight wall, away from the centred window
+    # (choosing among windows by their noise would bias the normals). None is straight: the
+    # segment spans a corner or an edge and gets no line.
+    k0, k1 = k[0], k[1]
+    ks = [k0, np.maximum((k0 + 1) // 2, np.minimum(k0, 2)), np.maximum((k0 + 3) // 4, np.minimum(k0, 2))]
+    lo = np.stack([w for kk in ks for w in (seg_end - kk, seg_end + 1 - 2 * kk, seg_end - 1)]
+                  + [seg_end - k1])
+    hi = np.stack([w for kk in ks for w in (seg_end + kk, seg_end + 1, seg_end - 1 + 2 * kk)]
+                  + [seg_end + k1])
+    np.maximum(lo, lo_limit, out=lo)
+    np.minimum(hi, hi_limit, out=hi)
+    centroid, minus_scatter, spread = _window_scatter(ze, lo, hi)
+    best = _first_straight(minus_scatter[:-1], spread[:-1], hi[:-1] - lo[:-1],
+                           (config.max_line_rms_sigma * config.range_noise_std_m) ** 2)
+    straight = best >= 0
+    pick = (np.maximum(best, 0), np.arange(n_seg))
+    centroid, fit = centroid[pick], minus_scatter[pick]
+    fits = np.stack([fit, minus_scatter[-1]])
+    magnitude = np.abs(fits)
     fitted = magnitude > 0.0
     np.maximum(magnitude, 1e-300, out=magnitude)
-    normal_sq = minus_scatter / magnitude          # n² = (i t)² = -t², t² = scatter / |scatter|
-    ok = contiguous[segs] & fitted[0]
+    normal_sq = fits / magnitude                   # n² = (i t)² = -t², t² = scatter / |scatter|
+    ok = contiguous[segs] & fitted[0] & straight
     normal = np.sqrt(normal_sq[0])                 # either sign is a normal
     np.copyto(rows[:n_seg, 0], normal, where=ok)
     np.copyto(rows[:n_seg, 2], normal.real * centroid.real + normal.imag * centroid.imag, where=ok)
@@ -214,22 +235,47 @@ def _run_limits(contiguous: NDArray[np.bool_], segs: slice) -> tuple[NDArray[np.
 
 
 def _window_scatter(ze: NDArray[np.complex128], lo: NDArray[np.intp], hi: NDArray[np.intp]
-                    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
-    """Centroid z̄ (of the first row of windows) and -Σ (z - z̄)² of the points ``lo .. hi - 1``
-    of each window, from cumulative sums of z and z²: the angle of Σ (z - z̄)² is twice the
-    angle of the window's total-least-squares line."""
-    moments = np.empty((ze.shape[0] + 1, 2), dtype=np.complex128)
+                    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64]]:
+    """Per window (rows of ``lo``/``hi``, points ``lo .. hi - 1``): the centroid z̄,
+    -Σ (z - z̄)² and Σ |z - z̄|², from cumulative sums of z, z² and |z|². The angle of
+    Σ (z - z̄)² is twice the angle of the window's total-least-squares line, and
+    (Σ |z - z̄|² - |Σ (z - z̄)²|) / 2 is its residual sum of squares."""
+    moments = np.empty((ze.shape[0] + 1, 3), dtype=np.complex128)
     moments[0] = 0.0
     moments[1:, 0] = ze
     np.multiply(ze, ze, out=moments[1:, 1])
+    moments[1:, 2] = ze.real * ze.real + ze.imag * ze.imag
     np.add.accumulate(moments, axis=0, out=moments)
-    window = moments.take(hi, axis=0)               # (2, S, 2): Σ z and Σ z² per window
+    window = moments.take(hi, axis=0)               # (W, S, 3): Σ z, Σ z², Σ |z|² per window
     window -= moments.take(lo, axis=0)
+    count = np.maximum(hi - lo, 1)
     s1 = window[..., 0]
-    mean = s1 / (hi - lo)
+    mean = s1 / count
+    spread = window[..., 2].real - (mean.real * s1.real + mean.imag * s1.imag)
     s1 *= mean                                      # (Σ z)² / n ...
     s1 -= window[..., 1]                            # ... - Σ z² = -Σ (z - z̄)²
-    return mean[0], s1
+    return mean, s1, spread
+
+
+def _first_straight(minus_scatter: NDArray[np.complex128], spread: NDArray[np.float64],
+                    count: NDArray[np.intp], max_ms_m2: float) -> NDArray[np.intp]:
+    """Per segment (axis 1), the window (axis 0: triples centred, left, right, longest first)
+    to fit: the first triple whose centred window, else the better side window, has a mean
+    squared residual ``(spread - |scatter|) / 2 / (n - 2)`` of at most ``max_ms_m2``; -1 when
+    none has. Windows of :data:`_ALWAYS_STRAIGHT_POINTS` points or fewer hold too little to
+    tell a bend from noise: their residual counts as 0."""
+    rss = 0.5 * (spread - np.abs(minus_scatter))
+    score = np.where(count > _ALWAYS_STRAIGHT_POINTS, rss / np.maximum(count - 2.0, 1.0), 0.0)
+    ok = score <= max_ms_m2
+    n_win, n_seg = score.shape
+    best = np.full(n_seg, -1, dtype=np.intp)
+    for t in range(n_win // 3 - 1, -1, -1):        # shortest first, so the longest wins
+        c, left, right = 3 * t, 3 * t + 1, 3 * t + 2
+        side = np.where(score[left] <= score[right], left, right)
+        side_ok = np.where(score[left] <= score[right], ok[left], ok[right])
+        choice = np.where(ok[c], c, np.where(side_ok, side, -1))
+        best = np.where(choice >= 0, choice, best)
+    return best
 
 
 def _bearing_table(sorted_bearing: NDArray[np.float64], *, bins_per_rad: float) -> NDArray[np.intp]:

@@ -147,23 +147,60 @@ def _tls_normal(points: np.ndarray) -> np.ndarray:
     return vectors[:, 0]
 
 
-def _window(zs: np.ndarray, s: int, length_m: float, max_gap_m: float, full_circle: bool) -> np.ndarray:
-    """The points of segment s's fit, one point at a time: k = ceil(length / (2 × the segment's
-    length)) points on each side of the segment's middle, without crossing a jump."""
+def _window(zs: np.ndarray, s: int, first: int, last: int, max_gap_m: float,
+            full_circle: bool) -> np.ndarray:
+    """Points ``first .. last`` (indices around segment s, which joins s and s + 1), one point
+    at a time outwards from the segment, without crossing a jump."""
     m = len(zs)
     at = (lambda i: zs[i % m]) if full_circle else (lambda i: zs[i])
     inside = (lambda i: True) if full_circle else (lambda i: 0 <= i < m)
-    k = max(1, math.ceil(0.5 * length_m / abs(at(s + 1) - at(s))))
     picked = [at(s), at(s + 1)]
-    for lo in range(s, s - k + 1, -1):        # points s-1, s-2, ... while contiguous
+    for lo in range(s, first, -1):            # points s-1, s-2, ... while contiguous
         if not inside(lo - 1) or not 0 < abs(at(lo) - at(lo - 1)) <= max_gap_m:
             break
         picked.append(at(lo - 1))
-    for hi in range(s + 1, s + k):            # points s+2, s+3, ...
+    for hi in range(s + 1, last):             # points s+2, s+3, ...
         if not inside(hi + 1) or not 0 < abs(at(hi + 1) - at(hi)) <= max_gap_m:
             break
         picked.append(at(hi + 1))
     return np.array(picked)
+
+
+def _mean_square_residual(points: np.ndarray) -> float:
+    """Mean squared distance to the TLS line per degree of freedom; 0 for 4 points or fewer
+    (too few to tell a bend from noise: such fits always count as straight)."""
+    if len(points) <= 4:
+        return 0.0
+    xy = np.column_stack([points.real, points.imag])
+    return float(np.linalg.eigvalsh(np.cov(xy.T, bias=True))[0] * len(points) / (len(points) - 2))
+
+
+def _metric_window(zs: np.ndarray, s: int, config: IcpConfig, full_circle: bool) -> np.ndarray | None:
+    """The documented choice of segment s's fit (IcpConfig.line_fit_length_m and
+    max_line_rms_sigma): of 2k, k/2 and k/4 points, longest first, the centred window if
+    straight, else the straighter of the windows ending at s + 1 and starting at s if that is
+    straight; None when no window is."""
+    m = len(zs)
+    step = abs(zs[(s + 1) % m] - zs[s])
+    k = max(1, math.ceil(0.5 * config.line_fit_length_m / step))
+    limit = (config.max_line_rms_sigma * config.range_noise_std_m) ** 2
+    gap = config.max_segment_length_m
+    for kk in (k, max(math.ceil(k / 2), min(k, 2)), max(math.ceil(k / 4), min(k, 2))):
+        centre = _window(zs, s, s + 1 - kk, s + kk, gap, full_circle)
+        if _mean_square_residual(centre) <= limit:
+            return centre
+        left = _window(zs, s, s + 2 - 2 * kk, s + 1, gap, full_circle)
+        right = _window(zs, s, s, s + 2 * kk - 1, gap, full_circle)
+        side = min((left, right), key=_mean_square_residual)
+        if _mean_square_residual(side) <= limit:
+            return side
+    return None
+
+
+def _smooth_window(zs: np.ndarray, s: int, config: IcpConfig, full_circle: bool) -> np.ndarray:
+    m = len(zs)
+    k = max(1, math.ceil(0.5 * config.degeneracy_fit_length_m / abs(zs[(s + 1) % m] - zs[s])))
+    return _window(zs, s, s + 1 - k, s + k, config.max_segment_length_m, full_circle)
 
 
 @pytest.mark.parametrize('scanner', [SCANNER_360, Scanner(n_beams=361, fov_rad=math.radians(200.0))],
@@ -176,24 +213,28 @@ def test_segment_lines_are_the_total_least_squares_lines_of_their_windows(scanne
     zs, _ = _sorted_points(scan)
     n_seg = len(zs) if scan.full_circle else len(zs) - 1
     assert len(ref.segment_normal) == n_seg + 1 and ref.segment_offset_m[-1] > 1e6
-    n_jumps = 0
+    n_jumps = n_corners = 0
     for s in range(n_seg):
         end = zs[(s + 1) % len(zs)]
         if not 0.0 < abs(end - zs[s]) <= CONFIG.max_segment_length_m:
             n_jumps += 1
             assert ref.segment_offset_m[s] > 1e6 and ref.segment_smooth[s, 2] == 0.0
             continue
-        window = _window(zs, s, CONFIG.line_fit_length_m, CONFIG.max_segment_length_m, scan.full_circle)
+        window = _metric_window(zs, s, CONFIG, scan.full_circle)
+        if window is None:      # a corner: no straight fit
+            n_corners += 1
+            assert ref.segment_offset_m[s] > 1e6
+            continue
         n = _tls_normal(window)
         got = np.array([ref.segment_normal[s].real, ref.segment_normal[s].imag])
         assert abs(abs(got @ n) - 1.0) < 1e-9
         centroid = window.mean()
         assert ref.segment_offset_m[s] == pytest.approx(got @ [centroid.real, centroid.imag], abs=1e-9)
-        smooth = _tls_normal(_window(zs, s, CONFIG.degeneracy_fit_length_m, CONFIG.max_segment_length_m,
-                                     scan.full_circle))
+        smooth = _tls_normal(_smooth_window(zs, s, CONFIG, scan.full_circle))
         sq = complex(smooth[0], smooth[1]) ** 2
         np.testing.assert_allclose(ref.segment_smooth[s], [sq.real, sq.imag, 1.0], atol=1e-9)
     assert n_jumps > 0          # occlusions by the boxes: the fits must not cross them
+    assert n_corners < 0.05 * n_seg   # segments across the room's and boxes' corners
 
 
 @pytest.mark.parametrize('scanner', [SCANNER_360, SCANNER_270], ids=['360-beams', '1081-beams'])
