@@ -62,6 +62,13 @@ class ScanConfig:
     #: Readings within this margin below the sensor's ``range_max`` count as 'above_max' [m]
     #: (0 keeps readings equal to range_max, as REP 117 says).
     range_max_margin_m: float = 0.0
+    #: A scan with more beams than this is unusable (a broken or hostile driver): it is
+    #: counted as 'scan_unusable' and dropped before anything is allocated for it.
+    max_beams: int = 100_000
+    #: A scan whose |angle_increment| is below this is unusable ('scan_unusable'): no 2D laser
+    #: resolves finer than about 0.01° (1.7e-4 rad), and the matcher's bearing lookup table
+    #: grows as 1 / increment [rad].
+    min_angle_increment_rad: float = 1.0e-4
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,10 @@ _WRAP_PAD = 64
 _ALWAYS_STRAIGHT_POINTS = 4
 #: Bearing lookup bins per reference beam spacing.
 _BINS_PER_BEAM = 4
+#: At most this many bearing lookup bins (8 MB): the table's size never follows a broken
+#: driver's angle_increment (1e-7 rad would ask for 2.5e8 bins); coarser bins only make
+#: the bracketing segment approximate.
+_MAX_TABLE_BINS = 1 << 20
 
 #: Failure reasons a MatchResult can carry.
 FAILURE_REASONS = ('too_few_points', 'invalid_guess', 'too_few_correspondences',
@@ -119,7 +123,7 @@ class ReferenceScan:
         order = np.argsort(bearing, kind='stable')
         rows, smooth = _segment_lines(z.take(order), full_circle=scan.full_circle, config=config)
         spacing_rad = abs(scan.angle_increment_rad) or 2.0 * np.pi / max(scan.n_beams, 1)
-        bins_per_rad = _BINS_PER_BEAM / spacing_rad
+        bins_per_rad = min(_BINS_PER_BEAM / spacing_rad, (_MAX_TABLE_BINS - 3) / (2.0 * np.pi))
         table = _bearing_table(bearing.take(order), bins_per_rad=bins_per_rad)
         return cls(scan=scan, segment_rows=rows, segment_smooth=smooth, bin_to_segment=table,
                    bins_per_rad=bins_per_rad, points_c=z)

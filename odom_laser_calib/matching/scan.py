@@ -118,6 +118,20 @@ def beam_times_ns(scan: LaserScanData) -> NDArray[np.int64]:
     return scan.stamp_ns + offsets
 
 
+def scan_problem(scan: LaserScanData, config: ScanConfig = ScanConfig()) -> str:
+    """Why a scan cannot be used at all ('' when it can): more beams than
+    ``config.max_beams``, or an angle increment finer than ``config.min_angle_increment_rad``
+    (or not finite). Checked before any per-beam work, so that a broken driver's scan
+    allocates nothing beyond the message itself."""
+    if scan.n_beams > config.max_beams:
+        return f'{scan.n_beams} beams, more than scan max_beams {config.max_beams}'
+    increment = abs(scan.angle_increment_rad)
+    if not increment >= config.min_angle_increment_rad or not np.isfinite(increment):
+        return (f'angle_increment {scan.angle_increment_rad!r} rad, finer than '
+                f'min_angle_increment {config.min_angle_increment_rad} rad')
+    return ''
+
+
 def classify_ranges(scan: LaserScanData, config: ScanConfig = ScanConfig()) -> NDArray[np.int8]:
     """Per beam, -1 if valid, else the index of its reason in :data:`REJECTION_REASONS`."""
     r = scan.ranges_m

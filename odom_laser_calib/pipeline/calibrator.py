@@ -50,7 +50,7 @@ class CalibrationContext:
 #: How long :meth:`Calibrator.samples` waits for the worker thread's queue [s].
 WAIT_IDLE_S = 60.0
 #: Counter name prefixes of events that each lose one keyframe interval.
-INTERVAL_LOSSES = ('icp_', 'interval_', 'keyframe_', 'scan_too_few_points',
+INTERVAL_LOSSES = ('icp_', 'interval_', 'keyframe_', 'scan_too_few_points', 'scan_unusable',
                    'scan_deskew_failed', 'worker_error')
 
 

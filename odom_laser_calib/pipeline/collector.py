@@ -19,7 +19,7 @@ from odom_laser_calib.core.odometry import arc_motion, compose_segments, integra
 from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.errors import DeskewError
 from odom_laser_calib.matching.plicp import ReferenceScan, match
-from odom_laser_calib.matching.scan import PreparedScan, deskew, preprocess
+from odom_laser_calib.matching.scan import PreparedScan, deskew, preprocess, scan_problem
 from odom_laser_calib.pipeline.frontend import KeyframeJob
 from odom_laser_calib.pipeline.keyframes import Decision
 
@@ -49,6 +49,8 @@ class SampleCollector:
     def process(self, job: KeyframeJob, params: NDArray[np.float64]) -> str:
         """Handle one keyframe with ``params`` = (r_L, r_R, b, ℓ_x, ℓ_y, ℓ_θ) for the
         predictions; returns 'sample', 'reference' or the reason the keyframe gave nothing."""
+        if scan_problem(job.scan, self.scan_config):
+            return self._fail('scan_unusable')
         prepared = preprocess(job.scan, self.scan_config)
         for reason, n in prepared.rejected.items():
             if n:

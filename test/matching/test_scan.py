@@ -22,6 +22,7 @@ from odom_laser_calib.matching.scan import (
     deskew,
     interpolate_poses,
     preprocess,
+    scan_problem,
 )
 
 #: Deskewed points of a noise-free sweep must lie on the walls to this [m].
@@ -157,3 +158,47 @@ def test_prepared_scans_are_immutable():
         prepared.points_xy_m[0, 0] = 3.0
     with pytest.raises(TypeError):
         prepared.rejected['nan'] = 3
+
+
+#: Peak memory of preprocessing and building the matcher's reference of one 1081-beam scan,
+#: whatever its declared angle_increment (the lookup table is capped at 8 MB) [bytes].
+MAX_REFERENCE_BYTES = 32 * 2 ** 20
+
+
+@pytest.mark.parametrize('increment_rad', [1e-6, 1e-7, 1e-12])
+def test_a_hostile_angle_increment_is_refused_and_bounded(increment_rad):
+    """A driver that declares an absurdly fine increment: scan_problem refuses the scan, and
+    even a caller that ignores it allocates a bounded lookup table (it grew as 1 / increment:
+    0.57 GB at 1e-6 rad, 4.1 GB at 1e-7)."""
+    import tracemalloc
+
+    from odom_laser_calib.matching import plicp
+    scan = _scan(np.full(1081, 3.0), angle_min=-0.1, inc=increment_rad)
+    assert 'angle_increment' in scan_problem(scan)
+    tracemalloc.start()
+    try:
+        ref = plicp.ReferenceScan.build(preprocess(scan))
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < MAX_REFERENCE_BYTES
+    assert ref.bin_to_segment.nbytes <= 8 * 2 ** 20
+
+
+def test_too_many_beams_are_refused_before_any_work():
+    config = ScanConfig(max_beams=1000)
+    assert scan_problem(_scan(np.full(1000, 3.0)), config) == ''
+    assert 'beams' in scan_problem(_scan(np.full(1001, 3.0)), config)
+    assert scan_problem(_scan(np.full(1081, 3.0), inc=np.nan)) != ''
+
+
+def test_the_collector_counts_an_unusable_scan_and_restarts_the_chain():
+    from odom_laser_calib.pipeline.collector import SampleCollector
+    from odom_laser_calib.pipeline.frontend import KeyframeJob
+    from odom_laser_calib.pipeline.keyframes import Decision
+    collector = SampleCollector()
+    scan = _scan(np.full(1081, 3.0), inc=1e-7)
+    job = KeyframeJob(Decision.FIRST, scan, np.zeros((0, 3)), np.array([scan.stamp_ns]),
+                      np.zeros((0, 3)), (0.0, 0.0))
+    assert collector.process(job, np.array([0.05, 0.05, 0.3, 0.0, 0.0, 0.0])) == 'scan_unusable'
+    assert collector.counts['scan_unusable'] == 1 and collector._reference is None
