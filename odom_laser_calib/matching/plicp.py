@@ -195,21 +195,15 @@ def _segment_lines(zs: NDArray[np.complex128], *, full_circle: bool, config: Icp
     # fit bends neither across a corner nor, on a straight wall, away from the centred window
     # (choosing among windows by their noise would bias the normals). None is straight: the
     # segment spans a corner or an edge and gets no line.
+    moments = _moments(ze)
     k0, k1 = k[0], k[1]
-    ks = [k0, np.maximum((k0 + 1) // 2, np.minimum(k0, 2)), np.maximum((k0 + 3) // 4, np.minimum(k0, 2))]
-    lo = np.stack([w for kk in ks for w in (seg_end - kk, seg_end + 1 - 2 * kk, seg_end - 1)]
-                  + [seg_end - k1])
-    hi = np.stack([w for kk in ks for w in (seg_end + kk, seg_end + 1, seg_end - 1 + 2 * kk)]
-                  + [seg_end + k1])
-    np.maximum(lo, lo_limit, out=lo)
-    np.minimum(hi, hi_limit, out=hi)
-    centroid, minus_scatter, spread = _window_scatter(ze, lo, hi)
-    best = _first_straight(minus_scatter[:-1], spread[:-1], hi[:-1] - lo[:-1],
-                           (config.max_line_rms_sigma * config.range_noise_std_m) ** 2)
-    straight = best >= 0
-    pick = (np.maximum(best, 0), np.arange(n_seg))
-    centroid, fit = centroid[pick], minus_scatter[pick]
-    fits = np.stack([fit, minus_scatter[-1]])
+    centroid, fit = _straight_fits(moments, seg_end, k0, lo_limit, hi_limit,
+                                   (config.max_line_rms_sigma * config.range_noise_std_m) ** 2)
+    straight = centroid.real < _INVALID_OFFSET_M
+    _, smooth_fit, _ = _window_scatter(moments, np.maximum(seg_end - k1, lo_limit),
+                                       np.minimum(seg_end + k1, hi_limit))
+    minus_scatter = (fit, smooth_fit)
+    fits = np.stack(minus_scatter)
     magnitude = np.abs(fits)
     fitted = magnitude > 0.0
     np.maximum(magnitude, 1e-300, out=magnitude)
@@ -238,19 +232,24 @@ def _run_limits(contiguous: NDArray[np.bool_], segs: slice) -> tuple[NDArray[np.
     return edges.take(run), edges.take(run + 1)
 
 
-def _window_scatter(ze: NDArray[np.complex128], lo: NDArray[np.intp], hi: NDArray[np.intp]
-                    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64]]:
-    """Per window (rows of ``lo``/``hi``, points ``lo .. hi - 1``): the centroid z̄,
-    -Σ (z - z̄)² and Σ |z - z̄|², from cumulative sums of z, z² and |z|². The angle of
-    Σ (z - z̄)² is twice the angle of the window's total-least-squares line, and
-    (Σ |z - z̄|² - |Σ (z - z̄)²|) / 2 is its residual sum of squares."""
+def _moments(ze: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """Cumulative sums of z, z² and |z|² (rows 0 .. M, the first 0), (M + 1, 3)."""
     moments = np.empty((ze.shape[0] + 1, 3), dtype=np.complex128)
     moments[0] = 0.0
     moments[1:, 0] = ze
     np.multiply(ze, ze, out=moments[1:, 1])
     moments[1:, 2] = ze.real * ze.real + ze.imag * ze.imag
     np.add.accumulate(moments, axis=0, out=moments)
-    window = moments.take(hi, axis=0)               # (W, S, 3): Σ z, Σ z², Σ |z|² per window
+    return moments
+
+
+def _window_scatter(moments: NDArray[np.complex128], lo: NDArray[np.intp], hi: NDArray[np.intp]
+                    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64]]:
+    """Per window (points ``lo .. hi - 1``, any shape of ``lo``/``hi``): the centroid z̄,
+    -Σ (z - z̄)² and Σ |z - z̄|², from the cumulative ``moments``. The angle of Σ (z - z̄)² is
+    twice the angle of the window's total-least-squares line, and
+    (Σ |z - z̄|² - |Σ (z - z̄)²|) / 2 is its residual sum of squares."""
+    window = moments.take(hi, axis=0)               # (..., 3): Σ z, Σ z², Σ |z|² per window
     window -= moments.take(lo, axis=0)
     count = np.maximum(hi - lo, 1)
     s1 = window[..., 0]
@@ -261,25 +260,44 @@ def _window_scatter(ze: NDArray[np.complex128], lo: NDArray[np.intp], hi: NDArra
     return mean, s1, spread
 
 
-def _first_straight(minus_scatter: NDArray[np.complex128], spread: NDArray[np.float64],
-                    count: NDArray[np.intp], max_ms_m2: float) -> NDArray[np.intp]:
-    """Per segment (axis 1), the window (axis 0: triples centred, left, right, longest first)
-    to fit: the first triple whose centred window, else the better side window, has a mean
-    squared residual ``(spread - |scatter|) / 2 / (n - 2)`` of at most ``max_ms_m2``; -1 when
-    none has. Windows of :data:`_ALWAYS_STRAIGHT_POINTS` points or fewer hold too little to
-    tell a bend from noise: their residual counts as 0."""
-    rss = 0.5 * (spread - np.abs(minus_scatter))
-    score = np.where(count > _ALWAYS_STRAIGHT_POINTS, rss / np.maximum(count - 2.0, 1.0), 0.0)
-    ok = score <= max_ms_m2
-    n_win, n_seg = score.shape
-    best = np.full(n_seg, -1, dtype=np.intp)
-    for t in range(n_win // 3 - 1, -1, -1):        # shortest first, so the longest wins
-        c, left, right = 3 * t, 3 * t + 1, 3 * t + 2
-        side = np.where(score[left] <= score[right], left, right)
-        side_ok = np.where(score[left] <= score[right], ok[left], ok[right])
-        choice = np.where(ok[c], c, np.where(side_ok, side, -1))
-        best = np.where(choice >= 0, choice, best)
-    return best
+def _straight_fits(moments: NDArray[np.complex128], seg_end: NDArray[np.intp], k: NDArray[np.intp],
+                   lo_limit: NDArray[np.intp], hi_limit: NDArray[np.intp], max_ms_m2: float
+                   ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Centroid and -Σ (z - z̄)² of each segment's metric fit (see :func:`_segment_lines`):
+    windows of 2k, k/2 and k/4 points (at least 2 per side where k allows), longest first; at
+    each length the centred window if its mean squared residual ``(spread - |scatter|) / 2 /
+    (n - 2)`` is at most ``max_ms_m2``, else the straighter of the windows ending at the
+    segment's second point and starting at its first, if that one is. Windows of
+    :data:`_ALWAYS_STRAIGHT_POINTS` points or fewer hold too little to tell a bend from noise
+    and count as straight. Shorter windows are computed only for the segments still open; a
+    segment with no straight window gets the centroid ``_INVALID_OFFSET_M``."""
+    n_seg = seg_end.shape[0]
+    centroid = np.full(n_seg, _INVALID_OFFSET_M, dtype=np.complex128)
+    fit = np.zeros(n_seg, dtype=np.complex128)
+    open_ = np.arange(n_seg)
+    previous = np.zeros(n_seg, dtype=np.intp)
+    for divisor in (1, 2, 4):
+        kk = np.maximum((k + divisor - 1) // divisor, np.minimum(k, 2))
+        if divisor > 1:                             # segments whose k did not shrink are done
+            open_ = open_[kk[open_] < previous[open_]]
+        if open_.shape[0] == 0:
+            break
+        previous = kk
+        e, kk = seg_end.take(open_), kk.take(open_)
+        lo = np.maximum(np.stack([e - kk, e + 1 - 2 * kk, e - 1]), lo_limit.take(open_))
+        hi = np.minimum(np.stack([e + kk, e + 1, e - 1 + 2 * kk]), hi_limit.take(open_))
+        mean, minus_scatter, spread = _window_scatter(moments, lo, hi)
+        count = hi - lo
+        rss = 0.5 * (spread - np.abs(minus_scatter))
+        score = np.where(count > _ALWAYS_STRAIGHT_POINTS, rss / np.maximum(count - 2.0, 1.0), 0.0)
+        side = np.where(score[1] <= score[2], 1, 2)
+        cols = np.arange(open_.shape[0])
+        choice = np.where(score[0] <= max_ms_m2, 0, side)
+        done = score[choice, cols] <= max_ms_m2
+        centroid[open_[done]] = mean[choice[done], cols[done]]
+        fit[open_[done]] = minus_scatter[choice[done], cols[done]]
+        open_ = open_[~done]
+    return centroid, fit
 
 
 def _bearing_table(sorted_bearing: NDArray[np.float64], *, bins_per_rad: float) -> NDArray[np.intp]:
