@@ -64,6 +64,27 @@ def default_world() -> NDArray[np.float64]:
     ])
 
 
+def corner_world() -> NDArray[np.float64]:
+    """A 10 m × 8 m room with many corners: saw-tooth and stepped walls, seven small boxes
+    and four pillars, so that a good share of every scan lies near a corner (the hard case for
+    line fits). The free space around :data:`DEFAULT_START_POSE` is open as well."""
+    saw = [(-5.0 + 0.5 * i, 4.0 - 0.3 * (i % 2)) for i in range(21)]      # top wall, 40 teeth
+    steps = [(5.0, 4.0), (5.0, 2.5), (4.4, 2.5), (4.4, 1.0), (5.0, 1.0), (5.0, -1.5),
+             (4.3, -1.5), (4.3, -2.5), (5.0, -2.5), (5.0, -4.0)]
+    bottom = [(5.0 - 0.6 * i, -4.0 + 0.25 * (i % 2)) for i in range(1, 17)] + [(-5.0, -4.0)]
+    left = [(-5.0, -4.0), (-5.0, -1.0), (-4.3, -0.6), (-5.0, -0.2), (-5.0, 4.0)]
+    room = polyline(saw[1:] + steps[1:] + bottom + left[1:-1], closed=True)
+    return np.vstack([
+        room,
+        box(2.6, 2.4, 0.5, 0.4, yaw_rad=0.5), box(-2.8, 2.3, 0.6, 0.6, yaw_rad=0.2),
+        box(2.8, -2.4, 0.4, 0.7, yaw_rad=-0.4), box(-2.6, -2.4, 0.7, 0.4),
+        box(0.4, 2.6, 0.4, 0.4, yaw_rad=0.8), box(-0.4, -2.8, 0.5, 0.3, yaw_rad=-0.3),
+        box(3.6, 0.2, 0.3, 0.3),
+        pillar(-1.8, 0.6, 0.15, sides=6), pillar(1.8, -0.9, 0.2), pillar(-3.6, -1.2, 0.12, sides=5),
+        pillar(1.2, 1.4, 0.1, sides=4),
+    ])
+
+
 #: A start pose (x, y, yaw) [m, m, rad] in open space of :func:`default_world`.
 DEFAULT_START_POSE: tuple[float, float, float] = (0.5, -0.5, 0.3)
 

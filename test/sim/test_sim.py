@@ -276,6 +276,27 @@ def test_beam_i_is_cast_at_stamp_plus_i_time_increments_from_the_moving_robot(st
     assert checked >= 3
 
 
+def test_without_sweep_every_beam_is_measured_at_the_stamp():
+    cfg = SimConfig(**LIDAR_270_40HZ, sweep_time_fraction=0.0)
+    event = generate(0.3, cfg).of_type(ScanEvent)[0]
+    assert event.scan.time_increment_s == 0.0 and event.available_ns == event.stamp_ns
+    half = SimConfig(**LIDAR_270_40HZ, sweep_time_fraction=0.5)
+    assert half.time_increment_s == pytest.approx(0.5 * SimConfig(**LIDAR_270_40HZ).time_increment_s)
+
+
+def test_corner_world_is_driveable_and_full_of_corners():
+    world = world_mod.corner_world()
+    # Where walls meet at an angle of more than 20 degrees: a corner.
+    direction = np.arctan2(world[:, 3] - world[:, 1], world[:, 2] - world[:, 0])
+    joined = np.all(np.isclose(world[1:, :2], world[:-1, 2:]), axis=1)
+    turns = np.abs(_wrap(np.diff(direction)))[joined]
+    assert np.count_nonzero(turns > math.radians(20.0)) >= 60
+    cfg = SimConfig(seed=1)
+    s = generate(90.0, cfg, world=world)
+    assert world_mod.clearance(world, s.trajectory.poses[:, :2]).min() > cfg.robot_radius_m
+    assert np.hypot(*(s.trajectory.poses[:, :2] - cfg.start_pose[:2]).T).max() > 2.0
+
+
 @pytest.mark.parametrize('seed', [0, 1, 2])
 def test_driver_never_comes_closer_to_a_wall_than_the_robot_radius(seed):
     cfg = SimConfig(seed=seed)
