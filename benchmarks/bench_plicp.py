@@ -36,7 +36,11 @@ from odom_laser_calib.core import se2
 from odom_laser_calib.matching import plicp
 from odom_laser_calib.matching.scan import LaserScanData, preprocess  # noqa: E402
 
-INTEL_LOG = DATA_DIR / 'intel-corrected.log.gz'
+REAL_LOGS = ('intel-corrected.log.gz', 'aces-corrected.log.gz')
+#: The poor first guess of the real-data runs: off by this much in a random direction, and
+#: by this angle, either sign (issue 9).
+POOR_GUESS_XY_M = 0.10
+POOR_GUESS_THETA_RAD = np.radians(5.0)
 ODOM_NOISE_XY_M = 0.02
 ODOM_NOISE_THETA_RAD = np.radians(1.0)
 RATE_HZ = 10.0
@@ -60,23 +64,35 @@ def synthetic_scans(scanner: Scanner, n: int, rng: np.random.Generator) -> tuple
     return scans, poses
 
 
-def intel_scans(limit: int) -> tuple[list[LaserScanData], np.ndarray] | None:
-    if not INTEL_LOG.exists():
+def real_scans(name: str, limit: int) -> tuple[list[LaserScanData], np.ndarray] | None:
+    if not (DATA_DIR / name).exists():
         return None
-    pairs = list(flaser_scans(INTEL_LOG, limit + 1))
+    pairs = list(flaser_scans(DATA_DIR / name, limit + 1))
     scans = [scan for scan, _ in pairs]
     poses = [pose for _, pose in pairs]
     return scans, np.array(poses)
 
 
+def poor_guess(truth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    a = rng.uniform(0.0, 2.0 * np.pi)
+    return truth + [POOR_GUESS_XY_M * np.cos(a), POOR_GUESS_XY_M * np.sin(a),
+                    POOR_GUESS_THETA_RAD * rng.choice([-1.0, 1.0])]
+
+
 def run(name: str, scans: list[LaserScanData], poses: np.ndarray, rng: np.random.Generator | None,
-        icp: IcpConfig, scan_config: ScanConfig = ScanConfig(), repeat: int = 1) -> None:
+        icp: IcpConfig, scan_config: ScanConfig = ScanConfig(), repeat: int = 1,
+        poor: bool = False) -> None:
     prep_ms, build_ms, match_ms, total_ms, iters, err_m, err_rad, fails = [], [], [], [], [], [], [], {}
     prev = plicp.ReferenceScan.build(preprocess(scans[0], scan_config), icp)
     for i in range(1, len(scans)):
         truth = se2.between(poses[i - 1], poses[i])
-        guess = truth if rng is None else truth + np.array(
-            [rng.normal(0, ODOM_NOISE_XY_M), rng.normal(0, ODOM_NOISE_XY_M), rng.normal(0, ODOM_NOISE_THETA_RAD)])
+        if poor:
+            guess = poor_guess(truth, rng)
+        elif rng is None:
+            guess = truth
+        else:
+            guess = truth + np.array([rng.normal(0, ODOM_NOISE_XY_M), rng.normal(0, ODOM_NOISE_XY_M),
+                                      rng.normal(0, ODOM_NOISE_THETA_RAD)])
         best = None
         for _ in range(repeat):   # the minimum of a few repeats filters out scheduler noise
             t0 = time.perf_counter()
@@ -102,14 +118,16 @@ def run(name: str, scans: list[LaserScanData], poses: np.ndarray, rng: np.random
         err_m.append(np.hypot(d[0], d[1]))
         err_rad.append(abs(d[2]))
     err_mm, err_deg = np.array(err_m) * 1e3, np.degrees(err_rad)
-    print(f'\n{name}: {len(total_ms)} pairs, {sum(fails.values())} failed {fails or ""}')
+    n_failed = sum(fails.values())
+    print(f'\n{name}: {len(total_ms)} pairs, {n_failed} failed ({100.0 * n_failed / len(total_ms):.1f} %) '
+          f'{fails or ""}')
     print(f'  ms per pair   median {np.median(total_ms):6.3f}   mean {np.mean(total_ms):6.3f}   '
           f'p95 {np.percentile(total_ms, 95):6.3f}')
     print(f'    preprocess  median {np.median(prep_ms):6.3f}   build reference {np.median(build_ms):6.3f}'
           f'   match {np.median(match_ms):6.3f} (mean {np.mean(match_ms):.3f})')
     print(f'  iterations    median {np.median(iters):4.1f}   mean {np.mean(iters):4.1f}   max {np.max(iters)}')
     print(f'  error         median {np.median(err_mm):6.2f} mm {np.median(err_deg):7.4f} deg   '
-          f'max {np.max(err_mm):6.1f} mm {np.max(err_deg):6.3f} deg')
+          f'p95 {np.percentile(err_mm, 95):6.1f} mm   max {np.max(err_mm):6.1f} mm {np.max(err_deg):6.3f} deg')
 
 
 def main() -> None:
@@ -134,13 +152,17 @@ def main() -> None:
             pstats.Stats(prof).sort_stats('tottime').print_stats(15)
         else:
             run(name, scans, poses, rng, icp, repeat=args.repeat)
-    intel = intel_scans(args.pairs)
-    if intel is None:
-        print(f'\n(real data: {INTEL_LOG} absent, skipped)')
-    else:
-        scans, poses = intel
-        run('(c) Intel Research Lab, 180 beams, 180 deg, guess = corrected poses (~0.55 m, 18 deg apart)',
-            scans, poses, None, icp, repeat=args.repeat)
+    for name in REAL_LOGS:
+        real = real_scans(name, args.pairs)
+        if real is None:
+            print(f'\n(real data: {DATA_DIR / name} absent, skipped)')
+            continue
+        scans, poses = real
+        run(f'(c) {name}, 180 beams, 180 deg, guess = corrected poses', scans, poses, None, icp,
+            repeat=args.repeat)
+        run(f'(d) {name}, guess off by {POOR_GUESS_XY_M * 100:.0f} cm and '
+            f'{np.degrees(POOR_GUESS_THETA_RAD):.0f} deg', scans, poses, np.random.default_rng(10),
+            icp, repeat=args.repeat, poor=True)
 
 
 if __name__ == '__main__':

@@ -26,6 +26,7 @@ odom_laser_calib:
     estimator.refine_on_save: true  # maximum-likelihood refinement for the estimate ~/save writes
     icp.max_correspondence_dist: 0.5  # largest point-to-line distance of a correspondence [m]
     icp.max_iterations: 40  # PL-ICP iterations before giving up [iterations]
+    icp.range_noise_std: 0.01  # the laser's range noise (1 sigma): line fits with more residual are bent (corners) [m]
     scan.deskew: true  # motion-compensate scans with odometry over the sweep
     scan.min_range: 0.0  # readings below max(range_min, this) are dropped [m]
     scan.max_range: .inf  # readings above min(range_max, this) are dropped [m]
