@@ -473,11 +473,10 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
         threshold = _gate(dist[::stride], *gate)
         np.less_equal(dist, threshold, out=keep)
         n_corr = int(np.count_nonzero(keep))
-        if n_corr < min_count:
-            return MatchResult.failed(
-                'too_few_correspondences', f'{n_corr} correspondences within {threshold:.3g} m at '
-                f'iteration {iteration}, need {min_count}', n_correspondences=n_corr,
-                iterations=iteration)
+        # Too few to solve ends the match; too small an overlap is judged at the solution (a
+        # poor first guess may match few points at first).
+        if n_corr < config.min_correspondences:
+            return _too_few(n_corr, threshold, iteration, config.min_correspondences)
         # 3. The closed-form step on the Gram matrix of the kept rows [a_i, b_i].
         np.multiply(rows_f.T, keep, out=kept_t)
         gram_np = np.dot(kept_t, rows_f)
@@ -497,8 +496,16 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
         return MatchResult.failed('max_iterations', f'no convergence in {config.max_iterations} '
                                   'iterations', n_correspondences=n_corr,
                                   iterations=config.max_iterations)
+    if n_corr < min_count:
+        return _too_few(n_corr, threshold, iteration, min_count)
     spread = _normal_spread(keep @ ref.segment_smooth.take(seg, axis=0))
     return _finish((x, y, math.atan2(s, c)), guess, gram_np, spread, n_corr, iteration, config)
+
+
+def _too_few(n_corr: int, threshold: float, iteration: int, need: int) -> MatchResult:
+    return MatchResult.failed(
+        'too_few_correspondences', f'{n_corr} correspondences within {threshold:.3g} m at '
+        f'iteration {iteration}, need {need}', n_correspondences=n_corr, iterations=iteration)
 
 
 def _returned(history: deque[tuple[float, float, float]], x: float, y: float, th: float,
