@@ -451,6 +451,7 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
     # The gate's quantiles are estimated on every stride-th point: as good, and 3x cheaper.
     stride = max(1, n // _QUANTILE_SAMPLE)
     min_count = max(config.min_correspondences, int(config.min_correspondence_fraction * n))
+    min_early = max(config.min_correspondences, int(0.5 * config.min_correspondence_fraction * n))
     x, y, th = (float(v) for v in guess)
     c, s = math.cos(th), math.sin(th)
     history = deque([(x, y, th)], maxlen=_CYCLE_MEMORY)
@@ -473,10 +474,10 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
         threshold = _gate(dist[::stride], *gate)
         np.less_equal(dist, threshold, out=keep)
         n_corr = int(np.count_nonzero(keep))
-        # Too few to solve ends the match; too small an overlap is judged at the solution (a
-        # poor first guess may match few points at first).
-        if n_corr < config.min_correspondences:
-            return _too_few(n_corr, threshold, iteration, config.min_correspondences)
+        # The overlap is judged at the solution (a poor first guess may match few points at
+        # first); fewer than half of it on the way ends the match early.
+        if n_corr < min_early:
+            return _too_few(n_corr, threshold, iteration, min_early)
         # 3. The closed-form step on the Gram matrix of the kept rows [a_i, b_i].
         np.multiply(rows_f.T, keep, out=kept_t)
         gram_np = np.dot(kept_t, rows_f)
@@ -493,6 +494,8 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
             break
         history.append((x, y, th))
     else:
+        if n_corr < min_count:
+            return _too_few(n_corr, threshold, iteration, min_count)
         return MatchResult.failed('max_iterations', f'no convergence in {config.max_iterations} '
                                   'iterations', n_correspondences=n_corr,
                                   iterations=config.max_iterations)
