@@ -153,13 +153,17 @@ def _segment_lines(zs: NDArray[np.complex128], *, full_circle: bool, config: Icp
     """The lines of the segments between bearing-consecutive reference points.
 
     Segment s joins sorted points s and s + 1. Its line for the metric is the
-    total-least-squares line of the contiguous points within ``line_fit_length_m`` of arc
-    length around the segment's middle, and always of its two end points: with length 0 it is
-    the line through the two points (Censi 2008). A second, longer fit
-    (``degeneracy_fit_length_m``) gives normals smooth enough to tell a featureless wall from
-    range noise, for the degeneracy test; both fits are computed at once, as the two rows of
-    (2, S) arrays. Segments longer than ``max_segment_length_m`` are jumps: invalid, and no fit
-    crosses them.
+    total-least-squares line of a window of contiguous points that holds both end points: of
+    about ``line_fit_length_m`` of arc length (2k points), centred on the segment, if those
+    points are straight (RMS residual within ``max_line_rms_sigma`` × ``range_noise_std_m``);
+    else the straighter of the windows that end at the segment's second point or start at its
+    first; else the same with k/2 and k/4 (:func:`_straight_fits`). A segment none of whose
+    windows is straight spans a corner or an edge and gets no line: a line bent across a
+    corner biases every match the same way (issue 9: +0.22 mm along a forward 270° scanner's
+    x per pair). With length 0 the line is the one through the two points (Censi 2008). A
+    second, longer, always centred fit (``degeneracy_fit_length_m``) gives normals smooth
+    enough to tell a featureless wall from range noise, for the degeneracy test. Segments
+    longer than ``max_segment_length_m`` are jumps: invalid, and no fit crosses them.
 
     Returns the rows ``[n, 0, c]`` (S + 1, 3) and the smooth ``[Re n², Im n², |n²|]`` (S + 1, 3)
     of :class:`ReferenceScan`: S segments (M for a full circle, else M - 1) and a last, invalid
