@@ -112,6 +112,9 @@ class ReferenceScan:
     #: there is none), for the degeneracy test, shape (S + 1, 3).
     segment_smooth: NDArray[np.float64]
     bin_to_segment: NDArray[np.intp]
+    #: Per bin, where in it its last point lies (``(bearing + π) · bins_per_rad``, -inf for
+    #: none): queries before it belong to the segment before (see :func:`_bearing_table`).
+    bin_threshold: NDArray[np.float64]
     bins_per_rad: float
     #: The current-frame terms of this scan, when it is matched as the *current* scan.
     points_c: NDArray[np.complex128] = field(repr=False)
@@ -124,8 +127,10 @@ class ReferenceScan:
         rows, smooth = _segment_lines(z.take(order), full_circle=scan.full_circle, config=config)
         spacing_rad = abs(scan.angle_increment_rad) or 2.0 * np.pi / max(scan.n_beams, 1)
         bins_per_rad = min(_BINS_PER_BEAM / spacing_rad, (_MAX_TABLE_BINS - 3) / (2.0 * np.pi))
-        table = _bearing_table(bearing.take(order), bins_per_rad=bins_per_rad)
+        table, threshold = _bearing_table(bearing.take(order), bins_per_rad=bins_per_rad,
+                                          full_circle=scan.full_circle)
         return cls(scan=scan, segment_rows=rows, segment_smooth=smooth, bin_to_segment=table,
+                   bin_threshold=threshold,
                    bins_per_rad=bins_per_rad, points_c=z)
 
     @property
@@ -304,23 +309,37 @@ def _straight_fits(moments: NDArray[np.complex128], seg_end: NDArray[np.intp], k
     return centroid, fit
 
 
-def _bearing_table(sorted_bearing: NDArray[np.float64], *, bins_per_rad: float) -> NDArray[np.intp]:
-    """Bin of ``(bearing + π) · bins_per_rad`` -> the segment from the last point at or before
-    the bin to the next, i.e. the bracketing segment to within a bin (1/4 of the beam spacing,
-    where either segment has the reference point in the query's direction on its line).
+def _bearing_table(sorted_bearing: NDArray[np.float64], *, bins_per_rad: float, full_circle: bool
+                   ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """Bin of ``u = (bearing + π) · bins_per_rad`` -> the segment that brackets the bearing.
+
+    ``table[b]`` is the segment from the last point in bins ``<= b`` to the next; a query in
+    the same bin as that point but before it belongs to the segment before: ``threshold[b]``
+    is that point's ``u`` (-inf where the bin holds no point), and the segment is
+    ``table[b] - (u < threshold[b])``. Without that correction the lookup is off
+    by one segment, always towards the higher bearings, for the queries that precede a point
+    within its bin, which biased the rotation of matches between deskewed scans (whose points
+    fall anywhere within their bins) by about +2 millidegrees per pair.
 
     Bins before the first point and from the last point on map to segment M - 1: for a full
     circle that is the one from the last point to the first, otherwise the invalid sentinel.
+    A query before the first point within its bin maps to segment -1, the last row (the
+    invalid sentinel), or for a full circle to segment 0.
     """
     n_bins = int(math.ceil(2.0 * np.pi * bins_per_rad)) + 2
     m = sorted_bearing.shape[0]
+    threshold = np.full(n_bins, -np.inf)
     if m == 0:
-        return np.zeros(n_bins, dtype=np.intp)
-    point_bin = ((sorted_bearing + np.pi) * bins_per_rad).astype(np.intp)
+        return np.zeros(n_bins, dtype=np.intp), threshold
+    coordinate = (sorted_bearing + np.pi) * bins_per_rad
+    point_bin = coordinate.astype(np.intp)
     table = np.add.accumulate(np.bincount(point_bin, minlength=n_bins)[:n_bins])
     table -= 1                                  # the last point in bins <= b
     table[:point_bin[0]] = m - 1
-    return table
+    threshold[point_bin] = coordinate           # the last point of each bin wins
+    if full_circle:
+        threshold[point_bin[0]] = -np.inf
+    return table, threshold
 
 
 def solve_point_to_line(gram: list[list[float]]) -> tuple[float, float, float, float] | None:
@@ -448,7 +467,8 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
     keep = np.empty(n, dtype=bool)                 # the correspondences that pass the gate
     kept_t = np.empty((6, n))                      # the rows, transposed, 0 where not kept
     conj_p = np.conj(cur)
-    table, seg_rows = ref.bin_to_segment, ref.segment_rows
+    table, bin_threshold, seg_rows = ref.bin_to_segment, ref.bin_threshold, ref.segment_rows
+    before = np.empty(n, dtype=bool)
     shift, bins_per_rad = math.pi * ref.bins_per_rad, ref.bins_per_rad
     gate = (config.max_correspondence_dist_m, 1.0 - config.trim_fraction, config.adaptive_quantile,
             config.adaptive_mult)
@@ -467,7 +487,10 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
         np.arctan2(z.imag, z.real, out=bearing)
         bearing *= bins_per_rad
         bearing += shift
-        seg = table.take(bearing.astype(np.intp))
+        bins = bearing.astype(np.intp)
+        seg = table.take(bins)
+        np.less(bearing, bin_threshold.take(bins), out=before)
+        seg -= before                               # before the bin's point: the segment before
         # Rows [n, n·conj(p), c] per current point; as floats [n_x, n_y, n·p, n×p, c, 0] = [a_i, b_i].
         rows = seg_rows.take(seg, axis=0)
         np.multiply(rows[:, 0], conj_p, out=rows[:, 1])

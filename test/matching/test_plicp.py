@@ -1,6 +1,7 @@
 """PL-ICP against ray-cast ground truth: accuracy, basin, failures, deskew, bad input."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -238,25 +239,37 @@ def test_segment_lines_are_the_total_least_squares_lines_of_their_windows(scanne
 
 
 @pytest.mark.parametrize('scanner', [SCANNER_360, SCANNER_270], ids=['360-beams', '1081-beams'])
-def test_bearing_table_gives_the_bracketing_segment(scanner):
+@pytest.mark.parametrize('phase', [0.0, 0.37], ids=['on-bins', 'between-bins'])
+def test_bearing_table_gives_the_bracketing_segment(scanner, phase):
+    """Exactly the segment whose end points bracket the query, also when the points do not
+    sit at the starts of their bins (deskewed scans, scanners whose angle_min is not a whole
+    number of bins from -pi): the lookup off by one towards the higher bearings biased the
+    rotation of a 270 deg scanner's matches by +2 millidegrees per pair."""
     rng = np.random.default_rng(32)
     scan = preprocess(make_scan(room_world(), np.array([0.5, 0.5, -0.4]), rng, scanner=scanner))
+    if phase:   # every point a fraction of a beam spacing further round
+        z = (scan.points_xy_m[:, 0] + 1j * scan.points_xy_m[:, 1]) * np.exp(
+            1j * phase * scan.angle_increment_rad)
+        scan = dataclasses.replace(scan, points_xy_m=np.column_stack([z.real, z.imag]))
     ref = plicp.ReferenceScan.build(scan, CONFIG)
     _, bearing = _sorted_points(scan)
-    m, bin_rad = len(bearing), 1.0 / ref.bins_per_rad
-    query = rng.uniform(-np.pi, np.pi, 5000)
-    seg = ref.bin_to_segment[((query + np.pi) * ref.bins_per_rad).astype(int)]
-    inside = (query >= bearing[0] + bin_rad) & (query < bearing[-1] - bin_rad)
-    # Inside the points' span: segment s from point s to s + 1 brackets the query to within a bin.
+    m = len(bearing)
+    query = rng.uniform(-np.pi, np.pi, 20000)
+    u = (query + np.pi) * ref.bins_per_rad
+    bins = u.astype(int)
+    seg = ref.bin_to_segment[bins] - (u < ref.bin_threshold[bins])
+    inside = (query > bearing[0]) & (query < bearing[-1])
     s = seg[inside]
-    assert np.all(s < m - 1)
-    assert np.all(bearing[s] <= query[inside] + bin_rad)
-    assert np.all(bearing[s + 1] >= query[inside] - bin_rad)
-    # Outside it: the wrap-around segment of a full circle, else the invalid sentinel.
-    outside = (query < bearing[0] - bin_rad) | (query > bearing[-1] + bin_rad)
-    assert np.all(seg[outside] == m - 1)
-    if not scan.full_circle:
-        assert np.all(ref.segment_offset_m[seg[outside]] > 1e6)
+    assert np.all((s >= 0) & (s < m - 1))
+    assert np.all(bearing[s] <= query[inside]) and np.all(bearing[s + 1] > query[inside])
+    # Outside the points' span: the wrap-around segment of a full circle, else the invalid
+    # sentinel (the last row).
+    outside = ~inside & (np.abs(query - bearing[0]) > 1.0 / ref.bins_per_rad)
+    rows = ref.segment_offset_m[seg[outside]]
+    if scan.full_circle:
+        assert np.all(seg[outside] == m - 1)
+    else:
+        assert np.all(rows > 1e6)
 
 
 def test_featureless_corridor_is_degenerate():
