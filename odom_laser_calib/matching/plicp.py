@@ -205,14 +205,15 @@ def _segment_lines(zs: NDArray[np.complex128], *, full_circle: bool, config: Icp
     # (choosing among windows by their noise would bias the normals). None is straight: the
     # segment spans a corner or an edge and gets no line.
     moments = _moments(ze)
-    k0, k1 = k[0], k[1]
-    centroid, fit = _straight_fits(moments, seg_end, k0, lo_limit, hi_limit,
-                                   (config.max_line_rms_sigma * config.range_noise_std_m) ** 2)
+    # Both centred fits at once: row 0 the metric's first choice, row 1 the smooth one.
+    lo = np.maximum(seg_end - k, lo_limit)
+    hi = np.minimum(seg_end + k, hi_limit)
+    centroid, minus_scatter, spread = _window_scatter(moments, lo, hi)
+    centroid, fit = _straight_fits(moments, seg_end, k[0], lo_limit, hi_limit,
+                                   (config.max_line_rms_sigma * config.range_noise_std_m) ** 2,
+                                   centred=(centroid[0], minus_scatter[0], spread[0], hi[0] - lo[0]))
     straight = centroid.real < _INVALID_OFFSET_M
-    _, smooth_fit, _ = _window_scatter(moments, np.maximum(seg_end - k1, lo_limit),
-                                       np.minimum(seg_end + k1, hi_limit))
-    minus_scatter = (fit, smooth_fit)
-    fits = np.stack(minus_scatter)
+    fits = np.array((fit, minus_scatter[1]))
     magnitude = np.abs(fits)
     fitted = magnitude > 0.0
     np.maximum(magnitude, 1e-300, out=magnitude)
@@ -270,7 +271,8 @@ def _window_scatter(moments: NDArray[np.complex128], lo: NDArray[np.intp], hi: N
 
 
 def _straight_fits(moments: NDArray[np.complex128], seg_end: NDArray[np.intp], k: NDArray[np.intp],
-                   lo_limit: NDArray[np.intp], hi_limit: NDArray[np.intp], max_ms_m2: float
+                   lo_limit: NDArray[np.intp], hi_limit: NDArray[np.intp], max_ms_m2: float, *,
+                   centred: tuple[NDArray, NDArray, NDArray, NDArray]
                    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
     """Centroid and -Σ (z - z̄)² of each segment's metric fit (see :func:`_segment_lines`):
     windows of 2k, k/2 and k/4 points (at least 2 per side where k allows), longest first; at
@@ -278,35 +280,50 @@ def _straight_fits(moments: NDArray[np.complex128], seg_end: NDArray[np.intp], k
     (n - 2)`` is at most ``max_ms_m2``, else the straighter of the windows ending at the
     segment's second point and starting at its first, if that one is. Windows of
     :data:`_ALWAYS_STRAIGHT_POINTS` points or fewer hold too little to tell a bend from noise
-    and count as straight. Shorter windows are computed only for the segments still open; a
-    segment with no straight window gets the centroid ``_INVALID_OFFSET_M``."""
-    n_seg = seg_end.shape[0]
-    centroid = np.full(n_seg, _INVALID_OFFSET_M, dtype=np.complex128)
-    fit = np.zeros(n_seg, dtype=np.complex128)
-    open_ = np.arange(n_seg)
-    previous = np.zeros(n_seg, dtype=np.intp)
+    and count as straight. ``centred`` is the centroid, -scatter, spread and count of the
+    centred 2k windows, already computed; every other window is computed only for the
+    segments still open. A segment with no straight window gets the centroid
+    ``_INVALID_OFFSET_M``."""
+    centroid, fit, spread, count = centred
+    ok = _mean_square(fit, spread, count) <= max_ms_m2
+    if ok.all():
+        return centroid, fit
+    centroid = np.where(ok, centroid, _INVALID_OFFSET_M)
+    fit = fit.copy()
+    open_ = np.flatnonzero(~ok)
+    previous = k
     for divisor in (1, 2, 4):
         kk = np.maximum((k + divisor - 1) // divisor, np.minimum(k, 2))
         if divisor > 1:                             # segments whose k did not shrink are done
-            open_ = open_[kk[open_] < previous[open_]]
+            open_ = open_[kk.take(open_) < previous.take(open_)]
         if open_.shape[0] == 0:
             break
         previous = kk
         e, kk = seg_end.take(open_), kk.take(open_)
-        lo = np.maximum(np.stack([e - kk, e + 1 - 2 * kk, e - 1]), lo_limit.take(open_))
-        hi = np.minimum(np.stack([e + kk, e + 1, e - 1 + 2 * kk]), hi_limit.take(open_))
+        centre = (e - kk, e + kk) if divisor > 1 else None
+        lows = ([centre[0]] if centre else []) + [e + 1 - 2 * kk, e - 1]
+        highs = ([centre[1]] if centre else []) + [e + 1, e - 1 + 2 * kk]
+        lo = np.maximum(np.array(lows), lo_limit.take(open_))
+        hi = np.minimum(np.array(highs), hi_limit.take(open_))
         mean, minus_scatter, spread = _window_scatter(moments, lo, hi)
-        count = hi - lo
-        rss = 0.5 * (spread - np.abs(minus_scatter))
-        score = np.where(count > _ALWAYS_STRAIGHT_POINTS, rss / np.maximum(count - 2.0, 1.0), 0.0)
-        side = np.where(score[1] <= score[2], 1, 2)
+        score = _mean_square(minus_scatter, spread, hi - lo)
+        first = 1 if centre else 0                  # the row of the first side window
+        side = np.where(score[first] <= score[first + 1], first, first + 1)
+        choice = np.where(score[0] <= max_ms_m2, 0, side) if centre else side
         cols = np.arange(open_.shape[0])
-        choice = np.where(score[0] <= max_ms_m2, 0, side)
         done = score[choice, cols] <= max_ms_m2
         centroid[open_[done]] = mean[choice[done], cols[done]]
         fit[open_[done]] = minus_scatter[choice[done], cols[done]]
         open_ = open_[~done]
     return centroid, fit
+
+
+def _mean_square(minus_scatter: NDArray[np.complex128], spread: NDArray[np.float64],
+                 count: NDArray[np.intp]) -> NDArray[np.float64]:
+    """Mean squared residual of TLS line fits per degree of freedom, (spread - |scatter|) /
+    2 / (n - 2); 0 for :data:`_ALWAYS_STRAIGHT_POINTS` points or fewer."""
+    rss = 0.5 * (spread - np.abs(minus_scatter))
+    return np.where(count > _ALWAYS_STRAIGHT_POINTS, rss / np.maximum(count - 2.0, 1.0), 0.0)
 
 
 def _bearing_table(sorted_bearing: NDArray[np.float64], *, bins_per_rad: float, full_circle: bool
