@@ -111,8 +111,11 @@ class IcpConfig:
     #: this many ``range_noise_std_m``: more is not noise but a bend. Else a shorter or
     #: one-sided window is tried, and a segment with no straight fit spans a corner or an edge
     #: and gets no line: a line bent across a corner biases the match. Measured on a 20-minute
-    #: drive (270°, 1081 beams, 1 cm noise), mean error along the laser's x per keyframe pair:
-    #: +0.22 mm with no test, +0.106 mm at 2, +0.050 mm at 1.5, -0.006 mm at 1.05 (± 0.018) [-].
+    #: drive (270°, 1081 beams, 1 cm noise, instantaneous scans), mean error along the laser's
+    #: x per keyframe pair (± 0.018 mm): +0.17 mm with no test, +0.106 mm at 2, +0.050 mm at
+    #: 1.5, -0.006 mm at 1.05, -0.031 mm at 0.9; -0.013 mm at 1.05 once fits of 4 points or
+    #: fewer always count as straight (as now). Near 1 the bias of bent fits (positive) and
+    #: that of short, noisier fits (negative) balance: a value for 1 cm of noise [-].
     max_line_rms_sigma: float = 1.05
     #: The same length for the smoother line fits that the degeneracy test uses [m].
     degeneracy_fit_length_m: float = 0.5
