@@ -26,6 +26,7 @@ odom_laser_calib:
     estimator.refine_on_save: true  # maximum-likelihood refinement for the estimate ~/save writes
     icp.max_correspondence_dist: 0.5  # largest point-to-line distance of a correspondence [m]
     icp.max_iterations: 40  # PL-ICP iterations before giving up [iterations]
+    icp.range_noise_std: 0.01  # the laser's range noise (1 sigma): line fits with more residual are bent (corners) [m]
     scan.deskew: true  # motion-compensate scans with odometry over the sweep
     scan.min_range: 0.0  # readings below max(range_min, this) are dropped [m]
     scan.max_range: .inf  # readings above min(range_max, this) are dropped [m]
@@ -33,6 +34,7 @@ odom_laser_calib:
     input.max_sweep: 1.0  # scans whose beams span more time than this are rejected (wrong timing fields) [s]
     input.max_scan_lead: 60.0  # scans stamped more than this after the newest odometry are rejected (another clock) [s]
     input.max_beams: 100000  # scans with more beams are rejected [beams]
+    input.min_angle_increment: 0.0001  # scans with a finer angle increment are rejected (broken geometry) [rad]
     input.quaternion_norm_tolerance: 0.01  # odometry quaternions whose norm differs from 1 by more are rejected
     time_offset.estimate: true  # estimate the laser-odometry time offset (laser stamp minus capture time) with the six parameters
     time_offset.initial: 0.0  # time offset assumed until estimated (or for good with estimation off) [s]

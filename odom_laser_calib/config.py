@@ -100,6 +100,16 @@ class IcpConfig:
     #: segment's length), at least 1 (0 = always the line through the two points, Censi 2008).
     #: Dense scans need it: with 1 cm range noise, two points 1 cm apart give a random line [m].
     line_fit_length_m: float = 0.2
+    #: A line fit (see ``line_fit_length_m``) is straight when its RMS residual is at most
+    #: this many ``range_noise_std_m``: more is not noise but a bend. Else a shorter or
+    #: one-sided window is tried, and a segment with no straight fit spans a corner or an edge
+    #: and gets no line: a line bent across a corner biases the match. Measured on a 20-minute
+    #: drive (270°, 1081 beams, 1 cm noise, instantaneous scans), mean error along the laser's
+    #: x per keyframe pair (± 0.018 mm): +0.17 mm with no test, +0.106 mm at 2, +0.050 mm at
+    #: 1.5, -0.006 mm at 1.05, -0.031 mm at 0.9; -0.013 mm at 1.05 once fits of 4 points or
+    #: fewer always count as straight (as now). Near 1 the bias of bent fits (positive) and
+    #: that of short, noisier fits (negative) balance: a value for 1 cm of noise [-].
+    max_line_rms_sigma: float = 1.05
     #: The same length for the smoother line fits that the degeneracy test uses [m].
     degeneracy_fit_length_m: float = 0.5
     #: Standard deviation of the range noise, for the covariance [m].
@@ -171,6 +181,10 @@ class InputConfig:
     #: Scans with more beams are rejected before any per-beam work (2D scanners give at most
     #: a few thousand) [beams].
     max_beams: int = 100_000
+    #: Scans whose |angle_increment| is below this are rejected: no 2D laser resolves finer
+    #: than about 0.01° (1.7e-4 rad), and the matcher's bearing table grows as 1/increment
+    #: (it is capped, but a finer increment means broken geometry) [rad].
+    min_angle_increment_rad: float = 1.0e-4
     #: Odometry orientations whose quaternion norm differs from 1 by more than this are
     #: rejected (a norm of 2 for a whole drive gave an 11σ error) [-].
     quaternion_norm_tolerance: float = 0.01

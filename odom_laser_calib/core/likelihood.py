@@ -131,6 +131,9 @@ def fisher_information(params: NDArray, samples: MotionSamples, noise: SampleNoi
 
 #: Fewest pairs of consecutive samples for the correlation of their residuals.
 MIN_CHAIN_PAIRS = 20
+#: The estimated correlation is shrunk by n / (n + this) over n pairs: with few pairs it is
+#: noisy (each entry ±1/√n), and a noisy correlation makes σ noisy, too small as often as not.
+CHAIN_SHRINKAGE_PAIRS = 100
 
 
 def chain_covariance(jw: NDArray[np.float64], ew: NDArray[np.float64],
@@ -145,7 +148,7 @@ def chain_covariance(jw: NDArray[np.float64], ew: NDArray[np.float64],
     Jacobians ``(N, 3, P)``, zero outside the inliers) and
     ``M = F + Σ_pairs (J̃_{k−1}ᵀ R J̃_k + J̃_kᵀ Rᵀ J̃_{k−1})``, R the 3×3 cross-correlation of
     the whitened residuals ``ew`` (N, 3) of the pairs (``chained[k]``: sample k continues
-    k − 1, both inliers). For a scale, errors telescope and F⁻¹ is pessimistic; for a time
+    k − 1, both inliers), shrunk towards 0 when the pairs are few. For a scale, errors telescope and F⁻¹ is pessimistic; for a time
     offset, seen in differences of consecutive samples, optimistic. Without enough pairs,
     ``F⁻¹``. Raises numpy.linalg.LinAlgError when F is singular.
     """
@@ -159,7 +162,7 @@ def chain_covariance(jw: NDArray[np.float64], ew: NDArray[np.float64],
     used = np.any(jw != 0.0, axis=(1, 2))
     rms = np.sqrt(np.mean(ew[used] ** 2, axis=0))
     e = ew / np.maximum(rms, 1e-300)
-    r = e[k - 1].T @ e[k] / k.size                      # 3×3 lag-1 cross-correlation
+    r = e[k - 1].T @ e[k] / (k.size + CHAIN_SHRINKAGE_PAIRS)   # 3×3 lag-1, shrunk
     cross = np.einsum('nip,ij,njq->pq', jw[k - 1], r, jw[k])
     for _ in range(4):
         meat = fisher + cross + cross.T

@@ -40,8 +40,14 @@ _CYCLE_MEMORY = 8
 _QUANTILE_SAMPLE = 256
 #: Points of the other end padded to each end of a 360° scan for the line fits.
 _WRAP_PAD = 64
+#: Line fits of at most this many points pass the straightness test: too few to tell a bend.
+_ALWAYS_STRAIGHT_POINTS = 4
 #: Bearing lookup bins per reference beam spacing.
 _BINS_PER_BEAM = 4
+#: At most this many bearing lookup bins (8 MB): the table's size never follows a broken
+#: driver's angle_increment (1e-7 rad would ask for 2.5e8 bins); coarser bins only make
+#: the bracketing segment approximate.
+_MAX_TABLE_BINS = 1 << 20
 
 #: Failure reasons a MatchResult can carry.
 FAILURE_REASONS = ('too_few_points', 'invalid_guess', 'too_few_correspondences',
@@ -106,6 +112,9 @@ class ReferenceScan:
     #: there is none), for the degeneracy test, shape (S + 1, 3).
     segment_smooth: NDArray[np.float64]
     bin_to_segment: NDArray[np.intp]
+    #: Per bin, where in it its last point lies (``(bearing + π) · bins_per_rad``, -inf for
+    #: none): queries before it belong to the segment before (see :func:`_bearing_table`).
+    bin_threshold: NDArray[np.float64]
     bins_per_rad: float
     #: The current-frame terms of this scan, when it is matched as the *current* scan.
     points_c: NDArray[np.complex128] = field(repr=False)
@@ -117,9 +126,11 @@ class ReferenceScan:
         order = np.argsort(bearing, kind='stable')
         rows, smooth = _segment_lines(z.take(order), full_circle=scan.full_circle, config=config)
         spacing_rad = abs(scan.angle_increment_rad) or 2.0 * np.pi / max(scan.n_beams, 1)
-        bins_per_rad = _BINS_PER_BEAM / spacing_rad
-        table = _bearing_table(bearing.take(order), bins_per_rad=bins_per_rad)
+        bins_per_rad = min(_BINS_PER_BEAM / spacing_rad, (_MAX_TABLE_BINS - 3) / (2.0 * np.pi))
+        table, threshold = _bearing_table(bearing.take(order), bins_per_rad=bins_per_rad,
+                                          full_circle=scan.full_circle)
         return cls(scan=scan, segment_rows=rows, segment_smooth=smooth, bin_to_segment=table,
+                   bin_threshold=threshold,
                    bins_per_rad=bins_per_rad, points_c=z)
 
     @property
@@ -147,13 +158,17 @@ def _segment_lines(zs: NDArray[np.complex128], *, full_circle: bool, config: Icp
     """The lines of the segments between bearing-consecutive reference points.
 
     Segment s joins sorted points s and s + 1. Its line for the metric is the
-    total-least-squares line of the contiguous points within ``line_fit_length_m`` of arc
-    length around the segment's middle, and always of its two end points: with length 0 it is
-    the line through the two points (Censi 2008). A second, longer fit
-    (``degeneracy_fit_length_m``) gives normals smooth enough to tell a featureless wall from
-    range noise, for the degeneracy test; both fits are computed at once, as the two rows of
-    (2, S) arrays. Segments longer than ``max_segment_length_m`` are jumps: invalid, and no fit
-    crosses them.
+    total-least-squares line of a window of contiguous points that holds both end points: of
+    about ``line_fit_length_m`` of arc length (2k points), centred on the segment, if those
+    points are straight (RMS residual within ``max_line_rms_sigma`` × ``range_noise_std_m``);
+    else the straighter of the windows that end at the segment's second point or start at its
+    first; else the same with k/2 and k/4 (:func:`_straight_fits`). A segment none of whose
+    windows is straight spans a corner or an edge and gets no line: a line bent across a
+    corner biases every match the same way (issue 9: +0.22 mm along a forward 270° scanner's
+    x per pair). With length 0 the line is the one through the two points (Censi 2008). A
+    second, longer, always centred fit (``degeneracy_fit_length_m``) gives normals smooth
+    enough to tell a featureless wall from range noise, for the degeneracy test. Segments
+    longer than ``max_segment_length_m`` are jumps: invalid, and no fit crosses them.
 
     Returns the rows ``[n, 0, c]`` (S + 1, 3) and the smooth ``[Re n², Im n², |n²|]`` (S + 1, 3)
     of :class:`ReferenceScan`: S segments (M for a full circle, else M - 1) and a last, invalid
@@ -182,14 +197,28 @@ def _segment_lines(zs: NDArray[np.complex128], *, full_circle: bool, config: Icp
     np.minimum(k, pad or _WRAP_PAD, out=k)
     k = k.astype(np.intp)
     seg_end = np.arange(pad + 1, pad + n_seg + 1)  # the second point of each segment
+    # The metric's line (Censi 2008 fits the two points; dense scans need more): the first
+    # straight one of windows of 2k, k/2 and k/4 points holding both of the segment's points,
+    # each centred, else ending at its second or starting at its first point, the straighter
+    # of those two. Straight: RMS residual within max_line_rms_sigma range-noise σ. So a
+    # fit bends neither across a corner nor, on a straight wall, away from the centred window
+    # (choosing among windows by their noise would bias the normals). None is straight: the
+    # segment spans a corner or an edge and gets no line.
+    moments = _moments(ze)
+    # Both centred fits at once: row 0 the metric's first choice, row 1 the smooth one.
     lo = np.maximum(seg_end - k, lo_limit)
     hi = np.minimum(seg_end + k, hi_limit)
-    centroid, minus_scatter = _window_scatter(ze, lo, hi)
-    magnitude = np.abs(minus_scatter)
+    centroid, minus_scatter, spread = _window_scatter(moments, lo, hi)
+    centroid, fit = _straight_fits(moments, seg_end, k[0], lo_limit, hi_limit,
+                                   (config.max_line_rms_sigma * config.range_noise_std_m) ** 2,
+                                   centred=(centroid[0], minus_scatter[0], spread[0], hi[0] - lo[0]))
+    straight = centroid.real < _INVALID_OFFSET_M
+    fits = np.array((fit, minus_scatter[1]))
+    magnitude = np.abs(fits)
     fitted = magnitude > 0.0
     np.maximum(magnitude, 1e-300, out=magnitude)
-    normal_sq = minus_scatter / magnitude          # n² = (i t)² = -t², t² = scatter / |scatter|
-    ok = contiguous[segs] & fitted[0]
+    normal_sq = fits / magnitude                   # n² = (i t)² = -t², t² = scatter / |scatter|
+    ok = contiguous[segs] & fitted[0] & straight
     normal = np.sqrt(normal_sq[0])                 # either sign is a normal
     np.copyto(rows[:n_seg, 0], normal, where=ok)
     np.copyto(rows[:n_seg, 2], normal.real * centroid.real + normal.imag * centroid.imag, where=ok)
@@ -213,42 +242,121 @@ def _run_limits(contiguous: NDArray[np.bool_], segs: slice) -> tuple[NDArray[np.
     return edges.take(run), edges.take(run + 1)
 
 
-def _window_scatter(ze: NDArray[np.complex128], lo: NDArray[np.intp], hi: NDArray[np.intp]
-                    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
-    """Centroid z̄ (of the first row of windows) and -Σ (z - z̄)² of the points ``lo .. hi - 1``
-    of each window, from cumulative sums of z and z²: the angle of Σ (z - z̄)² is twice the
-    angle of the window's total-least-squares line."""
-    moments = np.empty((ze.shape[0] + 1, 2), dtype=np.complex128)
+def _moments(ze: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """Cumulative sums of z, z² and |z|² (rows 0 .. M, the first 0), (M + 1, 3)."""
+    moments = np.empty((ze.shape[0] + 1, 3), dtype=np.complex128)
     moments[0] = 0.0
     moments[1:, 0] = ze
     np.multiply(ze, ze, out=moments[1:, 1])
+    moments[1:, 2] = ze.real * ze.real + ze.imag * ze.imag
     np.add.accumulate(moments, axis=0, out=moments)
-    window = moments.take(hi, axis=0)               # (2, S, 2): Σ z and Σ z² per window
+    return moments
+
+
+def _window_scatter(moments: NDArray[np.complex128], lo: NDArray[np.intp], hi: NDArray[np.intp]
+                    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64]]:
+    """Per window (points ``lo .. hi - 1``, any shape of ``lo``/``hi``): the centroid z̄,
+    -Σ (z - z̄)² and Σ |z - z̄|², from the cumulative ``moments``. The angle of Σ (z - z̄)² is
+    twice the angle of the window's total-least-squares line, and
+    (Σ |z - z̄|² - |Σ (z - z̄)²|) / 2 is its residual sum of squares."""
+    window = moments.take(hi, axis=0)               # (..., 3): Σ z, Σ z², Σ |z|² per window
     window -= moments.take(lo, axis=0)
+    count = np.maximum(hi - lo, 1)
     s1 = window[..., 0]
-    mean = s1 / (hi - lo)
+    mean = s1 / count
+    spread = window[..., 2].real - (mean.real * s1.real + mean.imag * s1.imag)
     s1 *= mean                                      # (Σ z)² / n ...
     s1 -= window[..., 1]                            # ... - Σ z² = -Σ (z - z̄)²
-    return mean[0], s1
+    return mean, s1, spread
 
 
-def _bearing_table(sorted_bearing: NDArray[np.float64], *, bins_per_rad: float) -> NDArray[np.intp]:
-    """Bin of ``(bearing + π) · bins_per_rad`` -> the segment from the last point at or before
-    the bin to the next, i.e. the bracketing segment to within a bin (1/4 of the beam spacing,
-    where either segment has the reference point in the query's direction on its line).
+def _straight_fits(moments: NDArray[np.complex128], seg_end: NDArray[np.intp], k: NDArray[np.intp],
+                   lo_limit: NDArray[np.intp], hi_limit: NDArray[np.intp], max_ms_m2: float, *,
+                   centred: tuple[NDArray, NDArray, NDArray, NDArray]
+                   ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Centroid and -Σ (z - z̄)² of each segment's metric fit (see :func:`_segment_lines`):
+    windows of 2k, k/2 and k/4 points (at least 2 per side where k allows), longest first; at
+    each length the centred window if its mean squared residual ``(spread - |scatter|) / 2 /
+    (n - 2)`` is at most ``max_ms_m2``, else the straighter of the windows ending at the
+    segment's second point and starting at its first, if that one is. Windows of
+    :data:`_ALWAYS_STRAIGHT_POINTS` points or fewer hold too little to tell a bend from noise
+    and count as straight. ``centred`` is the centroid, -scatter, spread and count of the
+    centred 2k windows, already computed; every other window is computed only for the
+    segments still open. A segment with no straight window gets the centroid
+    ``_INVALID_OFFSET_M``."""
+    centroid, fit, spread, count = centred
+    ok = _mean_square(fit, spread, count) <= max_ms_m2
+    if ok.all():
+        return centroid, fit
+    centroid = np.where(ok, centroid, _INVALID_OFFSET_M)
+    fit = fit.copy()
+    open_ = np.flatnonzero(~ok)
+    previous = k
+    for divisor in (1, 2, 4):
+        kk = np.maximum((k + divisor - 1) // divisor, np.minimum(k, 2))
+        if divisor > 1:                             # segments whose k did not shrink are done
+            open_ = open_[kk.take(open_) < previous.take(open_)]
+        if open_.shape[0] == 0:
+            break
+        previous = kk
+        e, kk = seg_end.take(open_), kk.take(open_)
+        centre = (e - kk, e + kk) if divisor > 1 else None
+        lows = ([centre[0]] if centre else []) + [e + 1 - 2 * kk, e - 1]
+        highs = ([centre[1]] if centre else []) + [e + 1, e - 1 + 2 * kk]
+        lo = np.maximum(np.array(lows), lo_limit.take(open_))
+        hi = np.minimum(np.array(highs), hi_limit.take(open_))
+        mean, minus_scatter, spread = _window_scatter(moments, lo, hi)
+        score = _mean_square(minus_scatter, spread, hi - lo)
+        first = 1 if centre else 0                  # the row of the first side window
+        side = np.where(score[first] <= score[first + 1], first, first + 1)
+        choice = np.where(score[0] <= max_ms_m2, 0, side) if centre else side
+        cols = np.arange(open_.shape[0])
+        done = score[choice, cols] <= max_ms_m2
+        centroid[open_[done]] = mean[choice[done], cols[done]]
+        fit[open_[done]] = minus_scatter[choice[done], cols[done]]
+        open_ = open_[~done]
+    return centroid, fit
+
+
+def _mean_square(minus_scatter: NDArray[np.complex128], spread: NDArray[np.float64],
+                 count: NDArray[np.intp]) -> NDArray[np.float64]:
+    """Mean squared residual of TLS line fits per degree of freedom, (spread - |scatter|) /
+    2 / (n - 2); 0 for :data:`_ALWAYS_STRAIGHT_POINTS` points or fewer."""
+    rss = 0.5 * (spread - np.abs(minus_scatter))
+    return np.where(count > _ALWAYS_STRAIGHT_POINTS, rss / np.maximum(count - 2.0, 1.0), 0.0)
+
+
+def _bearing_table(sorted_bearing: NDArray[np.float64], *, bins_per_rad: float, full_circle: bool
+                   ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """Bin of ``u = (bearing + π) · bins_per_rad`` -> the segment that brackets the bearing.
+
+    ``table[b]`` is the segment from the last point in bins ``<= b`` to the next; a query in
+    the same bin as that point but before it belongs to the segment before: ``threshold[b]``
+    is that point's ``u`` (-inf where the bin holds no point), and the segment is
+    ``table[b] - (u < threshold[b])``. Without that correction the lookup is off
+    by one segment, always towards the higher bearings, for the queries that precede a point
+    within its bin, which biased the rotation of matches between deskewed scans (whose points
+    fall anywhere within their bins) by about +2 millidegrees per pair.
 
     Bins before the first point and from the last point on map to segment M - 1: for a full
     circle that is the one from the last point to the first, otherwise the invalid sentinel.
+    A query before the first point within its bin maps to segment -1, the last row (the
+    invalid sentinel), or for a full circle to segment 0.
     """
     n_bins = int(math.ceil(2.0 * np.pi * bins_per_rad)) + 2
     m = sorted_bearing.shape[0]
+    threshold = np.full(n_bins, -np.inf)
     if m == 0:
-        return np.zeros(n_bins, dtype=np.intp)
-    point_bin = ((sorted_bearing + np.pi) * bins_per_rad).astype(np.intp)
+        return np.zeros(n_bins, dtype=np.intp), threshold
+    coordinate = (sorted_bearing + np.pi) * bins_per_rad
+    point_bin = coordinate.astype(np.intp)
     table = np.add.accumulate(np.bincount(point_bin, minlength=n_bins)[:n_bins])
     table -= 1                                  # the last point in bins <= b
     table[:point_bin[0]] = m - 1
-    return table
+    threshold[point_bin] = coordinate           # the last point of each bin wins
+    if full_circle:
+        threshold[point_bin[0]] = -np.inf
+    return table, threshold
 
 
 def solve_point_to_line(gram: list[list[float]]) -> tuple[float, float, float, float] | None:
@@ -376,13 +484,15 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
     keep = np.empty(n, dtype=bool)                 # the correspondences that pass the gate
     kept_t = np.empty((6, n))                      # the rows, transposed, 0 where not kept
     conj_p = np.conj(cur)
-    table, seg_rows = ref.bin_to_segment, ref.segment_rows
+    table, bin_threshold, seg_rows = ref.bin_to_segment, ref.bin_threshold, ref.segment_rows
+    before = np.empty(n, dtype=bool)
     shift, bins_per_rad = math.pi * ref.bins_per_rad, ref.bins_per_rad
     gate = (config.max_correspondence_dist_m, 1.0 - config.trim_fraction, config.adaptive_quantile,
             config.adaptive_mult)
     # The gate's quantiles are estimated on every stride-th point: as good, and 3x cheaper.
     stride = max(1, n // _QUANTILE_SAMPLE)
     min_count = max(config.min_correspondences, int(config.min_correspondence_fraction * n))
+    min_early = max(config.min_correspondences, int(0.5 * config.min_correspondence_fraction * n))
     x, y, th = (float(v) for v in guess)
     c, s = math.cos(th), math.sin(th)
     history = deque([(x, y, th)], maxlen=_CYCLE_MEMORY)
@@ -394,7 +504,10 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
         np.arctan2(z.imag, z.real, out=bearing)
         bearing *= bins_per_rad
         bearing += shift
-        seg = table.take(bearing.astype(np.intp))
+        bins = bearing.astype(np.intp)
+        seg = table.take(bins)
+        np.less(bearing, bin_threshold.take(bins), out=before)
+        seg -= before                               # before the bin's point: the segment before
         # Rows [n, n·conj(p), c] per current point; as floats [n_x, n_y, n·p, n×p, c, 0] = [a_i, b_i].
         rows = seg_rows.take(seg, axis=0)
         np.multiply(rows[:, 0], conj_p, out=rows[:, 1])
@@ -405,11 +518,10 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
         threshold = _gate(dist[::stride], *gate)
         np.less_equal(dist, threshold, out=keep)
         n_corr = int(np.count_nonzero(keep))
-        if n_corr < min_count:
-            return MatchResult.failed(
-                'too_few_correspondences', f'{n_corr} correspondences within {threshold:.3g} m at '
-                f'iteration {iteration}, need {min_count}', n_correspondences=n_corr,
-                iterations=iteration)
+        # The overlap is judged at the solution (a poor first guess may match few points at
+        # first); fewer than half of it on the way ends the match early.
+        if n_corr < min_early:
+            return _too_few(n_corr, threshold, iteration, min_early)
         # 3. The closed-form step on the Gram matrix of the kept rows [a_i, b_i].
         np.multiply(rows_f.T, keep, out=kept_t)
         gram_np = np.dot(kept_t, rows_f)
@@ -426,11 +538,21 @@ def _iterate(ref: ReferenceScan, cur: NDArray[np.complex128], guess: NDArray[np.
             break
         history.append((x, y, th))
     else:
+        if n_corr < min_count:
+            return _too_few(n_corr, threshold, iteration, min_count)
         return MatchResult.failed('max_iterations', f'no convergence in {config.max_iterations} '
                                   'iterations', n_correspondences=n_corr,
                                   iterations=config.max_iterations)
+    if n_corr < min_count:
+        return _too_few(n_corr, threshold, iteration, min_count)
     spread = _normal_spread(keep @ ref.segment_smooth.take(seg, axis=0))
     return _finish((x, y, math.atan2(s, c)), guess, gram_np, spread, n_corr, iteration, config)
+
+
+def _too_few(n_corr: int, threshold: float, iteration: int, need: int) -> MatchResult:
+    return MatchResult.failed(
+        'too_few_correspondences', f'{n_corr} correspondences within {threshold:.3g} m at '
+        f'iteration {iteration}, need {need}', n_correspondences=n_corr, iterations=iteration)
 
 
 def _returned(history: deque[tuple[float, float, float]], x: float, y: float, th: float,

@@ -110,6 +110,8 @@ class Calibrator:
         #: The frames the first accepted messages carried: scans and odometry from another
         #: frame later are a second publisher on the topic, and are rejected.
         self._frames: dict[str, str] = {}
+        #: The last keyframe job the worker accepted (threaded): the chain's reference.
+        self._last_queued: KeyframeJob | None = None
         if threaded:
             self.worker.start()
 
@@ -209,12 +211,19 @@ class Calibrator:
             return
         # Keyframe selection predicts the motion with the latest wheel parameters.
         self.frontend.wheel_params = tuple(float(v) for v in self.worker.prediction_params()[:3])
-        for job in jobs:
+        for i, job in enumerate(jobs):
             if not self._threaded:
                 self.worker.process(job)
-            elif not self.worker.submit(job):
-                self.counts['keyframe_queue_full'] += 1
-                self.frontend.restart_chain()
+            elif self.worker.submit(job):
+                self._last_queued = job
+            else:
+                # The queue is full: this job and the rest of the batch (built on it) are
+                # dropped, and the next keyframe is judged against the last one queued, which
+                # the worker will hold as its reference (no chain restart: under load that
+                # would make every scan a new first keyframe, flooding the queue).
+                self.counts['keyframe_queue_full'] += len(jobs) - i
+                self.frontend.resume_from(self._last_queued)
+                break
 
     # -- control ---------------------------------------------------------------------------
     def freeze(self, on: bool) -> None:
@@ -222,6 +231,7 @@ class Calibrator:
         if self.frozen and not on:
             self.frontend.restart_chain()
             self.worker.restart_chain()
+            self._last_queued = None
         self.frozen = on
 
     def reset(self) -> None:
@@ -231,6 +241,7 @@ class Calibrator:
                                  margin_s=self._margin_s, log=self._log)
         for counter in (self.counts, self.received, self.ignored):
             counter.clear()
+        self._last_queued = None
         self._frames.clear()
         self.worker.reset()
 

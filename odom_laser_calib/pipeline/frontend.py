@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from odom_laser_calib.config import InputConfig, KeyframeConfig, OdometryConfig
 from odom_laser_calib.core.odometry import merge_similar_steps
-from odom_laser_calib.matching.scan import LaserScanData
+from odom_laser_calib.matching.scan import LaserScanData, scan_problem
 from odom_laser_calib.pipeline.keyframes import Decision, KeyframeSelector
 from odom_laser_calib.pipeline.odom_buffer import (
     OdometryCoverageError,
@@ -77,8 +77,10 @@ def scan_geometry_problem(scan: LaserScanData, config: InputConfig = InputConfig
             and scan.angle_increment_rad != 0.0):
         return (f'angle_min {scan.angle_min_rad} / angle_increment {scan.angle_increment_rad} '
                 'must be finite and the increment non-zero')
-    if scan.n_beams > config.max_beams:
-        return f'{scan.n_beams} beams, more than input.max_beams {config.max_beams}'
+    problem = scan_problem(scan, max_beams=config.max_beams,
+                           min_angle_increment_rad=config.min_angle_increment_rad)
+    if problem:
+        return f'{problem} (input.max_beams, input.min_angle_increment)'
     span_rad = abs(scan.angle_increment_rad) * (scan.n_beams - 1)
     if span_rad > 2.0 * math.pi + abs(scan.angle_increment_rad) * 1.01:
         return (f'{scan.n_beams} beams {scan.angle_increment_rad:.6g} rad apart span '
@@ -211,8 +213,16 @@ class Frontend:
             rate.restart()
 
     def restart_chain(self) -> None:
-        """The next keyframe starts a new chain (after a freeze, a dropped job, a reset)."""
+        """The next keyframe starts a new chain (after a freeze, a reset)."""
         self._selector.reset()
+
+    def resume_from(self, job: KeyframeJob | None) -> None:
+        """The next keyframe is judged against ``job``'s scan (the later ones were dropped),
+        or starts a new chain when there is none."""
+        if job is None:
+            self._selector.reset()
+        else:
+            self._selector.accept(job.scan.stamp_ns, job.wheels_rad)
 
     # -- inputs ----------------------------------------------------------------------------
     def add_pose(self, stamp_ns: int, pose: tuple[float, float, float]) -> list[KeyframeJob]:

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from sim_samples import TRUE_PARAMS
 
 from odom_laser_calib.core.likelihood import predict_robot_motion
 from odom_laser_calib.core.samples import EdgeGrid, MotionSample, MotionSamples
 from odom_laser_calib.core.time_offset import offset_jacobian, shifted
-from sim_samples import TRUE_PARAMS
 
 ODOMETRY_HZ = 100.0
 GRID = EdgeGrid(step_s=0.005, n=81)          # ±0.2 s

@@ -114,16 +114,23 @@ def test_a_scan_with_impossible_timing_is_rejected_and_holds_no_one_back(stream)
 
 
 def test_a_full_icp_queue_drops_keyframes_without_mispairing(stream):
-    """The threaded node with a queue of one keyframe, fed faster than it matches: dropped
-    keyframes are counted, and the samples that remain are still correctly paired."""
+    """The threaded node with a queue of one keyframe, fed in bursts of 5 s of data faster
+    than it matches: dropped keyframes are counted, and the samples that remain (from each
+    burst's first keyframes) are still correctly paired."""
     calibrator = Calibrator(build_configs({'worker.queue_size': 1}), threaded=True)
+    burst_ns = 5 * 10**9
+    next_pause = stream.start_ns + burst_ns
     try:
-        _feed(calibrator, stream)
+        for ev in stream:
+            _feed(calibrator, [ev])
+            if ev.stamp_ns >= next_pause:  # let the worker catch up between bursts
+                assert calibrator.worker.wait_idle(30.0)
+                next_pause += burst_ns
         samples = calibrator.samples()
         counts = calibrator.all_counts()
     finally:
         calibrator.stop()
     assert counts['keyframe_queue_full'] > 0
-    assert len(samples) >= 3  # how many survive depends on thread timing
+    assert len(samples) >= DRIVE_S / (burst_ns * 1e-9)  # one or more per burst
     err = laser_motion_errors_m(samples, stream)
     assert np.all(err < MISPAIRED_ERROR_M), np.sort(err)[-10:]

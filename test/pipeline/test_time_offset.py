@@ -7,11 +7,11 @@ import json
 
 import numpy as np
 import pytest
+from sim_feed import feed, z_scores
 
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.sim import SimConfig, generate
-from sim_feed import feed, z_scores
 
 DRIVE_S = 120.0
 SEED = 3
