@@ -1,31 +1,52 @@
-"""Launch the calibration node with the params file and the topic remappings.
+"""Launch the calibration node with a params file, a name, a namespace and topic remappings.
 
 ros2 launch odom_laser_calib calibration.launch.py \
-    [params_file:=/path/calibration.yaml] [odom_topic:=/odom] [scan_topic:=/scan] \
-    [joint_states_topic:=/joint_states] [use_sim_time:=false]
+    [namespace:=/robot1] [node_name:=odom_laser_calib] [params_file:=/path/calibration.yaml] \
+    [odom_topic:=odom] [scan_topic:=scan] [joint_states_topic:=joint_states] \
+    [use_sim_time:=false] [rviz:=false]
+
+`ros2 launch odom_laser_calib calibration.launch.py --show-args` lists the arguments with
+their descriptions. Relative topic names resolve in the namespace (/robot1/odom).
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+#: Launch arguments: name -> (default, description); the share directory is filled in.
+ARGUMENTS = {
+    'namespace': ('', 'namespace of the node, e.g. /robot1: its topics, services and default '
+                      'output directory are then /robot1/...'),
+    'node_name': ('odom_laser_calib', 'name of the node (its ~/save is /<namespace>/<node_name>'
+                                      '/save); give each instance its own'),
+    'params_file': ('{share}/config/calibration.yaml',
+                    'ROS 2 params file for the node (keyed /**: applies whatever the node is '
+                    'named)'),
+    'odom_topic': ('odom', 'nav_msgs/Odometry topic (odometry.source odom); relative names '
+                           'resolve in the namespace'),
+    'scan_topic': ('scan', 'sensor_msgs/LaserScan topic; relative names resolve in the '
+                           'namespace'),
+    'joint_states_topic': ('joint_states', 'sensor_msgs/JointState topic (odometry.source '
+                                           'joint_states)'),
+    'use_sim_time': ('false', 'use the /clock topic as the node clock (recorded data); the '
+                              'calibration itself only uses message stamps'),
+    'rviz': ('false', 'also start rviz2 with {share}/config/calibration.rviz (its topics '
+                      'assume the default node name and namespace)'),
+}
+
 
 def generate_launch_description() -> LaunchDescription:
-    default_params = os.path.join(get_package_share_directory('odom_laser_calib'), 'config',
-                                  'calibration.yaml')
-    args = [
-        DeclareLaunchArgument('params_file', default_value=default_params,
-                              description='ROS 2 params file for the calibration node'),
-        DeclareLaunchArgument('odom_topic', default_value='/odom'),
-        DeclareLaunchArgument('scan_topic', default_value='/scan'),
-        DeclareLaunchArgument('joint_states_topic', default_value='/joint_states'),
-        DeclareLaunchArgument('use_sim_time', default_value='false'),
-    ]
+    share = get_package_share_directory('odom_laser_calib')
+    args = [DeclareLaunchArgument(name, default_value=default.format(share=share),
+                                  description=description.format(share=share))
+            for name, (default, description) in ARGUMENTS.items()]
     node = Node(
-        package='odom_laser_calib', executable='calibration_node', name='odom_laser_calib',
+        package='odom_laser_calib', executable='calibration_node',
+        name=LaunchConfiguration('node_name'), namespace=LaunchConfiguration('namespace'),
         output='screen',
         parameters=[LaunchConfiguration('params_file'),
                     {'use_sim_time': LaunchConfiguration('use_sim_time')}],
@@ -33,4 +54,7 @@ def generate_launch_description() -> LaunchDescription:
                     ('scan', LaunchConfiguration('scan_topic')),
                     ('joint_states', LaunchConfiguration('joint_states_topic'))],
     )
-    return LaunchDescription(args + [node])
+    rviz = Node(package='rviz2', executable='rviz2', output='screen',
+                arguments=['-d', os.path.join(share, 'config', 'calibration.rviz')],
+                condition=IfCondition(LaunchConfiguration('rviz')))
+    return LaunchDescription(args + [node, rviz])

@@ -240,19 +240,62 @@ class NodeConfig:
     refine_on_save: bool = True
     #: Motion-compensate each scan with the odometry over its sweep.
     deskew: bool = True
+    #: The laser is mounted upside down (roll π: its beams sweep clockwise seen from above).
+    #: Its scans are mirrored where they enter the pipeline (beam angles negated), the laser
+    #: pose is estimated for the upright frame, and the outputs add roll π.
+    upside_down: bool = False
+    #: QoS reliability of the odometry (or joint-state) subscription: 'auto' subscribes
+    #: reliable and switches to best effort when a best-effort publisher appears (a reliable
+    #: subscription never receives from one); 'reliable' or 'best_effort' fix it.
+    odometry_reliability: str = 'auto'
+    #: A needed input (odometry or scans) from which nothing arrived for this long, in wall
+    #: time, is reported missing: a warning and WARN diagnostics naming the topic, its
+    #: publishers and what to set [s].
+    input_timeout_s: float = 5.0
+    #: Frame of the ~/paths/* messages; '' is the odometry frame (the Odometry messages'
+    #: header.frame_id; 'odom' with joint states).
+    paths_frame: str = ''
+    #: Publish a static transform base_frame → ``<laser_frame>_calibrated`` with the estimate
+    #: (needs the tf2_msgs package).
+    publish_calibrated_tf: bool = False
     #: Keyframes waiting for the ICP worker; more are dropped and counted.
     queue_size: int = 16
     #: The rclpy executor main() spins: 'events' (EventsExecutor, the cheaper by far) or
     #: 'single' (SingleThreadedExecutor, the fallback).
     executor: str = 'events'
-    #: Directory ~/save writes into ('~' is expanded).
-    output_directory: str = '~/.ros/odom_laser_calib'
+    #: Directory ~/save writes into ('~' is expanded); '' is the node's own directory,
+    #: ``$ROS_HOME/odom_laser_calib/<namespace>/<node name>`` ($ROS_HOME defaults to ~/.ros),
+    #: so that several nodes never overwrite each other's files.
+    output_directory: str = ''
     #: Let ~/save write a result that fails the plausibility gate (PlausibilityConfig).
     save_implausible: bool = False
     #: Laser pose guess used for ICP predictions until the first estimate [m, m, rad].
     initial_laser_x_m: float = 0.0
     initial_laser_y_m: float = 0.0
     initial_laser_yaw_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class ConvergenceConfig:
+    """When to stop driving (node ``convergence.*``, :mod:`odom_laser_calib.core.convergence`):
+    the calibration has converged when every parameter's 1σ is below its group's target.
+
+    The defaults are what a careful calibration of a small indoor robot gives after a few
+    minutes of teleop: 0.1 mm on a wheel radius is 0.2 % of distance on 50 mm wheels,
+    1 mm on the wheel base is about 1° of heading per full turn on 0.3 m, and a laser known
+    to 2 mm and 0.2° places a wall 10 m away within 4 cm.
+    """
+
+    #: Target 1σ of each wheel radius [m].
+    wheel_radius_std_m: float = 1.0e-4
+    #: Target 1σ of the wheel base [m].
+    wheel_base_std_m: float = 1.0e-3
+    #: Target 1σ of the laser's x and of its y [m].
+    laser_position_std_m: float = 2.0e-3
+    #: Target 1σ of the laser's yaw [rad] (0.2°).
+    laser_yaw_std_rad: float = 0.0035
+    #: Call ~/save by itself, once, when the estimate has converged (and is plausible).
+    auto_save: bool = False
 
 
 @dataclass(frozen=True)

@@ -7,10 +7,12 @@ dataclasses in :mod:`config`, the one place they live.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Iterable
 
 from odom_laser_calib.config import (
+    ConvergenceConfig,
     EstimatorConfig,
     IcpConfig,
     InputConfig,
@@ -28,7 +30,8 @@ NODE_NAME = 'odom_laser_calib'
 SECTIONS: dict[str, type] = {'odometry': OdometryConfig, 'keyframes': KeyframeConfig,
                              'estimator': EstimatorConfig, 'icp': IcpConfig,
                              'scan': ScanConfig, 'input': InputConfig,
-                             'plausibility': PlausibilityConfig, 'node': NodeConfig}
+                             'plausibility': PlausibilityConfig, 'node': NodeConfig,
+                             'convergence': ConvergenceConfig}
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        'JointState name of the left wheel joint (source joint_states)'),
     _p('odometry.right_wheel_joint', 'odometry', 'right_wheel_joint',
        'JointState name of the right wheel joint (source joint_states)'),
+    _p('odometry.reliability', 'node', 'odometry_reliability',
+       "QoS reliability of the odometry subscription: 'auto' (reliable; best effort once a "
+       "best-effort publisher appears), 'reliable' or 'best_effort'",
+       choices=('auto', 'reliable', 'best_effort')),
     _p('odometry.max_gap', 'odometry', 'max_gap_s',
        'odometry messages farther apart are a gap; intervals spanning it are dropped', 's',
        0.001, 10.0),
@@ -104,6 +111,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _p('icp.max_iterations', 'icp', 'max_iterations', 'PL-ICP iterations before giving up',
        'iterations', 1, 1000),
     _p('scan.deskew', 'node', 'deskew', 'motion-compensate scans with odometry over the sweep'),
+    _p('scan.upside_down', 'node', 'upside_down',
+       'the laser is mounted upside down (roll pi, beams sweep clockwise seen from above): '
+       'scans are mirrored, the outputs add roll pi'),
     _p('scan.min_range', 'scan', 'min_range_m',
        'readings below max(range_min, this) are dropped', 'm', 0.0, 1000.0),
     _p('scan.max_range', 'scan', 'max_range_m',
@@ -121,6 +131,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        2, 10000000),
     _p('input.quaternion_norm_tolerance', 'input', 'quaternion_norm_tolerance',
        'odometry quaternions whose norm differs from 1 by more are rejected', '', 0.0, 1.0),
+    _p('input.timeout', 'node', 'input_timeout_s',
+       'a needed input silent this long (wall time) is reported missing, with its topic, '
+       'publishers and what to set', 's', 0.5, 3600.0),
     _p('base_frame', 'node', 'base_frame', 'robot base frame; Odometry child_frame_id'),
     _p('laser_frame', 'node', 'laser_frame', "expected LaserScan frame_id ('' accepts any)"),
     _p('executor', 'node', 'executor',
@@ -128,9 +141,27 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        "'single' (SingleThreadedExecutor)", choices=('events', 'single')),
     _p('worker.queue_size', 'node', 'queue_size',
        'keyframes waiting for the ICP worker; more are dropped and counted', 'keyframes', 1, 10000),
-    _p('output.directory', 'node', 'output_directory', '~/save writes into this directory'),
+    _p('output.directory', 'node', 'output_directory',
+       "~/save writes into this directory; '' is $ROS_HOME/odom_laser_calib/<namespace>/<node "
+       "name> ($ROS_HOME defaults to ~/.ros)"),
     _p('output.save_implausible', 'node', 'save_implausible',
        '~/save writes a result that fails the plausibility gate (the diagnostics say why)'),
+    _p('convergence.target_std.wheel_radius', 'convergence', 'wheel_radius_std_m',
+       'converged once the 1 sigma of each wheel radius is below this', 'm', 1e-7, 1.0),
+    _p('convergence.target_std.wheel_base', 'convergence', 'wheel_base_std_m',
+       'converged once the 1 sigma of the wheel base is below this', 'm', 1e-7, 1.0),
+    _p('convergence.target_std.laser_position', 'convergence', 'laser_position_std_m',
+       'converged once the 1 sigma of the laser x and of its y are below this', 'm', 1e-7, 1.0),
+    _p('convergence.target_std.laser_yaw', 'convergence', 'laser_yaw_std_rad',
+       'converged once the 1 sigma of the laser yaw is below this', 'rad', 1e-7, 1.0),
+    _p('convergence.auto_save', 'convergence', 'auto_save',
+       'call ~/save by itself once the estimate has converged (and is plausible)'),
+    _p('paths.frame', 'node', 'paths_frame',
+       "frame of the ~/paths/* messages; '' is the odometry frame (the Odometry header.frame_id, "
+       "'odom' with joint states)"),
+    _p('tf.publish_calibrated', 'node', 'publish_calibrated_tf',
+       'publish a static transform base_frame -> <laser_frame>_calibrated with the estimate '
+       '(needs tf2_msgs)'),
     _p('initial.laser_x', 'node', 'initial_laser_x_m',
        'laser x guess for ICP predictions until the first estimate', 'm', -100.0, 100.0),
     _p('initial.laser_y', 'node', 'initial_laser_y_m',
@@ -150,6 +181,34 @@ RESULT_PARAMETERS: tuple[tuple[str, str], ...] = (
     ('calibration.covariance', 'covariance of the six, row-major 6x6 [SI units]'),
     ('calibration.samples', 'motion samples used by the estimate'),
 )
+
+
+#: Parameters every ROS 2 node has (declared by rclpy itself).
+STANDARD_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
+def closest_names(name: str, known: Iterable[str], *, n: int = 2) -> list[str]:
+    """The ``n`` known names closest to a misspelt ``name`` (best first; may be empty)."""
+    known = list(known)
+    close = difflib.get_close_matches(name, known, n=n, cutoff=0.6)
+    if not close:  # a right last part under a wrong section: 'odom.nominal_wheel_base'
+        tail = name.rpartition('.')[2]
+        close = [k for k in known if k.rpartition('.')[2] == tail][:n]
+    return close
+
+
+def unknown_parameters_message(unknown: Iterable[str], known: Iterable[str], *,
+                               node: str = NODE_NAME) -> str:
+    """One sentence naming each unknown parameter with the closest valid names ('' if none)."""
+    known = sorted(set(known))
+    parts = []
+    for name in sorted(set(unknown)):
+        close = closest_names(name, known)
+        parts.append(f'{name} (did you mean {", ".join(close)}?)' if close else name)
+    if not parts:
+        return ''
+    return (f'unknown parameter{"s" if len(parts) > 1 else ""} of {node}: {"; ".join(parts)}. '
+            f'calibration_node --help lists them all')
 
 
 def build_configs(values: dict[str, Any]) -> dict[str, Any]:

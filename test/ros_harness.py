@@ -16,7 +16,6 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
-from odom_laser_calib.parameters import NODE_NAME
 from odom_laser_calib.ros.node import CalibrationNode
 from odom_laser_calib.sim.node import StreamPublisher
 
@@ -27,30 +26,45 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 
 
 class Harness:
-    """``with Harness(overrides) as h: h.play(stream); h.save()`` …"""
+    """``with Harness(overrides) as h: h.play(stream); h.save()`` …
+
+    ``ros_args``: the node's own command line (``['-r', '__ns:=/robot1']``);
+    ``odom_qos``: the driver's odometry QoS (a depth or a profile); topics: where the driver
+    publishes; ``wait_for``: the driver topics the node must have subscribed before the test
+    goes on (default: the odometry and scan topics)."""
 
     def __init__(self, overrides: dict[str, Any], *, odometry_source: str = 'odom',
-                 scan_qos: QoSProfile | None = None, publish_clock: bool = False) -> None:
+                 scan_qos: QoSProfile | None = None, publish_clock: bool = False,
+                 ros_args: list[str] | None = None, odom_qos: QoSProfile | int | None = None,
+                 odom_topic: str = 'odom', scan_topic: str = 'scan',
+                 wait_for: list[str] | None = None) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
         self.node = CalibrationNode(
             context=self.context,
+            cli_args=None if ros_args is None else ['--ros-args', *ros_args],
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.fqn = self.node.get_fully_qualified_name()
         self.driver = Node('test_driver', context=self.context)
         kw: dict[str, Any] = {} if scan_qos is None else {'scan_qos': scan_qos}
+        if odom_qos is not None:
+            kw['odom_qos'] = odom_qos
         self.publisher = StreamPublisher(self.driver, odometry_source=odometry_source,
-                                         publish_clock=publish_clock, **kw)
+                                         publish_clock=publish_clock, odom_topic=odom_topic,
+                                         joint_states_topic=odom_topic if odometry_source ==
+                                         'joint_states' else 'joint_states',
+                                         scan_topic=scan_topic, **kw)
         self.received: dict[str, list] = {'calibration': [], 'laser_pose': [], 'diagnostics': []}
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseWithCovarianceStamped
         from std_msgs.msg import Float64MultiArray
-        self.driver.create_subscription(Float64MultiArray, f'/{NODE_NAME}/calibration',
+        self.driver.create_subscription(Float64MultiArray, f'{self.fqn}/calibration',
                                         self.received['calibration'].append, LATCHED)
-        self.driver.create_subscription(PoseWithCovarianceStamped, f'/{NODE_NAME}/laser_pose',
+        self.driver.create_subscription(PoseWithCovarianceStamped, f'{self.fqn}/laser_pose',
                                         self.received['laser_pose'].append, LATCHED)
         self.driver.create_subscription(DiagnosticArray, '/diagnostics',
                                         self.received['diagnostics'].append, 10)
-        self.params = AsyncParameterClient(self.driver, NODE_NAME)
+        self.params = AsyncParameterClient(self.driver, self.fqn)
         # As in main(): the node on its own SingleThreadedExecutor; the driver on another.
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -60,7 +74,28 @@ class Harness:
                        for e in (self.executor, self.driver_executor)]
         for t in self._spins:
             t.start()
-        self._wait_for_discovery()
+        if wait_for is None:
+            wait_for = [self.node._odom_sub.topic_name, self.node._scan_sub.topic_name]
+        self._wait_for_discovery(wait_for)
+
+    def subscribe(self, msg_type: type, topic: str, qos: QoSProfile | int = LATCHED) -> list:
+        """Messages on ``topic`` (by the driver), collected in the returned list."""
+        got: list = []
+        self.driver.create_subscription(msg_type, topic, got.append, qos)
+        return got
+
+    def status(self, name: str | None = None):
+        """The node's last DiagnosticStatus (or None), found by its name."""
+        name = name or f'{self.fqn}: calibration'
+        for msg in reversed(list(self.received['diagnostics'])):
+            for status in msg.status:
+                if status.name == name:
+                    return status
+        return None
+
+    def values(self) -> dict[str, str]:
+        status = self.status()
+        return {} if status is None else {kv.key: kv.value for kv in status.values}
 
     def _spin(self, executor) -> None:
         try:
@@ -68,15 +103,13 @@ class Harness:
         except ExternalShutdownException:
             pass
 
-    def _wait_for_discovery(self, timeout_s: float = 10.0) -> None:
+    def _wait_for_discovery(self, topics: list[str], timeout_s: float = 20.0) -> None:
         deadline = time.monotonic() + timeout_s
-        topic = 'joint_states' if self.node._odom_cfg.source == 'joint_states' else 'odom'
         while time.monotonic() < deadline:
-            if self.driver.count_subscribers(f'/{topic}') and \
-                    self.driver.count_subscribers('/scan'):
+            if all(self.driver.count_subscribers(t) for t in topics):
                 return
             time.sleep(0.05)
-        raise TimeoutError('the calibration node never subscribed')
+        raise TimeoutError(f'the calibration node never subscribed {topics}')
 
     def __enter__(self) -> 'Harness':
         return self
@@ -112,7 +145,7 @@ class Harness:
 
     # -- services and parameters -----------------------------------------------------------
     def call(self, name: str, srv_type: type, request: Any, timeout_s: float = 60.0) -> Any:
-        client = self.driver.create_client(srv_type, f'/{NODE_NAME}/{name}')
+        client = self.driver.create_client(srv_type, f'{self.fqn}/{name}')
         try:
             if not client.wait_for_service(timeout_sec=10.0):
                 raise TimeoutError(f'service {name} not available')

@@ -135,7 +135,7 @@ def test_every_parameter_is_documented_in_the_readme_and_the_params_file():
 
     readme = (ROOT / 'README.md').read_text()
     params = yaml.safe_load((ROOT / 'config' / 'calibration.yaml').read_text())
-    values = params['odom_laser_calib']['ros__parameters']
+    values = params['/**']['ros__parameters']
     assert set(values) == {p.name for p in PARAMETERS}
     for p in PARAMETERS:
         row = next((line for line in readme.splitlines() if line.startswith(f'| `{p.name}` |')),

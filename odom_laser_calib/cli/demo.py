@@ -27,6 +27,8 @@ from odom_laser_calib.parameters import NODE_NAME
 EXIT_OK, EXIT_OUT_OF_TOLERANCE, EXIT_FAILED = 0, 1, 2
 #: The demo's own DDS domain, so that it never talks to a real robot on the default one.
 DEFAULT_DOMAIN_ID = 73
+#: The calibration node's diagnostics status (named after its fully qualified name).
+DIAGNOSTICS_NAME = f'/{NODE_NAME}: calibration'
 
 
 def add_arguments(subparsers: Any) -> None:
@@ -91,7 +93,7 @@ class _Monitor:
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
-            if status.name.startswith(NODE_NAME):
+            if status.name == DIAGNOSTICS_NAME:
                 self.latest = {kv.key: kv.value for kv in status.values}
 
     def spin_for(self, seconds: float) -> None:

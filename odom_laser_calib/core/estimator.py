@@ -260,6 +260,11 @@ def _trim_consistency(kept_fraction: float) -> float:
 def _check_plausible(params: NDArray) -> None:
     if not np.all(np.isfinite(params)):
         raise ImplausibleResultError(f'The solve produced a non-finite result {params}.')
+    if params[0] <= 0.0 and params[1] <= 0.0:
+        raise ImplausibleResultError(
+            f'Both wheel radii came out negative ({params[0]:.4g}, {params[1]:.4g} m): the '
+            'laser turns opposite to the wheels. A laser mounted upside down does this (set '
+            'scan.upside_down true); so do wheels swapped left for right or both inverted.')
     if params[0] <= 0.0 or params[1] <= 0.0:
         side = 'left' if params[0] <= 0.0 else 'right'
         raise ImplausibleResultError(

@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
-from odom_laser_calib.config import NodeConfig, OutputConfig
+from odom_laser_calib.config import OutputConfig
 from odom_laser_calib.errors import CalibrationError
 
 #: The link in the state directory that names the current generation.
@@ -60,7 +60,7 @@ def expand_path(path: str | os.PathLike[str]) -> Path:
     text = os.fspath(path)
     if not str(text).strip():
         raise OutputPathError('the output path is empty: give a directory, e.g. '
-                              f'{NodeConfig().output_directory}')
+                              '~/calibration')
     try:
         return Path(text).expanduser()
     except RuntimeError as exc:

@@ -1,6 +1,7 @@
 """``calibration.yaml``: the result with its covariance, in SI units, for people and tools."""
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import yaml
@@ -25,10 +26,12 @@ _YamlDumper.add_representer(list, _represent_list)
 
 def calibration_document(result: 'CalibrationResult', *, nominal_wheel_radius_m: float,
                          nominal_wheel_base_m: float, base_frame: str, laser_frame: str,
-                         samples_rejected: int) -> dict[str, Any]:
+                         samples_rejected: int, upside_down: bool = False) -> dict[str, Any]:
     """The content of ``calibration.yaml``: SI units, radians; covariance in PARAM_NAMES
     order; a ``diff_drive_controller`` block (nominal values with multipliers, as
-    ros2_control's diff_drive_controller takes them) and a ``static_transform`` block."""
+    ros2_control's diff_drive_controller takes them) and a ``static_transform`` block, with
+    roll π for a laser mounted upside down (the six parameters are then those of the
+    upright frame: yaw about the robot's z axis)."""
     est = result.estimate
     p = {n: float(v) for n, v in zip(PARAM_NAMES, est.params)}
     doc: dict[str, Any] = dict(p)
@@ -47,12 +50,15 @@ def calibration_document(result: 'CalibrationResult', *, nominal_wheel_radius_m:
         'right_wheel_radius_multiplier': p['wheel_radius_right'] / nominal_wheel_radius_m,
     }
     x, y, yaw = p['laser_x'], p['laser_y'], p['laser_yaw']
+    roll = math.pi if upside_down else 0.0
     doc['static_transform'] = {
         'parent': base_frame, 'child': laser_frame, 'x': x, 'y': y, 'z': 0.0, 'yaw': yaw,
+        'pitch': 0.0, 'roll': roll,
         'note': 'z is not observable from planar motion: take it from your robot description',
         'static_transform_publisher': (
             f'ros2 run tf2_ros static_transform_publisher --x {x:.6f} --y {y:.6f} --z 0.0 '
-            f'--yaw {yaw:.6f} --frame-id {base_frame} --child-frame-id {laser_frame}'),
+            f'--yaw {yaw:.6f}' + (f' --roll {roll:.6f}' if upside_down else '')
+            + f' --frame-id {base_frame} --child-frame-id {laser_frame}'),
     }
     doc['observability'] = result.observability.summary()
     doc['noise'] = result.noise.to_dict()

@@ -8,7 +8,9 @@ the :class:`CalibrationStatus` into a ``diagnostic_msgs/DiagnosticStatus``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Mapping, Sequence
 
+from odom_laser_calib.core.convergence import Convergence
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.io.report import DISPLAY
 from odom_laser_calib.pipeline.worker import WorkerStatus
@@ -19,7 +21,8 @@ OK, WARN, ERROR = 'ok', 'warn', 'error'
 @dataclass(frozen=True)
 class CalibrationStatus:
     """``level`` is OK, WARN or ERROR; ``state`` one of 'collecting', 'estimating',
-    'implausible', 'frozen'; ``values`` the key-value pairs, each key once."""
+    'waiting_for_input', 'converged', 'implausible', 'frozen'; ``values`` the key-value
+    pairs, each key once."""
 
     level: str
     state: str
@@ -38,14 +41,30 @@ def estimate_values(result) -> list[tuple[str, str]]:
 
 def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, int],
                        received: dict[str, int], missing: dict[str, int],
-                       ignored: dict[str, int], worker_alive: bool) -> CalibrationStatus:
+                       ignored: dict[str, int], worker_alive: bool,
+                       inputs: Mapping[str, str] | None = None,
+                       input_problems: Sequence[str] = (),
+                       convergence: Convergence | None = None, mounting: str = '',
+                       output_directory: str = '', last_save: str = '') -> CalibrationStatus:
     """The diagnostics of the calibration: see the module docstring. ``counts`` are the
     rejections by reason (``Calibrator.all_counts``), ``received`` the messages per stream,
     ``missing`` the messages the stamps say were lost, ``ignored`` what was set aside on
-    purpose (scans while frozen)."""
+    purpose (scans while frozen). ``inputs``: a status line per input stream;
+    ``input_problems``: the missing inputs, each saying what to set
+    (:mod:`odom_laser_calib.io.input_watch`); ``convergence``: the estimate against the
+    targets; ``mounting``: the upside-down diagnosis ('' when none,
+    :func:`odom_laser_calib.core.mounting.upside_down_advice`); ``output_directory``: where
+    ~/save writes; ``last_save``: the calibration.yaml of the last save ('' if none).
+
+    States, first that applies: 'frozen', 'implausible', 'converged' (every 1σ below its
+    target), 'waiting_for_input' (a needed input is missing), 'estimating', 'collecting'."""
     result, plausible = status.result, status.plausibility
     implausible = result is not None and plausible is not None and not plausible.ok
+    converged = result is not None and not implausible and convergence is not None and \
+        convergence.converged
+    waiting = bool(input_problems) and not frozen
     state = 'frozen' if frozen else 'implausible' if implausible else \
+        'converged' if converged else 'waiting_for_input' if waiting else \
         'estimating' if result is not None else 'collecting'
     values = [('samples_collected', str(status.n_samples)),
               ('samples_evicted', str(counts.get('samples_evicted', 0))),
@@ -53,6 +72,7 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
               ('samples_rejected_as_outliers',
                str(result.n_samples - result.n_inliers if result else 0)),
               ('worker', 'running' if worker_alive else 'STOPPED')]
+    values += [(f'input.{k}', v) for k, v in sorted((inputs or {}).items())]
     values += [(f'received.{k}', str(v)) for k, v in sorted(received.items())]
     values += [(f'missing.{k}', str(v)) for k, v in sorted(missing.items()) if v]
     values += [(f'ignored.{k}', str(v)) for k, v in sorted(ignored.items()) if v]
@@ -63,23 +83,46 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
                if k.startswith('beams_')]
     if result is not None:
         values += estimate_values(result)
+        values.append(('observability', result.observability.summary()))
+    if convergence is not None and result is not None:
+        values.append(('convergence', convergence.summary()))
     if implausible:
         summary = (f'{plausible.summary()}. The estimate is not published; ~/save refuses it '
                    'unless output.save_implausible is true')
         values.append(('plausibility', plausible.summary()))
+    elif frozen and result is not None:
+        summary = result.observability.summary()
+    elif converged:
+        summary = convergence.summary()
+    elif waiting:
+        summary = '; '.join(input_problems)
+    elif result is not None and convergence is not None:
+        summary = convergence.summary()
     elif result is not None:
         summary = result.observability.summary()
     else:
         summary = (f'{status.n_samples} samples so far; drive straight runs, turns in place '
                    'and arcs')
-    if status.error:  # the last re-estimation failed: say why, beside the older estimate
+    if status.error and not waiting:  # the last re-estimation failed: say why
         summary = f'{status.error} ({summary})' if result is None else \
             f'last re-estimation failed: {status.error}; the estimate shown is older'
+    if status.error:
         values.append(('last_error', status.error))
+    if mounting and not frozen:
+        summary = f'{mounting} ({summary})'
+        values.append(('mounting', mounting))
+    if frozen and last_save:
+        summary = f'saved {last_save}; {summary}'
     values.append(('advice', summary))
-    if implausible or not worker_alive:
+    if output_directory:
+        values.append(('output_directory', output_directory))
+    if last_save:
+        values.append(('last_save', last_save))
+    if implausible or not worker_alive or (mounting and not frozen):
         level = ERROR
-    elif result is not None and result.observability.sufficient and not status.error:
+    elif converged or (
+            result is not None and result.observability.sufficient and not status.error
+            and not waiting):
         level = OK
     else:
         level = WARN

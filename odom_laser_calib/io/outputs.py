@@ -51,7 +51,8 @@ def save_outputs(directory: str | os.PathLike[str], result: CalibrationResult,
     document = calibration_document(
         result, nominal_wheel_radius_m=context.nominal_wheel_radius_m,
         nominal_wheel_base_m=context.nominal_wheel_base_m, base_frame=context.base_frame,
-        laser_frame=context.laser_frame, samples_rejected=context.samples_rejected)
+        laser_frame=context.laser_frame, samples_rejected=context.samples_rejected,
+        upside_down=context.upside_down)
     meta: dict[str, Any] = {'nominal': document['nominal'], 'frames': document['frames'],
                             'initial_laser_pose': [float(v) for v in context.initial_laser_pose],
                             'source': context.source}

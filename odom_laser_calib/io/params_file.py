@@ -14,10 +14,13 @@ from typing import Any, Mapping
 import yaml
 
 from odom_laser_calib.errors import CalibrationError
-from odom_laser_calib.parameters import NODE_NAME, PARAMETERS, RESULT_PARAMETERS, ParamSpec
-
-#: Parameters every ROS 2 node has; accepted in a params file and ignored.
-STANDARD_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+from odom_laser_calib.parameters import (
+    NODE_NAME,
+    PARAMETERS,
+    RESULT_PARAMETERS,
+    STANDARD_PARAMETERS,
+    ParamSpec,
+)
 
 
 class ParamsFileError(CalibrationError):

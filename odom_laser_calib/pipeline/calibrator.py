@@ -50,6 +50,8 @@ class CalibrationContext:
     #: Ground truth of a simulated drive (the six parameter names), kept in the sample
     #: file's meta so that ``solve`` and ``report`` show the errors; None for real data.
     truth: dict[str, float] | None = None
+    #: The laser is mounted upside down (``scan.upside_down``): its transform adds roll π.
+    upside_down: bool = False
 
 
 #: How long :meth:`Calibrator.samples` waits for the worker thread's queue [s].
@@ -57,6 +59,14 @@ WAIT_IDLE_S = 60.0
 #: Counter name prefixes of events that each lose one keyframe interval.
 INTERVAL_LOSSES = ('icp_', 'interval_', 'keyframe_', 'scan_too_few_points',
                    'scan_deskew_failed', 'worker_error')
+
+
+def mirrored_scan(scan: LaserScanData) -> LaserScanData:
+    """An upside-down laser's scan in the upright frame: beam i at angle θ in the flipped
+    frame is at −θ in the upright one (roll π maps y to −y), so angle_min and
+    angle_increment change sign; ranges and beam times stay."""
+    return dataclasses.replace(scan, angle_min_rad=-scan.angle_min_rad,
+                               angle_increment_rad=-scan.angle_increment_rad)
 
 
 class Calibrator:
@@ -182,9 +192,12 @@ class Calibrator:
         self._submit(self.frontend.add_wheels(stamp_ns, left_rad, right_rad))
 
     def add_scan(self, scan: LaserScanData) -> None:
+        """A scan as the laser reports it (mirrored here when ``scan.upside_down``)."""
         if self.frozen:
             self.ignored['scans_while_frozen'] += 1
             return
+        if self.node_config.upside_down:
+            scan = mirrored_scan(scan)
         self._submit(self.frontend.add_scan(scan))
 
     def _submit(self, jobs: list[KeyframeJob]) -> None:
@@ -238,7 +251,8 @@ class Calibrator:
             nominal_wheel_base_m=odo.nominal_wheel_base_m, base_frame=node.base_frame,
             laser_frame=self.laser_frame, samples_rejected=self.rejected_intervals(),
             source=source, initial_laser_pose=(node.initial_laser_x_m, node.initial_laser_y_m,
-                                               node.initial_laser_yaw_rad))
+                                               node.initial_laser_yaw_rad),
+            upside_down=node.upside_down)
 
     def plausibility(self, result: CalibrationResult) -> Plausibility:
         """The plausibility gate (:mod:`odom_laser_calib.core.plausibility`) for ``result``."""

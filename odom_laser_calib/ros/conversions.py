@@ -11,15 +11,18 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.io.diagnostics import ERROR, OK, WARN, CalibrationStatus
+from odom_laser_calib.ros.visuals import quaternion
 
 
 def ns_to_stamp(stamp_ns: int) -> Time:
     return Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000))
 
 
-def calibration_array(result: CalibrationResult) -> Float64MultiArray:
-    """7×6 row-major: row 0 the estimate (m, rad), rows 1–6 its covariance."""
-    data = np.vstack([result.estimate.params, result.estimate.covariance])
+def calibration_array(result: CalibrationResult | None) -> Float64MultiArray:
+    """7×6 row-major: row 0 the estimate (m, rad), rows 1–6 its covariance; all NaN for
+    None (no estimate: after ~/reset)."""
+    data = np.full((7, 6), np.nan) if result is None else \
+        np.vstack([result.estimate.params, result.estimate.covariance])
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label='rows', size=7, stride=42),
                       MultiArrayDimension(label='r_L,r_R,b,l_x,l_y,l_theta', size=6, stride=6)]
@@ -28,15 +31,23 @@ def calibration_array(result: CalibrationResult) -> Float64MultiArray:
     return msg
 
 
-def laser_pose_message(result: CalibrationResult, *, frame_id: str,
-                       stamp_ns: int) -> PoseWithCovarianceStamped:
-    """The laser pose in ``frame_id``; covariance filled for x, y and yaw (indices 0, 1, 5)."""
-    x, y, yaw = (float(v) for v in result.estimate.params[3:6])
+def laser_pose_message(result: CalibrationResult | None, *, frame_id: str, stamp_ns: int,
+                       upside_down: bool = False) -> PoseWithCovarianceStamped:
+    """The laser pose in ``frame_id`` (with roll π when mounted upside down); covariance
+    filled for x, y and yaw (indices 0, 1, 5). For None (no estimate: after ~/reset) every
+    number is NaN."""
     msg = PoseWithCovarianceStamped()
     msg.header.frame_id = frame_id
     msg.header.stamp = ns_to_stamp(stamp_ns)
+    if result is None:
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        p.x = p.y = p.z = o.x = o.y = o.z = o.w = math.nan
+        msg.pose.covariance = [math.nan] * 36
+        return msg
+    x, y, yaw = (float(v) for v in result.estimate.params[3:6])
     msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
-    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion(yaw, math.pi if upside_down else 0.0)
     cov = np.zeros((6, 6))
     block = result.estimate.covariance[3:6, 3:6]
     for a, i in enumerate((0, 1, 5)):
@@ -51,7 +62,7 @@ LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: Diagnosti
 
 
 def diagnostics_message(*, name: str, stamp: Time, report: CalibrationStatus,
-                        hardware_id: str = 'odom_laser_calib') -> DiagnosticArray:
+                        hardware_id: str) -> DiagnosticArray:
     """One DiagnosticStatus named ``name``: the report's level, summary, state and values."""
     msg = DiagnosticArray()
     msg.header.stamp = stamp

@@ -2,57 +2,86 @@
 
 Subscriptions convert and hand over to the :class:`~odom_laser_calib.pipeline.Frontend`
 (keyframe selection, cheap); keyframes go through a bounded queue to the
-:class:`~odom_laser_calib.worker.CalibrationWorker` thread (PL-ICP, estimator). A timer
-publishes ``~/calibration``, ``~/laser_pose``, ``/diagnostics`` and the read-only
-``calibration.*`` parameters; services ``~/save``, ``~/freeze`` and ``~/reset`` control it.
-All timing inside comes from message stamps.
+:class:`~odom_laser_calib.worker.CalibrationWorker` thread (PL-ICP, estimator). A timer (wall
+clock) publishes ``~/calibration``, ``~/laser_pose``, ``~/paths/*``, ``~/scan_calibrated``,
+``/diagnostics`` and the read-only ``calibration.*`` parameters, watches the inputs and the
+convergence; services ``~/save``, ``~/freeze`` and ``~/reset`` control it. All timing of the
+calibration comes from message stamps.
 """
 from __future__ import annotations
 
 import math
+import os
 import sys
 import threading
+import time
 import traceback
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
+from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from sensor_msgs.msg import JointState, LaserScan
+from sensor_msgs.msg import JointState, LaserScan, PointCloud2
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
+from odom_laser_calib.config import ConvergenceConfig
+from odom_laser_calib.core import se2
+from odom_laser_calib.core.convergence import Convergence, assess_convergence
 from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.mounting import rotation_signs, upside_down_advice
+from odom_laser_calib.core.samples import MotionSamples
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.atomic import OutputPathError
 from odom_laser_calib.io.diagnostics import calibration_status
-from odom_laser_calib.io.outputs import save_outputs
+from odom_laser_calib.io.input_watch import BEST_EFFORT, RELIABLE, describe_stream, stream_problem
+from odom_laser_calib.io.outputs import check_output_directory, save_outputs
+from odom_laser_calib.io.paths import AFTER, BEFORE, LASER, PoseHistory, laser_paths
 from odom_laser_calib.parameters import (
     NODE_NAME,
     PARAMETERS,
     RESULT_PARAMETERS,
+    STANDARD_PARAMETERS,
     ParamSpec,
     build_configs,
+    unknown_parameters_message,
 )
-from odom_laser_calib.pipeline.calibrator import Calibrator
+from odom_laser_calib.pipeline.calibrator import Calibrator, mirrored_scan
+from odom_laser_calib.pipeline.messages import MessageError, laser_scan_to_data, odometry_pose
 from odom_laser_calib.pipeline.worker import WorkerStatus
 from odom_laser_calib.ros.conversions import (
     calibration_array,
     diagnostics_message,
     laser_pose_message,
+    ns_to_stamp,
 )
-from odom_laser_calib.ros.util import descriptor, run_node
+from odom_laser_calib.ros.inputs import stream_facts
+from odom_laser_calib.ros.usage import calibration_usage
+from odom_laser_calib.ros.util import descriptor, node_output_directory, run_node
+from odom_laser_calib.ros.visuals import (
+    cloud_message,
+    laser_transform,
+    path_message,
+    scan_points_m,
+    tf_static_publisher,
+)
 
 #: Parameters that may change while running (read at the time they are used).
-MUTABLE_PARAMETERS = frozenset({'output.directory', 'output.save_implausible'})
+MUTABLE_PARAMETERS = frozenset({'output.directory', 'output.save_implausible',
+                                'convergence.target_std.wheel_radius',
+                                'convergence.target_std.wheel_base',
+                                'convergence.target_std.laser_position',
+                                'convergence.target_std.laser_yaw', 'convergence.auto_save'})
 #: How long ~/save waits for the ICP queue to drain [s].
 SAVE_DRAIN_TIMEOUT_S = 30.0
-#: Output timer period [s]: new estimates are published this often at most.
+#: Output timer period [s] (wall clock): new estimates are published this often at most.
 PUBLISH_PERIOD_S = 0.5
 #: Repeated warnings are logged at most this often [s].
 LOG_THROTTLE_S = 5.0
@@ -63,6 +92,18 @@ ODOMETRY_QUEUE_DEPTH = 1000
 SCAN_QOS = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
                       durability=qos_profile_sensor_data.durability,
                       history=qos_profile_sensor_data.history)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: The upside-down check looks at the first this many samples.
+MOUNTING_CHECK_SAMPLES = 200
+PATH_TOPICS = {LASER: '~/paths/laser', BEFORE: '~/paths/odometry_before',
+               AFTER: '~/paths/odometry_after'}
+#: The paths are published again at most this often [s] (wall clock) ...
+PATHS_PERIOD_S = 2.0
+#: ... with at most this many poses each (evenly thinned, the last one kept).
+PATH_MAX_POSES = 5000
+#: Frame of the paths with joint states, when paths.frame is '' (REP 105).
+DEFAULT_ODOMETRY_FRAME = 'odom'
 
 
 def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -87,13 +128,18 @@ class CalibrationNode(Node):
         values = {s.name: self.declare_parameter(s.name, s.default, _descriptor(s)).value
                   for s in PARAMETERS}
         self._check_choices(values)
+        # Results are never inputs: a params file of `ros2 param dump` must not show an old
+        # estimate as if it were this run's.
+        given_results = [n for n, _ in RESULT_PARAMETERS if n in self._overrides()]
+        for name, description in RESULT_PARAMETERS:
+            self.declare_parameter(name, _result_default(name), ParameterDescriptor(
+                name=name, description=description + ' (read-only, set by the node)',
+                read_only=True), ignore_override=True)
+        self._check_unknown_overrides()
         cfg = build_configs(values)
         self._odom_cfg, self._node_cfg = cfg['odometry'], cfg['node']
-        for name, description in RESULT_PARAMETERS:
-            default: Any = _result_default(name)
-            self.declare_parameter(name, default, ParameterDescriptor(
-                name=name, description=description + ' (read-only, set by the node)',
-                read_only=True))
+        self._check_output_directory(str(values['output.directory']))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
 
         # Guards the calibrator's input side. main() spins one thread, so it is uncontended
         # there; it keeps the node correct under a MultiThreadedExecutor (composition).
@@ -101,30 +147,51 @@ class CalibrationNode(Node):
         self._calibrator = Calibrator(cfg, threaded=True, log=self._log)
         self._worker = self._calibrator.worker
         self._published_sequence = -1
+        self._epoch = 0  # increases with every ~/reset
+        self._last_save = ''
+        self._auto_save_epoch = -1
+        self._warned_at: dict[str, float] = {}
+        self._started_s = time.monotonic()
+        self._last_arrival_s: dict[str, float] = {}
+        self._odom_frame = ''
+        self._poses = PoseHistory()
+        self._latest_scan: LaserScan | None = None
+        self._cloud_scan: LaserScan | None = None
+        self._paths_key: tuple[int, int, int] | None = None
+        self._paths_published_s = -math.inf
+        self._mounting: tuple[int, str] = (-1, '')
 
-        inputs = MutuallyExclusiveCallbackGroup()
+        self._inputs_group = MutuallyExclusiveCallbackGroup()
         services = MutuallyExclusiveCallbackGroup()
         outputs = MutuallyExclusiveCallbackGroup()
-        if self._odom_cfg.source == 'odom':
-            self.create_subscription(Odometry, 'odom', self._on_odom, ODOMETRY_QUEUE_DEPTH,
-                                     callback_group=inputs)
-        else:
-            self.create_subscription(JointState, 'joint_states', self._on_joint_states,
-                                     ODOMETRY_QUEUE_DEPTH, callback_group=inputs)
-        self.create_subscription(LaserScan, 'scan', self._on_scan, SCAN_QOS,
-                                 callback_group=inputs)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._calibration_pub = self.create_publisher(Float64MultiArray, '~/calibration', latched)
-        self._pose_pub = self.create_publisher(PoseWithCovarianceStamped, '~/laser_pose', latched)
+        mode = self._node_cfg.odometry_reliability
+        self._odom_reliability = BEST_EFFORT if mode == 'best_effort' else RELIABLE
+        self._odom_sub = self._subscribe_odometry()
+        self._scan_sub = self.create_subscription(LaserScan, 'scan', self._on_scan, SCAN_QOS,
+                                                  callback_group=self._inputs_group)
+        self._calibration_pub = self.create_publisher(Float64MultiArray, '~/calibration', LATCHED)
+        self._pose_pub = self.create_publisher(PoseWithCovarianceStamped, '~/laser_pose', LATCHED)
+        self._path_pubs = {k: self.create_publisher(Path, topic, LATCHED)
+                           for k, topic in PATH_TOPICS.items()}
+        self._cloud_pub = self.create_publisher(PointCloud2, '~/scan_calibrated', 10)
+        self._tf = tf_static_publisher(self, LATCHED) if self._node_cfg.publish_calibrated_tf \
+            else None
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/save', self._on_save, callback_group=services)
         self.create_service(SetBool, '~/freeze', self._on_freeze, callback_group=services)
         self.create_service(Trigger, '~/reset', self._on_reset, callback_group=services)
-        self.create_timer(PUBLISH_PERIOD_S, self._on_timer, callback_group=outputs)
+        # Wall clock: the diagnostics go on (and say what is missing) when no data and no
+        # /clock arrive; they are stamped with the node's clock.
+        self.create_timer(PUBLISH_PERIOD_S, self._on_timer, callback_group=outputs,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if given_results:
+            self.get_logger().warning(
+                f'ignored the values given for {", ".join(given_results)}: they are results '
+                'the node sets (a params file of ros2 param dump?), not inputs')
         self.get_logger().info(
-            f'calibrating from {self._odom_cfg.source} and scan; drive straight runs, turns in '
-            f'place and arcs; call ~/save to freeze and write {self._node_cfg.output_directory}')
+            f'calibrating from {self._odom_cfg.source} on {self._odom_sub.topic_name} and '
+            f'scans on {self._scan_sub.topic_name}; drive straight runs, turns in place and '
+            f'arcs; call ~/save to freeze and write {self.output_directory()}')
 
     # -- set-up helpers --------------------------------------------------------------------
     @staticmethod
@@ -133,6 +200,53 @@ class CalibrationNode(Node):
             if spec.choices and values[spec.name] not in spec.choices:
                 raise ValueError(f'parameter {spec.name} is {values[spec.name]!r}; '
                                  f'expected one of {", ".join(spec.choices)}')
+
+    def _overrides(self) -> dict[str, Parameter]:
+        """The parameter values given at start-up (params files, -p, parameter_overrides):
+        rclpy keeps them in ``Node._parameter_overrides`` and has no public accessor."""
+        return dict(getattr(self, '_parameter_overrides', {}))
+
+    def _check_unknown_overrides(self) -> None:
+        """A misspelt name must not start the node on a default: raise ValueError naming the
+        closest valid ones."""
+        declared = set(self.list_parameters([], 0).names) | STANDARD_PARAMETERS
+        unknown = [n for n in self._overrides() if n not in declared]
+        message = unknown_parameters_message(unknown, declared - STANDARD_PARAMETERS,
+                                             node=self.get_fully_qualified_name())
+        if message:
+            raise ValueError(message)
+
+    def output_directory(self, value: str | None = None) -> str:
+        """Where ~/save writes: ``output.directory`` (or ``value``), '' being the node's own
+        directory under $ROS_HOME."""
+        text = str(self.get_parameter('output.directory').value) if value is None else value
+        return text or str(node_output_directory(self.get_fully_qualified_name(), os.environ))
+
+    def _check_output_directory(self, value: str) -> None:
+        try:
+            check_output_directory(self.output_directory(value))
+        except OutputPathError as exc:
+            raise ValueError(f'output.directory {value!r}: {exc}') from exc
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse an output.directory that ~/save could not use, with the reason."""
+        for param in params:
+            if param.name == 'output.directory':
+                try:
+                    self._check_output_directory(str(param.value))
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _subscribe_odometry(self):
+        qos = QoSProfile(depth=ODOMETRY_QUEUE_DEPTH, reliability=(
+            ReliabilityPolicy.BEST_EFFORT if self._odom_reliability == BEST_EFFORT
+            else ReliabilityPolicy.RELIABLE))
+        if self._odom_cfg.source == 'odom':
+            return self.create_subscription(Odometry, 'odom', self._on_odom, qos,
+                                            callback_group=self._inputs_group)
+        return self.create_subscription(JointState, 'joint_states', self._on_joint_states, qos,
+                                        callback_group=self._inputs_group)
 
     def _log(self, level: str, message: str) -> None:
         """The pipeline's log: warnings throttled per message text (data can repeat a fault
@@ -143,22 +257,43 @@ class CalibrationNode(Node):
         else:
             logger.info(message)
 
+    def _warn_throttled(self, key: str, message: str) -> None:
+        now = time.monotonic()
+        if now - self._warned_at.get(key, -math.inf) >= LOG_THROTTLE_S:
+            self._warned_at[key] = now
+            self.get_logger().warning(message)
+
     def destroy_node(self) -> None:
         self._calibrator.stop()
         super().destroy_node()
 
     # -- inputs ----------------------------------------------------------------------------
     def _on_odom(self, msg: Odometry) -> None:
+        self._last_arrival_s['odometry'] = time.monotonic()
         with self._lock:
             problem = self._calibrator.add_odometry_message(msg)
+            if not problem:
+                self._record_pose(msg)
         self._warn(problem)
 
+    def _record_pose(self, msg: Odometry) -> None:
+        """Keep the robot's odometry poses, to place the paths where the robot drove."""
+        self._odom_frame = self._odom_frame or str(msg.header.frame_id)
+        try:
+            stamp_ns, pose = odometry_pose(msg)
+        except MessageError:
+            return
+        self._poses.add(stamp_ns, pose)
+
     def _on_joint_states(self, msg: JointState) -> None:
+        self._last_arrival_s['odometry'] = time.monotonic()
         with self._lock:
             problem = self._calibrator.add_joint_state_message(msg)
         self._warn(problem)
 
     def _on_scan(self, msg: LaserScan) -> None:
+        self._last_arrival_s['scan'] = time.monotonic()
+        self._latest_scan = msg
         with self._lock:
             problem = self._calibrator.add_scan_message(msg)
         self._warn(problem)
@@ -171,16 +306,37 @@ class CalibrationNode(Node):
     def _on_timer(self) -> None:
         status = self._worker.status()
         plausible = status.plausibility is None or status.plausibility.ok
+        result = status.result if plausible else None
         if status.result is not None and status.sequence != self._published_sequence:
             self._published_sequence = status.sequence
-            if plausible:  # an implausible estimate is reported, never published
-                self._publish_result(status.result, status.last_stamp_ns)
-        self._diagnostics_pub.publish(self._diagnostics(status))
+            if result is not None:  # an implausible estimate is reported, never published
+                self._publish_result(result, status.last_stamp_ns)
+        convergence = None if result is None else assess_convergence(result, self._targets())
+        self._publish_paths(status, result)
+        self._publish_cloud(result)
+        if convergence is not None and convergence.converged:
+            self._auto_save()
+        inputs, problems = self._watch_inputs()
+        self._diagnostics_pub.publish(
+            self._diagnostics(status, convergence, inputs, problems, self._mounting_advice(
+                status, result)))
+
+    def _targets(self) -> ConvergenceConfig:
+        values = {p.name: self.get_parameter(p.name).value for p in PARAMETERS
+                  if p.section == 'convergence'}
+        return build_configs(values)['convergence']
 
     def _publish_result(self, result: CalibrationResult, stamp_ns: int) -> None:
+        upside_down = self._node_cfg.upside_down
         self._calibration_pub.publish(calibration_array(result))
         self._pose_pub.publish(laser_pose_message(result, frame_id=self._node_cfg.base_frame,
-                                                  stamp_ns=stamp_ns))
+                                                  stamp_ns=stamp_ns, upside_down=upside_down))
+        if self._tf is not None:
+            tf_type, pub = self._tf
+            pub.publish(tf_type(transforms=[laser_transform(
+                result.estimate.params, parent=self._node_cfg.base_frame,
+                child=f'{self._calibrator.laser_frame}_calibrated',
+                stamp=self.get_clock().now().to_msg(), upside_down=upside_down)]))
         p = result.estimate.params
         params = [Parameter(name, value=float(v)) for (name, _), v in
                   zip(RESULT_PARAMETERS[:6], p)]
@@ -199,18 +355,163 @@ class CalibrationNode(Node):
             self.get_logger().error(f'cannot update the calibration.* parameters: '
                                     f'{result.reason}', throttle_duration_sec=LOG_THROTTLE_S)
 
-    def _clear_result_parameters(self) -> None:
+    def _clear_results(self) -> None:
+        """After ~/reset: NaN on the latched topics (late subscribers must not get the old
+        estimate), empty paths, the result parameters at their defaults."""
+        self._calibration_pub.publish(calibration_array(None))
+        self._pose_pub.publish(laser_pose_message(None, frame_id=self._node_cfg.base_frame,
+                                                  stamp_ns=self.get_clock().now().nanoseconds))
+        stamp = self.get_clock().now().to_msg()
+        for pub in self._path_pubs.values():
+            pub.publish(path_message(np.zeros((0, 3)), frame_id=self._paths_frame(),
+                                     stamp=stamp))
         self._set_result_parameters(
             [Parameter(name, value=_result_default(name)) for name, _ in RESULT_PARAMETERS])
 
-    def _diagnostics(self, status: WorkerStatus) -> DiagnosticArray:
+    # -- paths, the scan at the calibrated pose ----------------------------------------------
+    def _paths_frame(self) -> str:
+        return self._node_cfg.paths_frame or self._odom_frame or DEFAULT_ODOMETRY_FRAME
+
+    def _publish_paths(self, status: WorkerStatus, result: CalibrationResult | None) -> None:
+        """The three paths, again whenever the samples or the estimate changed."""
+        key = (self._epoch, status.n_samples, status.sequence)
+        now = time.monotonic()
+        if status.n_samples < 1 or key == self._paths_key or \
+                now - self._paths_published_s < PATHS_PERIOD_S:
+            return
+        samples = self._worker.samples()
+        if not samples or (result is not None and result.n_samples != len(samples)):
+            samples = samples if result is None else samples[:result.n_samples]
+        if not samples:
+            return
+        self._paths_key, self._paths_published_s = key, now
+        packed = MotionSamples.pack(samples, validate=False)
+        frame = self._paths_frame()
+        with self._lock:
+            anchor = self._poses.at(samples[0].start_ns) if frame == self._odom_frame and \
+                samples[0].start_ns is not None else None
+        odo, node = self._odom_cfg, self._node_cfg
+        before = (odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
+                  odo.nominal_wheel_base_m, node.initial_laser_x_m, node.initial_laser_y_m,
+                  node.initial_laser_yaw_rad)
+        paths = laser_paths(packed, before_params=before,
+                            after_params=None if result is None else result.estimate.params,
+                            inlier_mask=None if result is None else result.inlier_mask,
+                            anchor_pose=anchor or (0.0, 0.0, 0.0))
+        stamp = self.get_clock().now().to_msg()
+        for name, poses in paths.items():
+            if poses.shape[0] > PATH_MAX_POSES:
+                keep = np.unique(np.append(np.linspace(0, poses.shape[0] - 1, PATH_MAX_POSES,
+                                                       dtype=int), poses.shape[0] - 1))
+                poses = poses[keep]
+            self._path_pubs[name].publish(path_message(poses, frame_id=frame, stamp=stamp))
+
+    def _publish_cloud(self, result: CalibrationResult | None) -> None:
+        """The latest scan as points in base_frame at the estimated laser pose (only while
+        someone subscribes), beside the scan RViz draws at the robot description's pose."""
+        scan = self._latest_scan
+        if result is None or scan is None or scan is self._cloud_scan or \
+                self._cloud_pub.get_subscription_count() == 0:
+            return
+        self._cloud_scan = scan
+        data = laser_scan_to_data(scan)
+        if self._node_cfg.upside_down:
+            data = mirrored_scan(data)
+        points = se2.transform_points(result.estimate.params[3:6], scan_points_m(data))
+        self._cloud_pub.publish(cloud_message(points, frame_id=self._node_cfg.base_frame,
+                                              stamp=ns_to_stamp(data.stamp_ns)))
+
+    # -- watching the inputs, the mounting, the convergence -----------------------------------
+    def _watch_inputs(self) -> tuple[dict[str, str], list[str]]:
+        """Status lines and problems of the needed inputs; warns (throttled) about each
+        missing one, and with odometry.reliability 'auto' subscribes best effort when a
+        best-effort odometry publisher appears."""
+        with self._lock:
+            received = dict(self._calibrator.received)
+            frozen = self._calibrator.frozen
+        now = time.monotonic()
+        timeout = self._node_cfg.input_timeout_s
+        descriptions, problems = {}, []
+        source = self._odom_cfg.source
+        for stream, kind, sub in (('odometry', source, self._odom_sub),
+                                  ('scan', 'scan', self._scan_sub)):
+            silent = now - self._last_arrival_s.get(stream, self._started_s)
+            reliability = self._odom_reliability if stream == 'odometry' else BEST_EFFORT
+            count = received.get('joint_states' if kind == 'joint_states' else stream, 0)
+            facts = stream_facts(self, kind_key=kind, topic=sub.topic_name,
+                                 reliability=reliability, received=count, silent_s=silent,
+                                 with_graph=silent >= timeout)
+            if stream == 'odometry' and self._maybe_accept_best_effort(facts):
+                continue
+            descriptions[stream] = describe_stream(facts)
+            problem = '' if frozen else stream_problem(facts, timeout_s=timeout)
+            if problem:
+                problems.append(problem)
+                self._warn_throttled(f'input.{stream}', problem)
+        return descriptions, problems
+
+    def _maybe_accept_best_effort(self, facts) -> bool:
+        """odometry.reliability 'auto': a reliable subscription never receives from a
+        best-effort publisher, so subscribe best effort (it receives from both)."""
+        if self._node_cfg.odometry_reliability != 'auto' or self._odom_reliability != RELIABLE \
+                or not any(p.reliability == BEST_EFFORT for p in facts.publishers):
+            return False
+        nodes = ', '.join(sorted({p.node for p in facts.publishers
+                                  if p.reliability == BEST_EFFORT}))
+        self.destroy_subscription(self._odom_sub)
+        self._odom_reliability = BEST_EFFORT
+        self._odom_sub = self._subscribe_odometry()
+        self.get_logger().info(f'{facts.topic} has a best-effort publisher ({nodes}): '
+                               'subscribed best effort (odometry.reliability auto)')
+        return True
+
+    def _mounting_advice(self, status: WorkerStatus, result: CalibrationResult | None) -> str:
+        """The upside-down diagnosis from the first samples ('' when the laser turns with the
+        wheels, or a plausible estimate exists)."""
+        if result is not None:
+            return ''
+        n = min(status.n_samples, MOUNTING_CHECK_SAMPLES)
+        if n != self._mounting[0]:
+            samples = self._worker.samples()[:MOUNTING_CHECK_SAMPLES]
+            signs = rotation_signs(MotionSamples.pack(samples, validate=False),
+                                   wheel_radius_m=self._odom_cfg.nominal_wheel_radius_m,
+                                   wheel_base_m=self._odom_cfg.nominal_wheel_base_m) \
+                if samples else None
+            advice = '' if signs is None else upside_down_advice(
+                signs, upside_down=self._node_cfg.upside_down, source=self._odom_cfg.source)
+            if advice and advice != self._mounting[1]:
+                self.get_logger().warning(advice)
+            self._mounting = (n, advice)
+        return self._mounting[1]
+
+    def _auto_save(self) -> None:
+        """convergence.auto_save: ~/save once per run (again after ~/reset)."""
+        if not self.get_parameter('convergence.auto_save').value or \
+                self._auto_save_epoch == self._epoch or self._calibrator.frozen:
+            return
+        self._auto_save_epoch = self._epoch
+        response = self._on_save(Trigger.Request(), Trigger.Response())
+        if response.success:
+            self.get_logger().info(f'converged: saved {response.message} (convergence.auto_save)')
+        else:
+            with self._lock:
+                self._calibrator.freeze(False)
+            self.get_logger().warning(f'converged, but the automatic ~/save failed: '
+                                      f'{response.message}; collecting again')
+
+    def _diagnostics(self, status: WorkerStatus, convergence: Convergence | None,
+                     inputs: dict[str, str], problems: list[str],
+                     mounting: str) -> DiagnosticArray:
         with self._lock:
             c = self._calibrator
             report = calibration_status(
                 status, frozen=c.frozen, counts=c.all_counts(), received=dict(c.received),
                 missing=c.frontend.missing, ignored=dict(c.ignored),
-                worker_alive=self._worker.alive)
-        return diagnostics_message(name=f'{NODE_NAME}: calibration',
+                worker_alive=self._worker.alive, inputs=inputs, input_problems=problems,
+                convergence=convergence, mounting=mounting,
+                output_directory=self.output_directory(), last_save=self._last_save)
+        fqn = self.get_fully_qualified_name()
+        return diagnostics_message(name=f'{fqn}: calibration', hardware_id=fqn,
                                    stamp=self.get_clock().now().to_msg(), report=report)
 
     # -- services --------------------------------------------------------------------------
@@ -227,8 +528,11 @@ class CalibrationNode(Node):
         del request
         with self._lock:
             self._calibrator.reset()  # waits for a keyframe in progress, then drops all
-        self._clear_result_parameters()
+            self._epoch += 1
+            self._mounting = (-1, '')
+        self._clear_results()
         self._published_sequence = -1
+        self._paths_key, self._paths_published_s = None, -math.inf
         response.success = True
         response.message = 'all samples dropped; collecting again'
         return response
@@ -274,10 +578,10 @@ class CalibrationNode(Node):
                                 f'param set {self.get_fully_qualified_name()} '
                                 'output.save_implausible true, then ~/save again.')
             return response
-        directory = str(self.get_parameter('output.directory').value)
+        directory = self.output_directory()
         status = self._worker.status()
         with self._lock:
-            context = self._calibrator.context(source=f'{NODE_NAME} ~/save')
+            context = self._calibrator.context(source=f'{self.get_fully_qualified_name()} ~/save')
         try:
             paths = save_outputs(directory, result, samples, context)
         except OutputPathError as exc:
@@ -288,6 +592,7 @@ class CalibrationNode(Node):
                                 f'{len(samples)} samples are kept.')
             return response
         self._publish_result(result, status.last_stamp_ns)
+        self._last_save = str(paths['calibration'])
         response.success = True
         response.message = str(paths['calibration'])
         self.get_logger().info(f'saved {paths["calibration"]} and {paths["samples"]} '
@@ -305,7 +610,7 @@ def main(args: list[str] | None = None) -> int:
     fell behind 120 messages/s here. ~/save blocks the inputs while it solves; it has frozen
     collection first, and the subscriptions' queues hold what arrives meanwhile.
     """
-    return run_node(CalibrationNode, name=NODE_NAME, args=args)
+    return run_node(CalibrationNode, name=NODE_NAME, args=args, usage=calibration_usage)
 
 
 if __name__ == '__main__':

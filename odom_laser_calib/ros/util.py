@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import signal
+import sys
 import threading
-from typing import Any, Callable
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
 
 import rclpy
 import rclpy.logging
@@ -23,6 +25,17 @@ def descriptor(name: str, description: str, *, default: Any, lo: float | None = 
     elif lo is not None and isinstance(default, int) and not isinstance(default, bool):
         d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
     return d
+
+
+def ros_home(environ: Mapping[str, str]) -> Path:
+    """``$ROS_HOME``, or ``~/.ros`` when it is unset or empty (as rcl and ros2 use it)."""
+    return Path(environ.get('ROS_HOME') or '~/.ros').expanduser()
+
+
+def node_output_directory(fully_qualified_name: str, environ: Mapping[str, str]) -> Path:
+    """A node's own output directory: ``$ROS_HOME/odom_laser_calib/<namespace>/<name>``
+    (``/robot1/calib`` → ``~/.ros/odom_laser_calib/robot1/calib``)."""
+    return ros_home(environ) / 'odom_laser_calib' / fully_qualified_name.strip('/')
 
 
 #: The executors a node may spin on (its ``executor`` parameter, when it declares one).
@@ -45,20 +58,79 @@ def make_executor(kind: str) -> Executor:
     return SingleThreadedExecutor()
 
 
+HELP_FLAGS = ('-h', '--help')
+EXIT_OK, EXIT_USAGE = 0, 2
+
+
+def split_arguments(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """``(user arguments, ROS arguments)`` of a command line without its program name: ROS
+    arguments are those between ``--ros-args`` and ``--`` (or the end), as rcl reads them."""
+    user: list[str] = []
+    ros: list[str] = []
+    inside = False
+    for arg in argv:
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--' and inside:
+            inside = False
+        else:
+            (ros if inside else user).append(arg)
+    return user, ros
+
+
+def generic_usage(name: str) -> str:
+    return (f'usage: {name} [--help] [--ros-args [-p NAME:=VALUE] [--params-file FILE] '
+            '[-r FROM:=TO] ...]\nWith the node running: ros2 param list / ros2 param describe '
+            'show its parameters.')
+
+
+def _argument_problem(argv: Sequence[str], *, name: str,
+                      usage: Callable[[], str] | None) -> int | None:
+    """Handle ``--help`` (anywhere, also after ``--ros-args``) and unknown plain arguments
+    before rclpy sees them: print the usage and return the exit status; None to go on."""
+    rest = list(argv[1:]) if argv and not str(argv[0]).startswith('-') else list(argv)
+    user, ros = split_arguments(rest)
+    text = usage() if usage is not None else generic_usage(name)
+    if any(a in HELP_FLAGS for a in user + ros):
+        print(text)
+        return EXIT_OK
+    if user:
+        print(f'{name}: unknown argument{"s" if len(user) > 1 else ""} {" ".join(user)}; ROS '
+              'arguments (parameters, remappings) go after --ros-args\n\n' + text,
+              file=sys.stderr)
+        return EXIT_USAGE
+    return None
+
+
 def run_node(make_node: Callable[[], Node], *, name: str, args: list[str] | None = None,
-             done: Callable[[Node], bool] | None = None) -> int:
+             done: Callable[[Node], bool] | None = None,
+             usage: Callable[[], str] | None = None) -> int:
     """The Jazzy ``main()`` idiom: ``rclpy.init``, spin the node's executor (its ``executor``
     parameter, else a SingleThreadedExecutor) until shutdown (or until ``done(node)``), and
     always destroy the node and ``try_shutdown``.
+
+    ``args`` is a command line like ``sys.argv`` (the default). ``--help`` (also after
+    ``--ros-args``) prints ``usage()`` and exits 0 without starting anything; plain arguments
+    that are not ROS arguments, and ROS arguments rcl cannot parse, print why and exit 2.
     Bad parameters are logged under ``name`` and give exit status 2."""
-    rclpy.init(args=args)
+    argv = list(sys.argv if args is None else args)
+    status = _argument_problem(argv, name=name, usage=usage)
+    if status is not None:
+        return status
+    try:
+        rclpy.init(args=argv)
+    except RuntimeError as exc:  # rcl's RCLError / UnknownROSArgsError: bad ROS arguments
+        reason = str(exc).split(', at ')[0]
+        print(f'{name}: bad ROS arguments: {reason}\n\n'
+              + (usage() if usage is not None else generic_usage(name)), file=sys.stderr)
+        return EXIT_USAGE
     node = None
     try:
         try:
             node = make_node()
         except (ValueError, ParameterException) as exc:
             rclpy.logging.get_logger(name).error(f'bad parameters: {exc}')
-            return 2
+            return EXIT_USAGE
         executor = make_executor(executor_kind(node))
         executor.add_node(node)
         while rclpy.ok() and (done is None or not done(node)):
@@ -73,4 +145,4 @@ def run_node(make_node: Callable[[], Node], *, name: str, args: list[str] | None
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return EXIT_OK

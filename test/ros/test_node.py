@@ -103,7 +103,7 @@ def test_live_calibration_over_dds_then_save(tmp_path, stream):
         values = _status_values(h.received['diagnostics'][-1])
         assert int(values['samples_used']) == doc['samples_used']
         assert values['wheel_base'].endswith(' mm') and '±' in values['wheel_base']
-        assert values['advice'] == 'all parameters well determined'
+        assert values['advice'] == f'saved {response.message}; all parameters well determined'
         assert values['worker'] == 'running'
 
         samples, meta = read_samples(tmp_path / 'out' / 'samples.jsonl')

@@ -1,0 +1,83 @@
+"""When to stop driving: every parameter's 1σ below its target (``ConvergenceConfig``).
+
+While a parameter is above its target, the advice is the experiment design of
+:func:`~odom_laser_calib.core.observability.advise` with the targets as the bounds: the candidate
+motions (straight runs, turns in place, arcs) whose Fisher information, added to the current
+one, shrinks the remaining parameters' σ the most. The number of further samples is the
+Cramér–Rao scaling σ ∝ 1/√N at the current mix of motions: N · ((σ/target)² − 1) for the worst
+parameter, a rough guide rather than a promise.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from odom_laser_calib.config import ConvergenceConfig
+from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.core.observability import ADVICE, advise
+
+
+@dataclass(frozen=True)
+class Convergence:
+    """``ratios``: σ / target per parameter (PARAM_NAMES order); ``remaining``: the parameters
+    above their target, worst first; ``advice``: what to drive for them (ADVICE texts);
+    ``more_samples``: about how many more samples at the current mix bring the worst one to
+    its target (0 when converged)."""
+
+    ratios: dict[str, float]
+    remaining: tuple[str, ...]
+    advice: tuple[str, ...]
+    more_samples: int
+    std: dict[str, float]
+    targets: dict[str, float]
+
+    @property
+    def converged(self) -> bool:
+        return not self.remaining
+
+    def summary(self) -> str:
+        if self.converged:
+            return 'call ~/save (every 1σ is below its convergence.target_std)'
+        above = ', '.join(f'{name} {_fmt(name, self.std[name])} > {_fmt(name, self.targets[name])}'
+                          for name in self.remaining)
+        return (f'1σ above target: {above}; to reach it: {"; ".join(self.advice)} '
+                f'(about {self.more_samples} more samples at the current mix)')
+
+
+def _fmt(name: str, value: float) -> str:
+    return f'{math.degrees(value):.3g}°' if name.endswith('yaw') else f'{value * 1e3:.3g} mm'
+
+
+def target_std(config: ConvergenceConfig) -> NDArray[np.float64]:
+    """The target 1σ of the six parameters, PARAM_NAMES order [m, m, m, m, m, rad]."""
+    return np.array([config.wheel_radius_std_m, config.wheel_radius_std_m,
+                     config.wheel_base_std_m, config.laser_position_std_m,
+                     config.laser_position_std_m, config.laser_yaw_std_rad])
+
+
+def assess_convergence(result: CalibrationResult,
+                       config: ConvergenceConfig = ConvergenceConfig()) -> Convergence:
+    """Compare ``result``'s 1σ with the targets; advise on the parameters above them."""
+    targets = target_std(config)
+    std = np.asarray(result.estimate.std, dtype=float)
+    ratios = std / targets
+    order = np.argsort(-ratios)
+    above = [int(i) for i in order if ratios[i] > 1.0]
+    advice: tuple[str, ...] = ()
+    more = 0
+    if above:
+        kinds = advise(result.estimate.params, result.estimate.covariance,
+                       np.array(sorted(above)), targets,
+                       noise_std=np.asarray(result.noise.std, dtype=float),
+                       n_samples=result.n_inliers)
+        advice = tuple(ADVICE[k] for k in kinds)
+        more = int(math.ceil(result.n_inliers * (float(ratios[above[0]]) ** 2 - 1.0)))
+    return Convergence(ratios={n: float(r) for n, r in zip(PARAM_NAMES, ratios)},
+                       remaining=tuple(PARAM_NAMES[i] for i in above), advice=advice,
+                       more_samples=more,
+                       std={n: float(s) for n, s in zip(PARAM_NAMES, std)},
+                       targets={n: float(t) for n, t in zip(PARAM_NAMES, targets)})
