@@ -49,6 +49,7 @@
     convergence.target_std.wheel_base: 0.001  # converged once the 1 sigma of the wheel base is below this [m]
     convergence.target_std.laser_position: 0.002  # converged once the 1 sigma of the laser x and of its y are below this [m]
     convergence.target_std.laser_yaw: 0.0035  # converged once the 1 sigma of the laser yaw is below this [rad]
+    convergence.min_samples: 100  # and once the estimate uses at least this many samples [samples]
     convergence.auto_save: false  # call ~/save by itself once the estimate has converged (and is plausible)
     paths.frame: ''  # frame of the ~/paths/* messages; '' is the odometry frame (the Odometry header.frame_id, 'odom' with joint states)
     tf.publish_calibrated: false  # publish a static transform base_frame -> <laser_frame>_calibrated with the estimate (needs tf2_msgs)

@@ -294,6 +294,9 @@ class ConvergenceConfig:
     laser_position_std_m: float = 2.0e-3
     #: Target 1σ of the laser's yaw [rad] (0.2°).
     laser_yaw_std_rad: float = 0.0035
+    #: Fewest samples (inliers) of a converged estimate: the σ of a few dozen samples rests
+    #: on a noise estimate from few residuals, and the outlier rejection has little to go on.
+    min_samples: int = 100
     #: Call ~/save by itself, once, when the estimate has converged (and is plausible).
     auto_save: bool = False
 

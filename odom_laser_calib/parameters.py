@@ -154,6 +154,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        'converged once the 1 sigma of the laser x and of its y are below this', 'm', 1e-7, 1.0),
     _p('convergence.target_std.laser_yaw', 'convergence', 'laser_yaw_std_rad',
        'converged once the 1 sigma of the laser yaw is below this', 'rad', 1e-7, 1.0),
+    _p('convergence.min_samples', 'convergence', 'min_samples',
+       'and once the estimate uses at least this many samples', 'samples', 10, 1000000),
     _p('convergence.auto_save', 'convergence', 'auto_save',
        'call ~/save by itself once the estimate has converged (and is plausible)'),
     _p('paths.frame', 'node', 'paths_frame',

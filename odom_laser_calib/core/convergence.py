@@ -25,8 +25,8 @@ from odom_laser_calib.core.observability import ADVICE, advise
 class Convergence:
     """``ratios``: σ / target per parameter (PARAM_NAMES order); ``remaining``: the parameters
     above their target, worst first; ``advice``: what to drive for them (ADVICE texts);
-    ``more_samples``: about how many more samples at the current mix bring the worst one to
-    its target (0 when converged)."""
+    ``more_samples``: about how many more samples bring the worst one to its target, and at
+    least to ``min_samples`` (0 when converged); ``n_samples``: the estimate's inliers."""
 
     ratios: dict[str, float]
     remaining: tuple[str, ...]
@@ -34,14 +34,20 @@ class Convergence:
     more_samples: int
     std: dict[str, float]
     targets: dict[str, float]
+    n_samples: int = 0
+    min_samples: int = 0
 
     @property
     def converged(self) -> bool:
-        return not self.remaining
+        return not self.remaining and self.n_samples >= self.min_samples
 
     def summary(self) -> str:
         if self.converged:
             return 'call ~/save (every 1σ is below its convergence.target_std)'
+        if not self.remaining:
+            return (f'every 1σ is below its target, on {self.n_samples} samples of the '
+                    f'{self.min_samples} convergence.min_samples asks for: keep driving '
+                    f'(about {self.more_samples} more)')
         above = ', '.join(f'{name} {_fmt(name, self.std[name])} > {_fmt(name, self.targets[name])}'
                           for name in self.remaining)
         return (f'1σ above target: {above}; to reach it: {"; ".join(self.advice)} '
@@ -76,8 +82,10 @@ def assess_convergence(result: CalibrationResult,
                        n_samples=result.n_inliers)
         advice = tuple(ADVICE[k] for k in kinds)
         more = int(math.ceil(result.n_inliers * (float(ratios[above[0]]) ** 2 - 1.0)))
+    more = max(more, config.min_samples - result.n_inliers)
     return Convergence(ratios={n: float(r) for n, r in zip(PARAM_NAMES, ratios)},
                        remaining=tuple(PARAM_NAMES[i] for i in above), advice=advice,
                        more_samples=more,
                        std={n: float(s) for n, s in zip(PARAM_NAMES, std)},
-                       targets={n: float(t) for n, t in zip(PARAM_NAMES, targets)})
+                       targets={n: float(t) for n, t in zip(PARAM_NAMES, targets)},
+                       n_samples=result.n_inliers, min_samples=config.min_samples)

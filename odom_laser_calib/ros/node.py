@@ -139,6 +139,8 @@ class CalibrationNode(Node):
         cfg = build_configs(values)
         self._odom_cfg, self._node_cfg = cfg['odometry'], cfg['node']
         self._check_output_directory(str(values['output.directory']))
+        self._tf = tf_static_publisher(self, LATCHED) if self._node_cfg.publish_calibrated_tf \
+            else None
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         # Guards the calibrator's input side. main() spins one thread, so it is uncontended
@@ -174,8 +176,6 @@ class CalibrationNode(Node):
         self._path_pubs = {k: self.create_publisher(Path, topic, LATCHED)
                            for k, topic in PATH_TOPICS.items()}
         self._cloud_pub = self.create_publisher(PointCloud2, '~/scan_calibrated', 10)
-        self._tf = tf_static_publisher(self, LATCHED) if self._node_cfg.publish_calibrated_tf \
-            else None
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/save', self._on_save, callback_group=services)
         self.create_service(SetBool, '~/freeze', self._on_freeze, callback_group=services)

@@ -76,10 +76,11 @@ def laser_transform(params: NDArray[np.float64], *, parent: str, child: str, sta
 
 
 def tf_static_publisher(node, qos):
-    """A /tf_static publisher, or ImportError naming the package when tf2_msgs is missing."""
+    """``(TFMessage, a /tf_static publisher)``; ValueError (a parameter that cannot be
+    honoured) naming the package when tf2_msgs is missing."""
     try:
         from tf2_msgs.msg import TFMessage
     except ImportError as exc:
-        raise ImportError('tf.publish_calibrated needs the tf2_msgs package (apt install '
+        raise ValueError('tf.publish_calibrated needs the tf2_msgs package (apt install '
                           'ros-jazzy-tf2-msgs, part of every ROS 2 desktop install)') from exc
     return TFMessage, node.create_publisher(TFMessage, '/tf_static', qos)

@@ -36,7 +36,7 @@ def _targets(result, factors: dict[str, float]) -> ConvergenceConfig:
     """Targets at the result's own σ times a factor per group (the larger σ of the group)."""
     std = dict(zip(PARAM_NAMES, result.estimate.std))
     return ConvergenceConfig(
-        wheel_radius_std_m=factors['radius'] * max(std['wheel_radius_left'],
+        min_samples=0, wheel_radius_std_m=factors['radius'] * max(std['wheel_radius_left'],
                                                    std['wheel_radius_right']),
         wheel_base_std_m=factors['base'] * std['wheel_base'],
         laser_position_std_m=factors['position'] * max(std['laser_x'], std['laser_y']),
@@ -67,6 +67,11 @@ def test_defaults_are_reached_by_the_demo_drive_but_not_by_a_tenth_of_it(demo):
     short = calibrate(packed.subset(np.arange(40)))
     c = assess_convergence(short)
     assert not c.converged and c.more_samples > 0
+    loose = dataclasses.replace(_targets(short, {'radius': 2, 'base': 2, 'position': 2,
+                                                 'yaw': 2}), min_samples=100)
+    c = assess_convergence(short, loose)
+    assert c.remaining == () and not c.converged, 'too few samples'
+    assert c.more_samples == 100 - short.n_inliers and 'convergence.min_samples' in c.summary()
 
 
 def test_an_upside_down_laser_turns_against_the_wheels(demo):
