@@ -29,14 +29,15 @@ class Harness:
     """``with Harness(overrides) as h: h.play(stream); h.save()`` …
 
     ``ros_args``: the node's own command line (``['-r', '__ns:=/robot1']``);
-    ``odom_qos``: the driver's odometry QoS (a depth or a profile); topics: where the driver
-    publishes; ``wait_for``: the driver topics the node must have subscribed before the test
+    ``odom_qos``: the driver's odometry QoS (a depth or a profile); ``odom_topic`` (its
+    odometry or joint states, by default 'odom' or 'joint_states') and ``scan_topic``: where
+    the driver publishes; ``wait_for``: the driver topics the node must have subscribed before the test
     goes on (default: the odometry and scan topics)."""
 
     def __init__(self, overrides: dict[str, Any], *, odometry_source: str = 'odom',
                  scan_qos: QoSProfile | None = None, publish_clock: bool = False,
                  ros_args: list[str] | None = None, odom_qos: QoSProfile | int | None = None,
-                 odom_topic: str = 'odom', scan_topic: str = 'scan',
+                 odom_topic: str | None = None, scan_topic: str = 'scan',
                  wait_for: list[str] | None = None) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
@@ -49,11 +50,12 @@ class Harness:
         kw: dict[str, Any] = {} if scan_qos is None else {'scan_qos': scan_qos}
         if odom_qos is not None:
             kw['odom_qos'] = odom_qos
+        if odom_topic is not None:  # where the driver publishes its odometry source
+            kw['joint_states_topic' if odometry_source == 'joint_states' else 'odom_topic'] = \
+                odom_topic
         self.publisher = StreamPublisher(self.driver, odometry_source=odometry_source,
-                                         publish_clock=publish_clock, odom_topic=odom_topic,
-                                         joint_states_topic=odom_topic if odometry_source ==
-                                         'joint_states' else 'joint_states',
-                                         scan_topic=scan_topic, **kw)
+                                         publish_clock=publish_clock, scan_topic=scan_topic,
+                                         **kw)
         self.received: dict[str, list] = {'calibration': [], 'laser_pose': [], 'diagnostics': []}
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseWithCovarianceStamped
