@@ -249,9 +249,18 @@ def test_an_upside_down_laser_calibrates_with_scan_upside_down(tmp_path, stream)
         assert (q.x, q.y, q.z, q.w) == pytest.approx(
             (math.cos(yaw / 2), math.sin(yaw / 2), 0.0, 0.0), abs=1e-6)
 
-        assert h.wait_for(lambda: all(paths.values()) and clouds, WAIT_S)  # after ~/save
-        _check_paths({k: v[-1] for k, v in paths.items()}, h.node._worker.samples(), stream,
-                     doc, h.node._worker.status().result.inlier_mask)
+        saved_ns = h.node.get_clock().now().nanoseconds
+
+        def published_after_save() -> dict[str, Path] | None:
+            """The three paths of one publication after ~/save (they share its stamp)."""
+            last = {k: v[-1] for k, v in paths.items() if v}
+            stamps = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in last.values()}
+            ok = len(last) == 3 and len(stamps) == 1 and stamps.pop() >= saved_ns
+            return last if ok else None
+
+        assert h.wait_for(lambda: published_after_save() and clouds, WAIT_S)
+        _check_paths(published_after_save(), h.node._worker.samples(), stream, doc,
+                     h.node._worker.status().result.inlier_mask)
         cloud = clouds[-1]
         assert cloud.header.frame_id == 'base_link' and cloud.width > 100
         xyz = np.frombuffer(bytes(cloud.data), dtype=np.float32).reshape(-1, 3)
