@@ -103,7 +103,7 @@ def test_live_calibration_over_dds_then_save(tmp_path, stream):
         values = _status_values(h.received['diagnostics'][-1])
         assert int(values['samples_used']) == doc['samples_used']
         assert values['wheel_base'].endswith(' mm') and '±' in values['wheel_base']
-        assert values['advice'] == 'all parameters well determined'
+        assert values['advice'] == f'saved {response.message}; all parameters well determined'
         assert values['worker'] == 'running'
 
         samples, meta = read_samples(tmp_path / 'out' / 'samples.jsonl')
@@ -154,9 +154,12 @@ def test_use_sim_time_with_clock(tmp_path, stream):
     overrides = _overrides(stream, tmp_path, use_sim_time=True)
     with Harness(overrides, publish_clock=True) as h:
         h.play(stream, rate=10.0)
-        assert h.wait_for(lambda: h.received['diagnostics'], 5.0)  # the timer runs on /clock
-        stamp = h.received['diagnostics'][-1].header.stamp
-        assert abs(stamp.sec - stream.events[-1].stamp_ns // 1_000_000_000) <= 2
+        end_s = stream.events[-1].stamp_ns // 1_000_000_000
+
+        def stamped_at_the_end() -> bool:  # the node's clock is /clock: the stream's time
+            return bool(h.received['diagnostics']) and \
+                abs(h.received['diagnostics'][-1].header.stamp.sec - end_s) <= 2
+        assert h.wait_for(stamped_at_the_end, 10.0)
         response = h.save()
         assert response.success, response.message
         _check_against_truth(response.message, stream)
