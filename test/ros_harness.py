@@ -18,9 +18,12 @@ from std_srvs.srv import SetBool, Trigger
 
 from odom_laser_calib.ros.node import CalibrationNode
 from odom_laser_calib.sim.node import StreamPublisher
+from odom_laser_calib.sim.stream import ScanEvent
 
 #: One DDS domain per test process, away from anything else running on the machine.
 DOMAIN_ID = 10 + os.getpid() % 100
+#: Published messages the node may have not yet taken in before :meth:`Harness.play` waits.
+LAG_MESSAGES = 50
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -120,23 +123,34 @@ class Harness:
         self.close()
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=2.0)
-        self.driver_executor.shutdown(timeout_sec=2.0)
+        # The spin threads end before the nodes are destroyed: a callback still running
+        # (the node's timer under load) must not publish on a destroyed publisher.
+        self.executor.shutdown(timeout_sec=10.0)
+        self.driver_executor.shutdown(timeout_sec=10.0)
+        for t in self._spins:
+            t.join(timeout=10.0)
         self.node.destroy_node()
         self.driver.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        for t in self._spins:
-            t.join(timeout=5.0)
 
     # -- driving ---------------------------------------------------------------------------
-    def play(self, events: Iterable, *, rate: float) -> int:
-        """Publish events paced at ``rate`` × real time by their availability; returns count."""
+    def play(self, events: Iterable, *, rate: float, keep_up: bool = True) -> int:
+        """Publish events paced at ``rate`` × real time by their availability; returns count.
+
+        ``keep_up``: before each scan, wait (a bounded time) while the node is behind: its
+        ICP queue over half full, or more than ``LAG_MESSAGES`` published messages not yet
+        through its callbacks. The tests check results, not the machine's speed (a loaded
+        2-core machine cannot run the node at 10× real time; benchmarks/bench_node.py
+        measures that): without this, a slow machine drops keyframes and fails them."""
         t0_wall = time.monotonic()
         t0_sim: int | None = None
         n = 0
+        start = self._progress()
         for event in events:
             if t0_sim is None:
                 t0_sim = event.available_ns
+            if keep_up and isinstance(event, ScanEvent):
+                t0_wall += self._wait_for_the_node(start)
             due = t0_wall + (event.available_ns - t0_sim) * 1e-9 / rate
             delay = due - time.monotonic()
             if delay > 0:
@@ -144,6 +158,31 @@ class Harness:
             self.publisher.publish(event)
             n += 1
         return n
+
+    def _progress(self) -> tuple[int, int]:
+        """(messages the driver published, messages through the node's input callbacks)."""
+        published = sum(v for k, v in self.publisher.counts.items() if k != 'clock')
+        return published, sum(self.node._calibrator.received.values())
+
+    def _wait_for_the_node(self, start: tuple[int, int], stall_s: float = 0.5) -> float:
+        """Wait while the node is behind (see :meth:`play`), counting from ``start``, and
+        while it makes progress (none for ``stall_s``: messages lost, or sent where the node
+        does not listen); returns the seconds waited."""
+        worker = self.node._calibrator.worker
+        half = max(1, worker._queue.maxsize // 2)
+        began = last_change = time.monotonic()
+        last = None
+        while True:
+            now = (*self._progress(), worker.status().queued)
+            lag = (now[0] - start[0]) - (now[1] - start[1])
+            if worker.status().queued <= half and lag <= LAG_MESSAGES:
+                break
+            if now != last:
+                last, last_change = now, time.monotonic()
+            elif time.monotonic() - last_change > stall_s:
+                break
+            time.sleep(0.002)
+        return time.monotonic() - began
 
     # -- services and parameters -----------------------------------------------------------
     def call(self, name: str, srv_type: type, request: Any, timeout_s: float = 60.0) -> Any:

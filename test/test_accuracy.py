@@ -29,7 +29,13 @@ from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.sim import world as world_mod
 from odom_laser_calib.sim.config import LIDAR_270_40HZ, SimConfig
-from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, _join, iter_chunks, laser_poses
+from odom_laser_calib.sim.stream import (
+    OdomEvent,
+    ScanEvent,
+    iter_chunks,
+    join_trajectories,
+    laser_poses,
+)
 
 DRIVE_S = 20 * 60.0
 #: Every parameter within this many reported σ of the truth.
@@ -60,9 +66,9 @@ def _drive(config: SimConfig, world: np.ndarray):
     calibrator = Calibrator(build_configs({
         'odometry.nominal_wheel_radius': config.nominal_wheel_radius_m,
         'odometry.nominal_wheel_base': config.nominal_wheel_base_m}), threaded=False)
-    trajectory, slips = None, []
+    pieces, slips = [], []
     for chunk in iter_chunks(DRIVE_S, config, world=world):
-        trajectory = chunk.trajectory if trajectory is None else _join(trajectory, chunk.trajectory)
+        pieces.append(chunk.trajectory)
         slips += chunk.slip_episodes
         for ev in chunk.events:
             if isinstance(ev, OdomEvent):
@@ -70,7 +76,7 @@ def _drive(config: SimConfig, world: np.ndarray):
             elif isinstance(ev, ScanEvent):
                 calibrator.add_scan(ev.scan)
     samples = calibrator.worker.samples()
-    return calibrator.estimate(), samples, trajectory, slips
+    return calibrator.estimate(), samples, join_trajectories(pieces), slips
 
 
 def _matching_errors(samples, trajectory, slips, config: SimConfig):

@@ -150,7 +150,8 @@ def run(args: argparse.Namespace) -> int:
         monitor.spin_for(2.0)  # let the node come up and subscribe before the drive starts
         sim = _start('odom_laser_calib.sim.node', {
             'duration_s': float(args.duration), 'rate_factor': float(args.rate),
-            'seed': int(args.seed), 'odometry_source': 'odom'}, env, out / 'simulated_robot.log')
+            'seed': int(args.seed), 'odometry_source': 'odom', 'wait_for_subscribers': True},
+            env, out / 'simulated_robot.log')
         t0 = time.monotonic()
         next_print = t0
         while sim.poll() is None:

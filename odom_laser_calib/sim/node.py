@@ -66,6 +66,8 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, float | None, float | None]] = {
                       None, None),
     'start_delay_s': (1.0, 'Wall time to wait before the first message, for subscribers to connect [s]',
                       0.0, 600.0),
+    'wait_for_subscribers': (False, 'After start_delay_s, start the drive only once every topic '
+                             'published has a subscriber', None, None),
     'keep_alive': (False, 'Keep the node running after the last message (default: exit)', None, None),
     'start_ns': (DEFAULT_START_NS, 'Stamp of the first odometry message [ns]', 0, 2**63 - 1),
 }
@@ -175,6 +177,12 @@ class StreamPublisher:
         else:
             raise TypeError(f'not a simulator event: {event!r}')
 
+    def subscribed(self) -> bool:
+        """Whether every topic published (odometry, scans, /clock) has a subscriber."""
+        return all(pub.get_subscription_count() > 0
+                   for pub in (self._odom, self._joints, self._scan, self._clock)
+                   if pub is not None)
+
     def destroy(self, node: Node) -> None:
         for pub in (self._odom, self._joints, self._scan, self._clock):
             if pub is not None:
@@ -200,6 +208,7 @@ class SimulatedRobotNode(Node):
         self.duration_s = float(p['duration_s'])
         self.rate_factor = float(p['rate_factor'])
         self.keep_alive = bool(p['keep_alive'])
+        self.wait_for_subscribers = bool(p['wait_for_subscribers'])
         self.start_ns = int(p['start_ns'])
         scan_qos = QoSProfile(depth=10) if p['scan_reliable'] else qos_profile_sensor_data
         self.publisher = StreamPublisher(self, odometry_source=p['odometry_source'], scan_qos=scan_qos,
@@ -228,6 +237,12 @@ class SimulatedRobotNode(Node):
         now_s = time.monotonic()
         if now_s < self._wall_start_s:
             return
+        if self.wait_for_subscribers:
+            if not self.publisher.subscribed():
+                self._wall_start_s = now_s  # the drive's time starts when they are there
+                return
+            self.wait_for_subscribers = False
+            self.get_logger().info('subscribers connected: the drive starts')
         if self.rate_factor > 0.0:
             sim_now_ns = self.start_ns + int((now_s - self._wall_start_s) * self.rate_factor * 1e9)
         else:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Iterator, Mapping, Union
+from typing import Iterator, Mapping, Sequence, Union
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -292,12 +292,20 @@ def _check_world(world: ArrayLike) -> NDArray[np.float64]:
     return w
 
 
+def join_trajectories(pieces: Sequence[Trajectory]) -> Trajectory:
+    """Concatenate consecutive trajectories (each starts where the one before ends) in one
+    copy: chunk by chunk, a 20-minute drive would copy its history once per chunk."""
+    for a, b in zip(pieces, pieces[1:]):
+        if a.times_ns[-1] != b.times_ns[0]:
+            raise ValueError('trajectories are not consecutive')
+    first = pieces[0]
+    return Trajectory(times_ns=np.concatenate([first.times_ns] + [p.times_ns[1:] for p in pieces[1:]]),
+                      poses=np.vstack([first.poses] + [p.poses[1:] for p in pieces[1:]]),
+                      steps=np.vstack([p.steps for p in pieces]))
+
+
 def _join(a: Trajectory, b: Trajectory) -> Trajectory:
-    """Concatenate consecutive trajectories (b starts where a ends)."""
-    if a.times_ns[-1] != b.times_ns[0]:
-        raise ValueError('trajectories are not consecutive')
-    return Trajectory(times_ns=np.concatenate([a.times_ns, b.times_ns[1:]]),
-                      poses=np.vstack([a.poses, b.poses[1:]]), steps=np.vstack([a.steps, b.steps]))
+    return join_trajectories([a, b])
 
 
 def _end_ns(duration_s: float, start_ns: int) -> int:
@@ -383,9 +391,7 @@ def generate(duration_s: float, config: SimConfig = SimConfig(), *,
         trajectories.append(chunk.trajectory)
         slips += chunk.slip_episodes
         commands += chunk.commands
-    trajectory = trajectories[0]
-    for piece in trajectories[1:]:
-        trajectory = _join(trajectory, piece)
+    trajectory = join_trajectories(trajectories)
     return SimStream(events=tuple(events), truth=MappingProxyType(config.truth()),
                      nominal=MappingProxyType(config.nominal()), trajectory=trajectory,
                      slip_episodes=tuple(slips), commands=tuple(commands), config=config,

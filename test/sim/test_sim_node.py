@@ -35,8 +35,10 @@ from odom_laser_calib.sim.node import SimulatedRobotNode  # noqa: E402
 RELIABLE_SHARE = 0.9
 #: Share of the best-effort scans a subscriber must get.
 BEST_EFFORT_SHARE = 0.7
-#: Wall-clock limit of any spin loop [s].
+#: Wall-clock limit of any spin loop [s] ...
 SPIN_DEADLINE_S = 8.0
+#: ... and of one that waits for a process of its own to start, drive and exit [s].
+SUBPROCESS_DEADLINE_S = 60.0
 
 
 @pytest.fixture
@@ -73,8 +75,9 @@ def _stamp_ns(msg) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def _spin(executor: SingleThreadedExecutor, done, *, drain_s: float = 0.3) -> None:
-    deadline = time.monotonic() + SPIN_DEADLINE_S
+def _spin(executor: SingleThreadedExecutor, done, *, drain_s: float = 0.3,
+          deadline_s: float = SPIN_DEADLINE_S) -> None:
+    deadline = time.monotonic() + deadline_s
     while time.monotonic() < deadline and not done():
         executor.spin_once(timeout_sec=0.02)
     drain = time.monotonic() + drain_s
@@ -100,7 +103,7 @@ def _run_in_process(context: Context, overrides: dict):
 
 def test_node_publishes_odometry_joint_states_scans_and_clock_at_the_requested_pace(context):
     sim, listener = _run_in_process(context, {'duration_s': 3.0, 'rate_factor': 10.0,
-                                              'publish_clock': True, 'start_delay_s': 0.5})
+                                              'publish_clock': True, 'start_delay_s': 0.2, 'wait_for_subscribers': True})
     assert sim.finished
     published = sim.publisher.counts
     assert published['odom'] == published['joint_states'] == 3 * 50 + 1
@@ -133,10 +136,35 @@ def test_node_publishes_odometry_joint_states_scans_and_clock_at_the_requested_p
     assert 0.2 < wall_s < 1.0
 
 
+def test_the_drive_waits_for_its_subscribers(context):
+    """wait_for_subscribers: nothing is published, and the drive's time does not run, until
+    every topic has a subscriber; then the whole drive comes out."""
+    sim = SimulatedRobotNode(context=context, parameter_overrides=[
+        Parameter('duration_s', value=1.0), Parameter('rate_factor', value=10.0),
+        Parameter('start_delay_s', value=0.0), Parameter('wait_for_subscribers', value=True),
+        Parameter('odometry_source', value='odom')])
+    executor = SingleThreadedExecutor(context=context)
+    listener = None
+    try:
+        executor.add_node(sim)
+        _spin(executor, lambda: False, drain_s=0.0, deadline_s=0.5)  # 5 drives' worth of time
+        assert sum(sim.publisher.counts.values()) == 0 and not sim.finished
+        listener = Listener(context)
+        executor.add_node(listener.node)
+        _spin(executor, lambda: sim.finished)
+        assert sim.finished and sim.publisher.counts['odom'] == 51
+        assert len(listener.messages['odom']) >= RELIABLE_SHARE * 51
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+        if listener is not None:
+            listener.node.destroy_node()
+
+
 def test_joint_states_only_reliable_scans_as_fast_as_possible(context):
     sim, listener = _run_in_process(context, {
         'duration_s': 2.0, 'rate_factor': 0.0, 'odometry_source': 'joint_states',
-        'scan_reliable': True, 'start_delay_s': 0.5, 'seed': 7, 'scan_beams': 720})
+        'scan_reliable': True, 'start_delay_s': 0.2, 'wait_for_subscribers': True, 'seed': 7, 'scan_beams': 720})
     published = sim.publisher.counts
     assert published['odom'] == 0 and published['clock'] == 0
     assert not listener.messages['odom'] and not listener.messages['/clock']
@@ -169,10 +197,13 @@ def test_executable_publishes_and_exits(context, tmp_path):
     executor.add_node(listener.node)
     env = dict(os.environ, ROS_LOG_DIR=str(tmp_path), PYTHONUNBUFFERED='1')
     proc = subprocess.Popen(_simulated_robot_command() + [
-        '--ros-args', '-p', 'duration_s:=2.0', '-p', 'rate_factor:=4.0'],
+        '--ros-args', '-p', 'duration_s:=2.0', '-p', 'rate_factor:=4.0',
+        '-p', 'wait_for_subscribers:=true'],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        _spin(executor, lambda: proc.poll() is not None)
+        # A process of its own: its start-up (imports, DDS discovery) takes seconds on a
+        # loaded machine; it starts driving once this listener is connected.
+        _spin(executor, lambda: proc.poll() is not None, deadline_s=SUBPROCESS_DEADLINE_S)
         output, _ = proc.communicate(timeout=5.0)
     finally:
         if proc.poll() is None:
