@@ -165,16 +165,20 @@ def memory_after(seconds: float, context: Context) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument('--seconds', type=float, default=60.0)
-    parser.add_argument('--hour-seconds', type=float, default=3600.0)
-    parser.add_argument('--dds-seconds', type=float, default=60.0)
+    parser.add_argument('--seconds', type=float, default=60.0,
+                        help='data for the pipeline-alone measurement (0 skips it) [s]')
+    parser.add_argument('--hour-seconds', type=float, default=3600.0,
+                        help='drive for the memory measurement (0 skips it) [s]')
+    parser.add_argument('--dds-seconds', type=float, default=60.0,
+                        help='data for the end-to-end measurement over DDS (0 skips it) [s]')
     args = parser.parse_args()
     if args.dds_seconds > 0:
         cpu_end_to_end(args.dds_seconds, domain_id=98)
     context = Context()
     rclpy.init(context=context, domain_id=99)
     try:
-        cpu_per_data_second(args.seconds, context)
+        if args.seconds > 0:
+            cpu_per_data_second(args.seconds, context)
         if args.hour_seconds > 0:
             memory_after(args.hour_seconds, context)
     finally:
