@@ -8,7 +8,7 @@ Run: .venv/bin/python benchmarks/bench_node.py [--seconds 60] [--hour-seconds 36
    and 100 Hz odometry); the node process's CPU time (all its threads: rclpy's executor and
    deserialisation, the callbacks, the ICP worker, the re-estimations) from /proc, divided
    by the seconds of data. This is what a robot's computer pays.
-2. The pipeline alone: the node's subscription callbacks called with pre-built messages as
+2. The pipeline alone: the node's subscription callbacks called with pre-serialised messages as
    fast as they go, the ICP worker matching and re-estimating beside them; process CPU time
    divided by the seconds of data (the rclpy executor's dispatch is not in it).
 3. Memory after an hour of simulated driving (10 Hz × 360 beams, 50 Hz odometry, generated
@@ -28,6 +28,7 @@ from pathlib import Path
 import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 
 from odom_laser_calib.ros.node import CalibrationNode
 from odom_laser_calib.sim import LIDAR_270_40HZ, SimConfig
@@ -66,14 +67,16 @@ def cpu_per_data_second(seconds: float, context: Context) -> None:
     cfg = SimConfig(**LIDAR_270_40HZ, odom_rate_hz=100.0)
     t = time.perf_counter()
     stream = generate(seconds, cfg)
-    messages = [odometry_message(e) if isinstance(e, OdomEvent) else laser_scan_message(e.scan)
+    # Serialised, as the node's raw subscriptions deliver them (the node reads the bytes).
+    messages = [(True, serialize_message(odometry_message(e))) if isinstance(e, OdomEvent)
+                else (False, serialize_message(laser_scan_message(e.scan)))
                 for e in stream if isinstance(e, (OdomEvent, ScanEvent))]
     print(f'generated {seconds:.0f} s of 40 Hz x 1081-beam data in {time.perf_counter() - t:.1f} s')
     node = make_node(context, cfg)
     try:
         cpu0, wall0 = time.process_time(), time.perf_counter()
-        for msg in messages:
-            (node._on_odom if hasattr(msg, 'twist') else node._on_scan)(msg)
+        for is_odometry, data in messages:
+            (node._on_odom_bytes if is_odometry else node._on_scan_bytes)(data)
         callbacks_cpu = time.process_time() - cpu0
         node._calibrator.worker.wait_idle(600.0)
         cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0

@@ -1,6 +1,7 @@
 """The ROS 2 calibration node: live calibration during teleop; freeze and save by service.
 
-Subscriptions convert and hand over to the :class:`~odom_laser_calib.pipeline.Frontend`
+Subscriptions take the serialised bytes (read by :mod:`odom_laser_calib.ros.cdr`) and hand
+them over to the :class:`~odom_laser_calib.pipeline.Frontend`
 (keyframe selection, cheap); keyframes go through a bounded queue to the
 :class:`~odom_laser_calib.worker.CalibrationWorker` thread (PL-ICP, estimator). A timer (wall
 clock) publishes ``~/calibration``, ``~/laser_pose``, ``~/paths/*``, ``~/scan_calibrated``,
@@ -16,7 +17,7 @@ import sys
 import threading
 import time
 import traceback
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -56,6 +57,7 @@ from odom_laser_calib.parameters import (
 from odom_laser_calib.pipeline.calibrator import Calibrator, mirrored_scan
 from odom_laser_calib.pipeline.messages import MessageError, laser_scan_to_data, odometry_pose
 from odom_laser_calib.pipeline.worker import WorkerStatus
+from odom_laser_calib.ros.cdr import CdrError, read_message
 from odom_laser_calib.ros.conversions import (
     calibration_array,
     diagnostics_message,
@@ -169,7 +171,8 @@ class CalibrationNode(Node):
         mode = self._node_cfg.odometry_reliability
         self._odom_reliability = BEST_EFFORT if mode == 'best_effort' else RELIABLE
         self._odom_sub = self._subscribe_odometry()
-        self._scan_sub = self.create_subscription(LaserScan, 'scan', self._on_scan, SCAN_QOS,
+        self._scan_sub = self.create_subscription(LaserScan, 'scan', self._on_scan_bytes, SCAN_QOS,
+                                                  raw=True,
                                                   callback_group=self._inputs_group)
         self._calibration_pub = self.create_publisher(Float64MultiArray, '~/calibration', LATCHED)
         self._pose_pub = self.create_publisher(PoseWithCovarianceStamped, '~/laser_pose', LATCHED)
@@ -243,10 +246,10 @@ class CalibrationNode(Node):
             ReliabilityPolicy.BEST_EFFORT if self._odom_reliability == BEST_EFFORT
             else ReliabilityPolicy.RELIABLE))
         if self._odom_cfg.source == 'odom':
-            return self.create_subscription(Odometry, 'odom', self._on_odom, qos,
-                                            callback_group=self._inputs_group)
-        return self.create_subscription(JointState, 'joint_states', self._on_joint_states, qos,
-                                        callback_group=self._inputs_group)
+            return self.create_subscription(Odometry, 'odom', self._on_odom_bytes, qos,
+                                            callback_group=self._inputs_group, raw=True)
+        return self.create_subscription(JointState, 'joint_states', self._on_joint_states_bytes,
+                                        qos, callback_group=self._inputs_group, raw=True)
 
     def _log(self, level: str, message: str) -> None:
         """The pipeline's log: warnings throttled per message text (data can repeat a fault
@@ -268,6 +271,29 @@ class CalibrationNode(Node):
         super().destroy_node()
 
     # -- inputs ----------------------------------------------------------------------------
+    # The subscriptions deliver serialised bytes (raw=True), read by ros/cdr.py: rclpy's own
+    # deserialisation cost more than all the calibration's work at 40 Hz x 1081 beams and
+    # 100 Hz odometry (benchmarks/bench_node.py).
+    def _on_bytes(self, data: bytes, msg_type: type, stream: str,
+                  handle: Callable[[Any], None]) -> None:
+        try:
+            msg = read_message(data, msg_type)
+        except CdrError as exc:
+            with self._lock:
+                self._calibrator.counts[f'{stream}_undecodable'] += 1
+            self._warn(f'{exc}: message ignored')
+            return
+        handle(msg)
+
+    def _on_odom_bytes(self, data: bytes) -> None:
+        self._on_bytes(data, Odometry, 'odom', self._on_odom)
+
+    def _on_joint_states_bytes(self, data: bytes) -> None:
+        self._on_bytes(data, JointState, 'joint_states', self._on_joint_states)
+
+    def _on_scan_bytes(self, data: bytes) -> None:
+        self._on_bytes(data, LaserScan, 'scan', self._on_scan)
+
     def _on_odom(self, msg: Odometry) -> None:
         self._last_arrival_s['odometry'] = time.monotonic()
         with self._lock:
@@ -377,11 +403,13 @@ class CalibrationNode(Node):
         return self._node_cfg.paths_frame or self._odom_frame or DEFAULT_ODOMETRY_FRAME
 
     def _publish_paths(self, status: WorkerStatus, result: CalibrationResult | None) -> None:
-        """The three paths, again whenever the samples or the estimate changed."""
+        """The three paths, again whenever the samples or the estimate changed, while someone
+        subscribes (latched: a later subscriber gets them at the next period)."""
         key = (self._epoch, status.n_samples, status.sequence)
         now = time.monotonic()
         if status.n_samples < 1 or key == self._paths_key or \
-                now - self._paths_published_s < PATHS_PERIOD_S:
+                now - self._paths_published_s < PATHS_PERIOD_S or \
+                not any(pub.get_subscription_count() for pub in self._path_pubs.values()):
             return
         samples = self._worker.samples()
         if not samples or (result is not None and result.n_samples != len(samples)):
