@@ -1,13 +1,15 @@
 """Benchmark (not a test): the calibration node's CPU cost and memory.
 
 Run: .venv/bin/python benchmarks/bench_node.py [--seconds 60] [--hour-seconds 3600]
-                                              [--dds-seconds 60]
+                                              [--dds-seconds 60] [--floor]
 
 1. End to end, honestly counted: ``calibration_node`` in a process of its own, fed over DDS
    at real time by a publisher in this process (40 Hz × 1081-beam 270° scans, best effort,
    and 100 Hz odometry); the node process's CPU time (all its threads: rclpy's executor and
    deserialisation, the callbacks, the ICP worker, the re-estimations) from /proc, divided
-   by the seconds of data. This is what a robot's computer pays.
+   by the seconds of data. This is what a robot's computer pays. ``--floor`` adds the same
+   for a node that only subscribes (taking the bytes, then rclpy's messages): the part no
+   Python node can avoid.
 2. The pipeline alone: the node's subscription callbacks called with pre-serialised messages as
    fast as they go, the ICP worker matching and re-estimating beside them; process CPU time
    divided by the seconds of data (the rclpy executor's dispatch is not in it).
@@ -96,7 +98,34 @@ def _process_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def cpu_end_to_end(seconds: float, domain_id: int) -> None:
+def serve_floor(kind: str) -> None:
+    """The floor of any Python node: one that subscribes to the same topics, with the same
+    QoS and executor as calibration_node, and does nothing with the messages. ``kind``
+    'raw': the serialised bytes (as calibration_node takes them); 'objects': rclpy's
+    deserialised messages."""
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import LaserScan
+
+    from odom_laser_calib.ros.node import ODOMETRY_QUEUE_DEPTH, SCAN_QOS
+
+    rclpy.init()
+    node = Node('bench_floor')
+    raw = kind == 'raw'
+    node.create_subscription(Odometry, 'odom', lambda msg: None, ODOMETRY_QUEUE_DEPTH, raw=raw)
+    node.create_subscription(LaserScan, 'scan', lambda msg: None, SCAN_QOS, raw=raw)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():  # as calibration_node's main() spins
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+
+
+def cpu_end_to_end(seconds: float, domain_id: int, *, floor: str = '') -> None:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
@@ -110,9 +139,10 @@ def cpu_end_to_end(seconds: float, domain_id: int) -> None:
     cmd = [str(exe)] if exe.is_file() else [sys.executable, '-m', 'odom_laser_calib.ros.node']
     if os.environ.get('OLC_BENCH_NODE'):
         cmd = os.environ['OLC_BENCH_NODE'].split()
-    out = tempfile.mkdtemp(prefix='bench_node_')
-    node = subprocess.Popen(cmd + ['--ros-args', '-p', f'output.directory:={out}'], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    cmd += ['--ros-args', '-p', f'output.directory:={tempfile.mkdtemp(prefix="bench_node_")}']
+    if floor:
+        cmd = [sys.executable, __file__, '--serve-floor', floor]
+    node = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     driver = Node('bench_driver', context=context)
@@ -144,7 +174,8 @@ def cpu_end_to_end(seconds: float, domain_id: int) -> None:
             node.wait()
         driver.destroy_node()
         rclpy.try_shutdown(context=context)
-    print(f'end to end over DDS: {len(events)} messages ({seconds:.0f} s of data at 1x)')
+    what = f'a node that only subscribes ({floor})' if floor else 'calibration_node'
+    print(f'end to end over DDS, {what}: {len(events)} messages ({seconds:.0f} s of data at 1x)')
     print(f'  node process CPU {cpu:.2f} s in {wall:.1f} s: {cpu / seconds:.3f} s per second of '
           f'data ({100 * cpu / seconds:.1f} % of one core), rclpy dispatch included')
 
@@ -174,9 +205,19 @@ def main() -> None:
                         help='drive for the memory measurement (0 skips it) [s]')
     parser.add_argument('--dds-seconds', type=float, default=60.0,
                         help='data for the end-to-end measurement over DDS (0 skips it) [s]')
+    parser.add_argument('--floor', action='store_true',
+                        help='with --dds-seconds: also measure a node that only subscribes, '
+                        'taking the bytes and taking rclpy messages (the floor)')
+    parser.add_argument('--serve-floor', choices=('raw', 'objects'), help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.serve_floor:
+        serve_floor(args.serve_floor)
+        return
     if args.dds_seconds > 0:
         cpu_end_to_end(args.dds_seconds, domain_id=98)
+        if args.floor:
+            for kind in ('raw', 'objects'):
+                cpu_end_to_end(args.dds_seconds, domain_id=98, floor=kind)
     context = Context()
     rclpy.init(context=context, domain_id=99)
     try:
