@@ -125,15 +125,18 @@ def serve_floor(kind: str) -> None:
         pass
 
 
-def cpu_end_to_end(seconds: float, domain_id: int, *, floor: str = '') -> None:
+def dds_events(seconds: float) -> list:
+    """The odometry and scan events of ``seconds`` of 40 Hz × 1081-beam, 100 Hz driving."""
+    stream = generate(seconds, SimConfig(**LIDAR_270_40HZ, odom_rate_hz=100.0))
+    return [e for e in stream if isinstance(e, (OdomEvent, ScanEvent))]
+
+
+def cpu_end_to_end(events: list, seconds: float, domain_id: int, *, floor: str = '') -> None:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
     from odom_laser_calib.sim.node import StreamPublisher
 
-    cfg = SimConfig(**LIDAR_270_40HZ, odom_rate_hz=100.0)
-    stream = generate(seconds, cfg)
-    events = [e for e in stream if isinstance(e, (OdomEvent, ScanEvent))]
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     exe = Path(sys.prefix) / 'lib' / 'odom_laser_calib' / 'calibration_node'
     cmd = [str(exe)] if exe.is_file() else [sys.executable, '-m', 'odom_laser_calib.ros.node']
@@ -151,7 +154,7 @@ def cpu_end_to_end(seconds: float, domain_id: int, *, floor: str = '') -> None:
     executor.add_node(driver)
     try:
         deadline = time.monotonic() + 30.0
-        while not (driver.count_subscribers('/scan') and driver.count_subscribers('/odom')):
+        while not publisher.subscribed():
             executor.spin_once(timeout_sec=0.1)
             if time.monotonic() > deadline:
                 raise TimeoutError('calibration_node never subscribed')
@@ -214,10 +217,11 @@ def main() -> None:
         serve_floor(args.serve_floor)
         return
     if args.dds_seconds > 0:
-        cpu_end_to_end(args.dds_seconds, domain_id=98)
+        events = dds_events(args.dds_seconds)
+        cpu_end_to_end(events, args.dds_seconds, domain_id=98)
         if args.floor:
             for kind in ('raw', 'objects'):
-                cpu_end_to_end(args.dds_seconds, domain_id=98, floor=kind)
+                cpu_end_to_end(events, args.dds_seconds, domain_id=98, floor=kind)
     context = Context()
     rclpy.init(context=context, domain_id=99)
     try:

@@ -59,16 +59,13 @@ class Harness:
         self.publisher = StreamPublisher(self.driver, odometry_source=odometry_source,
                                          publish_clock=publish_clock, scan_topic=scan_topic,
                                          **kw)
-        self.received: dict[str, list] = {'calibration': [], 'laser_pose': [], 'diagnostics': []}
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseWithCovarianceStamped
         from std_msgs.msg import Float64MultiArray
-        self.driver.create_subscription(Float64MultiArray, f'{self.fqn}/calibration',
-                                        self.received['calibration'].append, LATCHED)
-        self.driver.create_subscription(PoseWithCovarianceStamped, f'{self.fqn}/laser_pose',
-                                        self.received['laser_pose'].append, LATCHED)
-        self.driver.create_subscription(DiagnosticArray, '/diagnostics',
-                                        self.received['diagnostics'].append, 10)
+        self.received: dict[str, list] = {
+            'calibration': self.subscribe(Float64MultiArray, f'{self.fqn}/calibration'),
+            'laser_pose': self.subscribe(PoseWithCovarianceStamped, f'{self.fqn}/laser_pose'),
+            'diagnostics': self.subscribe(DiagnosticArray, '/diagnostics', 10)}
         self.params = AsyncParameterClient(self.driver, self.fqn)
         # As in main(): the node on its own SingleThreadedExecutor; the driver on another.
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -175,7 +172,7 @@ class Harness:
         while True:
             now = (*self._progress(), worker.status().queued)
             lag = (now[0] - start[0]) - (now[1] - start[1])
-            if worker.status().queued <= half and lag <= LAG_MESSAGES:
+            if now[2] <= half and lag <= LAG_MESSAGES:
                 break
             if now != last:
                 last, last_change = now, time.monotonic()

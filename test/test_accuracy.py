@@ -23,19 +23,15 @@ import os
 
 import numpy as np
 import pytest
+from sim_feed import feed
 
+from odom_laser_calib.core import se2
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.sim import world as world_mod
 from odom_laser_calib.sim.config import LIDAR_270_40HZ, SimConfig
-from odom_laser_calib.sim.stream import (
-    OdomEvent,
-    ScanEvent,
-    iter_chunks,
-    join_trajectories,
-    laser_poses,
-)
+from odom_laser_calib.sim.stream import iter_chunks, join_trajectories, laser_poses
 
 DRIVE_S = 20 * 60.0
 #: Every parameter within this many reported σ of the truth.
@@ -70,11 +66,7 @@ def _drive(config: SimConfig, world: np.ndarray):
     for chunk in iter_chunks(DRIVE_S, config, world=world):
         pieces.append(chunk.trajectory)
         slips += chunk.slip_episodes
-        for ev in chunk.events:
-            if isinstance(ev, OdomEvent):
-                calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
-            elif isinstance(ev, ScanEvent):
-                calibrator.add_scan(ev.scan)
+        feed(calibrator, chunk.events)
     samples = calibrator.worker.samples()
     return calibrator.estimate(), samples, join_trajectories(pieces), slips
 
@@ -89,9 +81,7 @@ def _matching_errors(samples, trajectory, slips, config: SimConfig):
         if any(ep.start_ns <= end_ns + sweep_ns and s.start_ns <= ep.end_ns for ep in slips):
             continue
         a, b = laser_poses(trajectory.pose_at(np.array([s.start_ns, end_ns])), config)
-        c, sn = math.cos(a[2]), math.sin(a[2])
-        dx, dy = b[0] - a[0], b[1] - a[1]
-        truth = np.array([c * dx + sn * dy, -sn * dx + c * dy, b[2] - a[2]])
+        truth = se2.between(a, b)
         error = np.asarray(s.laser_motion) - truth
         error[2] = math.remainder(error[2], 2.0 * math.pi)
         errors.append(error)

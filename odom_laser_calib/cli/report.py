@@ -20,7 +20,6 @@ from odom_laser_calib.cli.inputs import load_samples, load_truth, note
 from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.estimator import calibrate
 from odom_laser_calib.errors import CalibrationError
-from odom_laser_calib.io.atomic import expand_path
 from odom_laser_calib.io.picture import render_report, write_report
 
 #: The picture's file name when ``--output`` is not given (next to the samples).
@@ -98,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,
                                  outlier_fraction=args.outlier_fraction)
     result = calibrate(samples, config)
-    output = expand_path(args.output) if args.output else \
+    output = Path(args.output) if args.output else \
         Path(args.samples).parent / DEFAULT_PICTURE
     image = render_report(samples, result, nominal_wheel_radius_m=radius,
                           nominal_wheel_base_m=base,

@@ -119,16 +119,6 @@ def jacobian(params: NDArray, samples: MotionSamples) -> NDArray[np.float64]:
     return out
 
 
-def fisher_information(params: NDArray, samples: MotionSamples, noise: SampleNoise,
-                       inliers: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
-    """``Σ_k J_kᵀ Σ_k⁻¹ J_k`` (6×6, eq. 25) over the ``inliers`` (all when None)."""
-    jw = noise.whiten(jacobian(params, samples))
-    if inliers is not None:
-        jw = jw * inliers[:, None, None]
-    jw = jw.reshape(-1, N_PARAMS)
-    return jw.T @ jw
-
-
 #: Fewest pairs of consecutive samples for the correlation of their residuals.
 MIN_CHAIN_PAIRS = 20
 #: The estimated correlation is shrunk by n / (n + this) over n pairs: with few pairs it is

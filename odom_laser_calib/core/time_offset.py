@@ -223,8 +223,7 @@ def calibrate_with_time_offset(samples: MotionSamples, estimator: EstimatorConfi
     delta = previous_s if known else config.initial_s
 
     def solve(d: float) -> CalibrationResult:
-        return calibrate(shifted(samples, d), estimator,
-                         exclude=deskewed_otherwise(samples, d, config))
+        return _solve_at(samples, d, estimator, config)
 
     result = solve(delta)
     if quick and known and previous_std_s <= config.target_std_s:
@@ -244,6 +243,14 @@ def calibrate_with_time_offset(samples: MotionSamples, estimator: EstimatorConfi
             if moved < _CONVERGED_S:
                 break
     return _with_offset_uncertainty(result, samples, delta, config, estimator)
+
+
+def _solve_at(samples: MotionSamples, delta_s: float, estimator: EstimatorConfig,
+              config: TimeOffsetConfig) -> CalibrationResult:
+    """The estimator on the samples shifted by ``delta_s``, those deskewed with another δ
+    left out (:func:`deskewed_otherwise`)."""
+    return calibrate(shifted(samples, delta_s), estimator,
+                     exclude=deskewed_otherwise(samples, delta_s, config))
 
 
 def deskewed_otherwise(samples: MotionSamples, delta_s: float, config: TimeOffsetConfig
@@ -287,8 +294,7 @@ def _with_offset_uncertainty(result: CalibrationResult, samples: MotionSamples, 
     std = float(math.sqrt(variance)) if np.isfinite(variance) and variance > 0 else math.inf
     if not std < config.max_s / 2.0:
         # The data do not determine δ (constant speeds): keep the initial value.
-        result = calibrate(shifted(samples, config.initial_s), estimator,
-                           exclude=deskewed_otherwise(samples, config.initial_s, config))
+        result = _solve_at(samples, config.initial_s, estimator, config)
         return _advised(dataclasses.replace(result, time_offset=TimeOffsetEstimate(
             config.initial_s, std, estimated=False, determined=False, note=_ADVICE)))
     estimate = Estimate(result.estimate.params, covariance[:N_PARAMS, :N_PARAMS])

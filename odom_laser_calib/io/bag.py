@@ -292,7 +292,7 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
     return BagCalibration(bag_path=p, result=result, samples=samples,
                           counts=calibrator.all_counts(), context=context,
                           messages=feed.messages, timings=feed.timings,
-                          plausibility=calibrator.plausibility(result),
+                          plausibility=calibrator.worker.status().plausibility,
                           missing=calibrator.frontend.missing)
 
 

@@ -22,7 +22,7 @@ class Publisher:
 
 @dataclass(frozen=True)
 class StreamFacts:
-    """``stream``: 'odometry' or 'scan'; ``what``: how the user calls it ('odometry',
+    """``what``: how the user calls the stream ('odometry',
     'joint states', 'scans'); ``topic``: the resolved (remapped) name; ``remap_from``: the
     node's own topic name (``-r remap_from:=…``); ``launch_argument``: the launch file's
     argument for it; ``subscription_reliability``: RELIABLE or BEST_EFFORT;
@@ -31,7 +31,6 @@ class StreamFacts:
     parameter change that would read another kind of topic, with the topics it would read
     (e.g. odometry.source joint_states)."""
 
-    stream: str
     what: str
     topic: str
     type_name: str

@@ -88,7 +88,7 @@ class PoseHistory:
         """The pose at ``stamp_ns``, interpolated between the kept ones; None outside them."""
         if not self._stamps or not self._stamps[0] <= stamp_ns <= self._stamps[-1]:
             return None
-        stamps = list(self._stamps)
+        stamps = self._stamps
         i = bisect.bisect_left(stamps, stamp_ns)
         if stamps[i] == stamp_ns:
             return self._poses[i]

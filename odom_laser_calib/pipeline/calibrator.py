@@ -120,6 +120,8 @@ class Calibrator:
         #: The frames the first accepted messages carried: scans and odometry from another
         #: frame later are a second publisher on the topic, and are rejected.
         self._frames: dict[str, str] = {}
+        #: (stamp [ns], (x [m], y [m], yaw [rad])) of the last Odometry message accepted.
+        self.last_odometry_pose: tuple[int, tuple[float, float, float]] | None = None
         #: The last keyframe job the worker accepted (threaded): the chain's reference.
         self._last_queued: KeyframeJob | None = None
         if threaded:
@@ -155,6 +157,7 @@ class Calibrator:
                 msg, quaternion_norm_tolerance=self.input_config.quaternion_norm_tolerance)
         except MessageError as exc:
             return self._reject('odom_invalid', str(exc))
+        self.last_odometry_pose = (stamp_ns, pose)
         self.add_odometry_pose(stamp_ns, pose)
         return ''
 

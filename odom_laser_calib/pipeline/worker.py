@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
-from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.estimator import CalibrationResult, TimeOffsetEstimate
 from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
 from odom_laser_calib.core.time_offset import calibrate_with_time_offset
@@ -117,26 +117,28 @@ class CalibrationWorker:
         return True
 
     # -- queries and commands (any thread) -------------------------------------------------
-    def prediction_params(self) -> NDArray[np.float64]:
-        """The current estimate if there is a plausible one, else the initial guess: an
-        implausible estimate must not steer the predictions that start every match."""
+    def _plausible_result(self) -> CalibrationResult | None:
+        """The current estimate unless the plausibility gate failed it: an implausible
+        estimate must not steer the matching (predictions, deskew)."""
         with self._state_lock:
             result, plausibility = self._result, self._plausibility
-        if result is None or (plausibility is not None and not plausibility.ok):
-            return self._initial
-        return result.estimate.params
+        return None if plausibility is not None and not plausibility.ok else result
 
-    def time_offset_s(self) -> float:
-        """δ of the current plausible estimate once it is determined (its σ below the target:
-        an early, uncertain δ would deskew scans with a wrong one), else the configured
-        initial value [s]."""
-        with self._state_lock:
-            result, plausibility = self._result, self._plausibility
-        offset = None if result is None or (plausibility is not None and not plausibility.ok) \
-            else result.time_offset
-        if offset is None or not (offset.estimated and offset.determined):
-            return self._time_offset.initial_s
-        return offset.value_s
+    def _determined_offset(self) -> TimeOffsetEstimate | None:
+        """δ of the plausible estimate once it is determined (its σ below the target: an
+        early, uncertain δ would deskew scans with a wrong one), else None."""
+        result = self._plausible_result()
+        offset = None if result is None else result.time_offset
+        return offset if offset is not None and offset.estimated and offset.determined else None
+
+    def prediction_params(self) -> NDArray[np.float64]:
+        """The current plausible estimate, else the initial guess."""
+        result = self._plausible_result()
+        return self._initial if result is None else result.estimate.params
+
+    def _verdict(self, result: CalibrationResult) -> Plausibility | None:
+        """The plausibility gate's verdict on ``result`` (None without a gate)."""
+        return None if self._check is None else self._check(result)
 
     def _calibrate(self, samples: list[MotionSample], config: EstimatorConfig, *,
                    quick: bool = False) -> CalibrationResult:
@@ -196,7 +198,7 @@ class CalibrationWorker:
         Raises CalibrationError."""
         samples = self.samples() if samples is None else samples
         result = self._calibrate(samples, config or self._estimator)
-        plausibility = None if self._check is None else self._check(result)
+        plausibility = self._verdict(result)
         with self._state_lock:
             self._result, self._plausibility, self._error = result, plausibility, ''
             self._sequence += 1
@@ -235,8 +237,9 @@ class CalibrationWorker:
 
     def _process(self, job: KeyframeJob) -> None:
         params = self.prediction_params()
-        offset = self.time_offset_s()
-        provisional = self._time_offset.estimate and not self._offset_determined()
+        determined = self._determined_offset()
+        offset = self._time_offset.initial_s if determined is None else determined.value_s
+        provisional = self._time_offset.estimate and determined is None
         with self._collector_lock:
             self._collector.process(job, params, time_offset_s=offset, provisional=provisional)
             n, counts = len(self._collector.samples), dict(self._collector.counts)
@@ -261,26 +264,20 @@ class CalibrationWorker:
             with self._state_lock:
                 self._error = str(exc)
             return
-        plausibility = None if self._check is None else self._check(result)
+        plausibility = self._verdict(result)
         with self._state_lock:
             if epoch == self._epoch:  # not computed from samples a reset has dropped
                 self._result, self._plausibility, self._error = result, plausibility, ''
                 self._sequence += 1
         self._redeskew_if_known()
 
-    def _offset_determined(self) -> bool:
-        with self._state_lock:
-            result, plausibility = self._result, self._plausibility
-        offset = None if result is None or (plausibility is not None and not plausibility.ok) \
-            else result.time_offset
-        return offset is not None and offset.estimated and offset.determined
-
     def _redeskew_if_known(self) -> None:
         """Once δ is determined: the keyframes deskewed with a provisional δ farther from it
         than ``deskew_tolerance_s`` are deskewed and matched again (else just let go)."""
-        if not self._offset_determined():
+        offset = self._determined_offset()
+        if offset is None:
             return
-        delta = self.time_offset_s()
+        delta = offset.value_s
         with self._collector_lock:
             was = self._collector.redo_offset_s
             if was is None:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 
-from odom_laser_calib.io.input_watch import BEST_EFFORT, RELIABLE, Publisher, StreamFacts
+from odom_laser_calib.io.input_watch import Publisher, StreamFacts
 
 
 @dataclass(frozen=True)
@@ -32,8 +32,8 @@ ALTERNATIVE_SOURCE = {'odom': 'joint_states', 'joint_states': 'odom'}
 
 
 def reliability_name(policy: ReliabilityPolicy) -> str:
-    return BEST_EFFORT if policy == ReliabilityPolicy.BEST_EFFORT else \
-        RELIABLE if policy == ReliabilityPolicy.RELIABLE else str(policy.name).lower()
+    """'reliable' or 'best_effort' (input_watch's RELIABLE, BEST_EFFORT), as rclpy names them."""
+    return str(policy.name).lower()
 
 
 def publishers(node: Node, topic: str) -> tuple[Publisher, ...]:
@@ -46,9 +46,9 @@ def publishers(node: Node, topic: str) -> tuple[Publisher, ...]:
     return tuple(out)
 
 
-def topics_of_type(node: Node, type_name: str) -> tuple[str, ...]:
-    return tuple(sorted(name for name, types in node.get_topic_names_and_types()
-                        if type_name in types))
+def topics_of_type(topics: list[tuple[str, list[str]]], type_name: str) -> tuple[str, ...]:
+    """The names among ``topics`` (``node.get_topic_names_and_types()``) of that type."""
+    return tuple(sorted(name for name, types in topics if type_name in types))
 
 
 def stream_facts(node: Node, *, kind_key: str, topic: str, reliability: str, received: int,
@@ -59,14 +59,15 @@ def stream_facts(node: Node, *, kind_key: str, topic: str, reliability: str, rec
     same: tuple[str, ...] = ()
     alternative = ''
     if with_graph:
-        same = topics_of_type(node, kind.type_name)
+        topics = node.get_topic_names_and_types()
+        same = topics_of_type(topics, kind.type_name)
         other = ALTERNATIVE_SOURCE.get(kind_key)
         if other is not None:
-            found = topics_of_type(node, KINDS[other].type_name)
+            found = topics_of_type(topics, KINDS[other].type_name)
             if found:
                 alternative = (f'set odometry.source {other} to read '
                                f'{KINDS[other].type_name} ({", ".join(found[:3])})')
-    return StreamFacts(stream='scan' if kind_key == 'scan' else 'odometry', what=kind.what,
+    return StreamFacts(what=kind.what,
                        topic=topic, type_name=kind.type_name, remap_from=kind.name,
                        launch_argument=kind.launch_argument,
                        subscription_reliability=reliability,

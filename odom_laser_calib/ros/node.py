@@ -55,7 +55,7 @@ from odom_laser_calib.parameters import (
     unknown_parameters_message,
 )
 from odom_laser_calib.pipeline.calibrator import Calibrator, mirrored_scan
-from odom_laser_calib.pipeline.messages import MessageError, laser_scan_to_data, odometry_pose
+from odom_laser_calib.pipeline.messages import laser_scan_to_data
 from odom_laser_calib.pipeline.worker import WorkerStatus
 from odom_laser_calib.ros.cdr import CdrError, read_message
 from odom_laser_calib.ros.conversions import (
@@ -298,18 +298,10 @@ class CalibrationNode(Node):
         self._last_arrival_s['odometry'] = time.monotonic()
         with self._lock:
             problem = self._calibrator.add_odometry_message(msg)
-            if not problem:
-                self._record_pose(msg)
+            if not problem:  # the robot's poses place the paths where it drove
+                self._odom_frame = self._odom_frame or str(msg.header.frame_id)
+                self._poses.add(*self._calibrator.last_odometry_pose)
         self._warn(problem)
-
-    def _record_pose(self, msg: Odometry) -> None:
-        """Keep the robot's odometry poses, to place the paths where the robot drove."""
-        self._odom_frame = self._odom_frame or str(msg.header.frame_id)
-        try:
-            stamp_ns, pose = odometry_pose(msg)
-        except MessageError:
-            return
-        self._poses.add(stamp_ns, pose)
 
     def _on_joint_states(self, msg: JointState) -> None:
         self._last_arrival_s['odometry'] = time.monotonic()

@@ -38,10 +38,6 @@ def node_output_directory(fully_qualified_name: str, environ: Mapping[str, str])
     return ros_home(environ) / 'odom_laser_calib' / fully_qualified_name.strip('/')
 
 
-#: The executors a node may spin on (its ``executor`` parameter, when it declares one).
-EXECUTORS = ('events', 'single')
-
-
 def executor_kind(node: Node) -> str:
     """The node's ``executor`` parameter, 'single' when it has none."""
     return str(node.get_parameter('executor').value) if node.has_parameter('executor') \
@@ -85,18 +81,17 @@ def generic_usage(name: str) -> str:
 
 
 def _argument_problem(argv: Sequence[str], *, name: str,
-                      usage: Callable[[], str] | None) -> int | None:
+                      usage: Callable[[], str]) -> int | None:
     """Handle ``--help`` (anywhere, also after ``--ros-args``) and unknown plain arguments
     before rclpy sees them: print the usage and return the exit status; None to go on."""
     rest = list(argv[1:]) if argv and not str(argv[0]).startswith('-') else list(argv)
     user, ros = split_arguments(rest)
-    text = usage() if usage is not None else generic_usage(name)
     if any(a in HELP_FLAGS for a in user + ros):
-        print(text)
+        print(usage())
         return EXIT_OK
     if user:
         print(f'{name}: unknown argument{"s" if len(user) > 1 else ""} {" ".join(user)}; ROS '
-              'arguments (parameters, remappings) go after --ros-args\n\n' + text,
+              'arguments (parameters, remappings) go after --ros-args\n\n' + usage(),
               file=sys.stderr)
         return EXIT_USAGE
     return None
@@ -114,6 +109,9 @@ def run_node(make_node: Callable[[], Node], *, name: str, args: list[str] | None
     that are not ROS arguments, and ROS arguments rcl cannot parse, print why and exit 2.
     Bad parameters are logged under ``name`` and give exit status 2."""
     argv = list(sys.argv if args is None else args)
+    if usage is None:
+        def usage() -> str:
+            return generic_usage(name)
     status = _argument_problem(argv, name=name, usage=usage)
     if status is not None:
         return status
@@ -121,8 +119,7 @@ def run_node(make_node: Callable[[], Node], *, name: str, args: list[str] | None
         rclpy.init(args=argv)
     except RuntimeError as exc:  # rcl's RCLError / UnknownROSArgsError: bad ROS arguments
         reason = str(exc).split(', at ')[0]
-        print(f'{name}: bad ROS arguments: {reason}\n\n'
-              + (usage() if usage is not None else generic_usage(name)), file=sys.stderr)
+        print(f'{name}: bad ROS arguments: {reason}\n\n' + usage(), file=sys.stderr)
         return EXIT_USAGE
     node = None
     try:

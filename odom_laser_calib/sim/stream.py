@@ -261,7 +261,8 @@ class Simulator:
     # --- the laser ---
     def _scan_events(self, trajectory: Trajectory) -> list[Event]:
         c = self.config
-        span = trajectory if self._history is None else _join(self._history, trajectory)
+        span = trajectory if self._history is None else \
+            join_trajectories([self._history, trajectory])
         self._history = trajectory
         first_stamp = self.start_ns + int(round(c.scan_start_offset_s * 1e9))
         last_offset = int(self._beam_offsets_ns[-1])
@@ -302,10 +303,6 @@ def join_trajectories(pieces: Sequence[Trajectory]) -> Trajectory:
     return Trajectory(times_ns=np.concatenate([first.times_ns] + [p.times_ns[1:] for p in pieces[1:]]),
                       poses=np.vstack([first.poses] + [p.poses[1:] for p in pieces[1:]]),
                       steps=np.vstack([p.steps for p in pieces]))
-
-
-def _join(a: Trajectory, b: Trajectory) -> Trajectory:
-    return join_trajectories([a, b])
 
 
 def _end_ns(duration_s: float, start_ns: int) -> int:

@@ -80,7 +80,7 @@ def test_states_converged_waiting_for_input_and_the_upside_down_laser(demo):
 
 
 def _facts(**kw) -> StreamFacts:
-    args = dict(stream='odometry', what='odometry', topic='/robot1/odom',
+    args = dict(what='odometry', topic='/robot1/odom',
                 type_name='nav_msgs/msg/Odometry', remap_from='odom',
                 launch_argument='odom_topic', subscription_reliability=RELIABLE,
                 publishers=(), received=0, silent_s=6.0)

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.likelihood import PARAM_NAMES, residuals
 from odom_laser_calib.core.samples import CHAIN_TOLERANCE_NS, MotionSamples  # noqa: F401
-from odom_laser_calib.io.atomic import OutputPathError, write_bytes_atomic
+from odom_laser_calib.io.atomic import OutputPathError, expand_path, write_bytes_atomic
 from odom_laser_calib.io.picture.draw import Box, put_text
 from odom_laser_calib.io.picture.histograms import RESIDUALS, draw_histogram, draw_histogram_legend
 from odom_laser_calib.io.picture.style import *  # noqa: F401,F403 - the layout and colours, for tests
@@ -128,7 +128,7 @@ def write_report(path: str | os.PathLike[str], image: NDArray[np.uint8]) -> Path
     """Encode ``image`` (by the file's extension, PNG when it has none) and write it
     atomically: a temporary file in the same directory, then a rename. Raises
     OutputPathError."""
-    p = Path(path).expanduser()
+    p = expand_path(path)
     ext = p.suffix.lower() or '.png'
     try:
         ok, buf = cv2.imencode(ext, np.ascontiguousarray(image))
