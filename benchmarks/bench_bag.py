@@ -1,7 +1,7 @@
 """Benchmark (not a test): calibration from a bag, the ``odom-laser-calib bag`` verb's work.
 
 Run: .venv/bin/python benchmarks/bench_bag.py [--duration 600] [--format sqlite3|mcap|ros1]
-     [--source odom|joint_states] [--seed 0] [--keep DIR]
+     [--source odom|joint_states] [--seed 0] [--scanner 360|270 [--scan-rate 20]] [--keep DIR]
 
 Records a simulated drive (default 10 minutes: 10 Hz × 360-beam 360° scans, 50 Hz odometry
 and joint states) into a bag in a temporary directory, then calibrates it with
@@ -14,7 +14,8 @@ wall time split:
 - estimator: those periodic re-estimates, and the final (ML-refined) estimate;
 - and the error of the estimate against the ground truth in σ.
 
-The estimator time inside the pipeline is measured by wrapping the worker's ``calibrate``.
+The estimator time inside the pipeline is measured by wrapping the worker's
+``calibrate_with_time_offset``.
 Wall and process CPU time are both printed: on a loaded machine wall time exceeds CPU time.
 Target: a 10-minute drive in under 30 s.
 """
@@ -32,17 +33,19 @@ from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.io.bag import calibrate_bag
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.sim import SimConfig, iter_events
+from odom_laser_calib.sim.config import LIDAR_270_40HZ
 from odom_laser_calib.sim.bag import write_sim_bag
 
 TARGET_S = 30.0
 
 
 class TimedEstimator:
-    """Wraps worker.calibrate: counts the periodic re-estimates and their wall time."""
+    """Wraps the worker's calibrate_with_time_offset: counts the periodic re-estimates and
+    their wall time."""
 
     def __init__(self) -> None:
         self.calls, self.seconds = 0, 0.0
-        self._inner = worker_module.calibrate
+        self._inner = worker_module.calibrate_with_time_offset
 
     def __call__(self, *args, **kwargs):
         t = time.perf_counter()
@@ -59,10 +62,14 @@ def main() -> None:
     ap.add_argument('--format', choices=('sqlite3', 'mcap', 'ros1'), default='sqlite3')
     ap.add_argument('--source', choices=('odom', 'joint_states'), default='odom')
     ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--scanner', choices=('360', '270'), default='360',
+                    help='360: 10 Hz x 360 beams; 270: LIDAR_270_40HZ at --scan-rate')
+    ap.add_argument('--scan-rate', type=float, default=20.0, help='scan rate of --scanner 270 [Hz]')
     ap.add_argument('--keep', default=None, help='write the bag into this directory and keep it')
     args = ap.parse_args()
 
-    config = SimConfig(seed=args.seed)
+    scanner = {} if args.scanner == '360' else {**LIDAR_270_40HZ, 'scan_rate_hz': args.scan_rate}
+    config = SimConfig(seed=args.seed, **scanner)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.keep) if args.keep else Path(tmp)
         path = root / (f'drive_{args.format}.bag' if args.format == 'ros1'
@@ -78,14 +85,14 @@ def main() -> None:
               f'{size_mb:.1f} MiB; recorded in {record_s:.1f} s')
 
         timed = TimedEstimator()
-        worker_module.calibrate = timed
+        worker_module.calibrate_with_time_offset = timed
         try:
             configs = build_configs({'odometry.source': args.source})
             t, c = time.perf_counter(), time.process_time()
             run = calibrate_bag(path, configs)
             wall_s, cpu_s = time.perf_counter() - t, time.process_time() - c
         finally:
-            worker_module.calibrate = timed._inner
+            worker_module.calibrate_with_time_offset = timed._inner
 
     tm = run.timings
     pipeline_only = tm.pipeline_s - timed.seconds

@@ -8,6 +8,7 @@ against it are set by that, and the matcher's own precision is checked by loop c
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -43,7 +44,19 @@ WRONG_TOL_M = 0.1
 #: 94.6 % and 1.7 %, ACES 92.7 % and 5.5 %).
 BASIN_RATES = {'intel-corrected.log.gz': (0.9, 0.03), 'aces-corrected.log.gz': (0.88, 0.08)}
 
+#: Restarts of a match from its solution moved this far along its weakest direction, both
+#: ways (with the degeneracy test off): a pose the scans determine brings both back together.
+RESTART_OFFSET_M = 0.05
+#: Restarts that end this close to each other agree: the scans determine the pose.
+RESTART_AGREE_M = 0.02
+#: Per log, measured 2026-12-17 (restarts agreeing within 2 cm): of the pairs refused as
+#: degenerate, fewest that must not agree (Intel 18 of 26, ACES 15 of 21); of the accepted
+#: pairs, fewest that must agree (Intel 800 of 880, ACES 374 of 417).
+REFUSED_UNDETERMINED_MIN = 0.6
+ACCEPTED_DETERMINED_MIN = 0.85
+
 CONFIG = IcpConfig()
+NO_DEGENERACY_TEST = replace(CONFIG, min_normal_spread=0.0)
 
 
 @lru_cache(maxsize=None)
@@ -116,3 +129,41 @@ def test_poor_guesses(name):
     min_ok, max_wrong = BASIN_RATES[name]
     assert ok >= min_ok * (len(refs) - 1)
     assert wrong <= max_wrong * (len(refs) - 1)
+
+
+def _restarts_agree(ref, cur, solution: plicp.MatchResult) -> bool:
+    """Whether matches restarted from ``solution`` ± :data:`RESTART_OFFSET_M` along its weakest
+    direction (the largest eigenvector of its translation covariance) end within
+    :data:`RESTART_AGREE_M` of each other: the scans pull the pose back, so they determine it."""
+    _, vectors = np.linalg.eigh(solution.covariance[:2, :2])
+    ends = []
+    for sign in (1.0, -1.0):
+        start = np.array(solution.pose)
+        start[:2] += sign * RESTART_OFFSET_M * vectors[:, 1]
+        result = plicp.match(ref, cur, start, NO_DEGENERACY_TEST)
+        if not result.ok:
+            return False
+        ends.append(result.pose)
+    return math.hypot(*(ends[0][:2] - ends[1][:2])) < RESTART_AGREE_M
+
+
+@pytest.mark.parametrize('name', LOGS)
+def test_pairs_refused_as_degenerate_are_undetermined(name):
+    """"degenerate_geometry" means the scans do not fix the pose: matches of the refused
+    pairs (the test off) do not come back together from restarts 5 cm apart along the
+    weakest direction, while those of the accepted pairs do. So the refusals are not a
+    matter of taste, and a looser test would accept poses the scans leave open."""
+    refs, poses = _load(name)
+    refused, accepted = [], []
+    for i in range(1, len(refs)):
+        truth = se2.between(poses[i - 1], poses[i])
+        result = plicp.match(refs[i - 1], refs[i], truth, CONFIG)
+        if result.ok:
+            accepted.append(_restarts_agree(refs[i - 1], refs[i], result))
+        elif result.failure == 'degenerate_geometry':
+            unchecked = plicp.match(refs[i - 1], refs[i], truth, NO_DEGENERACY_TEST)
+            refused.append(unchecked.ok and _restarts_agree(refs[i - 1], refs[i], unchecked))
+    assert len(refused) >= 10 and len(accepted) >= 0.9 * (len(refs) - 1)
+    undetermined = 1.0 - float(np.mean(refused))
+    assert undetermined >= REFUSED_UNDETERMINED_MIN, f'{undetermined:.0%} of {len(refused)}'
+    assert float(np.mean(accepted)) >= ACCEPTED_DETERMINED_MIN
