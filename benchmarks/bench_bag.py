@@ -31,7 +31,7 @@ import numpy as np
 import odom_laser_calib.pipeline.worker as worker_module
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.io.bag import calibrate_bag
-from odom_laser_calib.parameters import build_configs
+from odom_laser_calib.parameters import PARAMETERS, build_configs
 from odom_laser_calib.sim import SimConfig, iter_events
 from odom_laser_calib.sim.config import LIDAR_270_40HZ
 from odom_laser_calib.sim.bag import write_sim_bag
@@ -65,29 +65,39 @@ def main() -> None:
     ap.add_argument('--scanner', choices=('360', '270'), default='360',
                     help='360: 10 Hz x 360 beams; 270: LIDAR_270_40HZ at --scan-rate')
     ap.add_argument('--scan-rate', type=float, default=20.0, help='scan rate of --scanner 270 [Hz]')
-    ap.add_argument('--keep', default=None, help='write the bag into this directory and keep it')
+    ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                    help='a node parameter for the calibration, e.g. estimator.update_period=6')
+    ap.add_argument('--keep', default=None, help='write the bag into this directory and keep it (a later run with the same '
+                    'options reuses it)')
     args = ap.parse_args()
 
     scanner = {} if args.scanner == '360' else {**LIDAR_270_40HZ, 'scan_rate_hz': args.scan_rate}
     config = SimConfig(seed=args.seed, **scanner)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.keep) if args.keep else Path(tmp)
-        path = root / (f'drive_{args.format}.bag' if args.format == 'ros1'
-                       else f'drive_{args.format}')
-        t = time.perf_counter()
-        info = write_sim_bag(path, iter_events(args.duration, config), fmt=args.format,
-                             config=config)
-        record_s = time.perf_counter() - t
-        size_mb = sum(f.stat().st_size for f in ([path] if path.is_file() else path.iterdir())
-                      ) / 2**20
-        print(f'bag: {path.name}, {args.duration:g} s simulated, {sum(info.counts.values())} '
-              f'messages ({", ".join(f"{k} {v}" for k, v in info.counts.items())}), '
-              f'{size_mb:.1f} MiB; recorded in {record_s:.1f} s')
+        root.mkdir(parents=True, exist_ok=True)
+        path = root / (f'drive_{args.format}_{args.scanner}_{args.duration:g}s_seed{args.seed}'
+                       + ('.bag' if args.format == 'ros1' else ''))
+        if path.exists():
+            print(f'bag: {path}, kept from an earlier run with the same options')
+        else:
+            t = time.perf_counter()
+            info = write_sim_bag(path, iter_events(args.duration, config), fmt=args.format,
+                                 config=config)
+            record_s = time.perf_counter() - t
+            size_mb = sum(f.stat().st_size for f in ([path] if path.is_file() else path.iterdir())
+                          ) / 2**20
+            print(f'bag: {path.name}, {args.duration:g} s simulated, {sum(info.counts.values())} '
+                  f'messages ({", ".join(f"{k} {v}" for k, v in info.counts.items())}), '
+                  f'{size_mb:.1f} MiB; recorded in {record_s:.1f} s')
 
         timed = TimedEstimator()
         worker_module.calibrate_with_time_offset = timed
         try:
-            configs = build_configs({'odometry.source': args.source})
+            specs = {spec.name: spec for spec in PARAMETERS}
+            overrides = (item.split('=', 1) for item in args.set)
+            configs = build_configs({'odometry.source': args.source,
+                                     **{k: type(specs[k].default)(v) for k, v in overrides}})
             t, c = time.perf_counter(), time.process_time()
             run = calibrate_bag(path, configs)
             wall_s, cpu_s = time.perf_counter() - t, time.process_time() - c

@@ -279,6 +279,11 @@ class NodeConfig:
     #: ... and once the samples grew by this fraction since the last estimate, so that the
     #: cost of re-estimating all N samples stays about linear in N over a long drive.
     update_min_growth: float = 0.02
+    #: The ``bag`` command re-estimates only once the samples grew by at least this fraction:
+    #: its intermediate estimates steer the first guesses and the deskew but nobody watches
+    #: them, and the final estimate uses every sample (a 20-minute drive: 152 re-estimates,
+    #: 5.5 s, at 0.02; 46, 2.0 s, at 0.1; the same final estimate within 0.05σ) [-].
+    bag_update_min_growth: float = 0.1
     #: At most this many motion samples are kept (oldest dropped first).
     max_samples: int = 20000
     #: Give the estimator PL-ICP's covariances instead of estimating the noise from residuals.

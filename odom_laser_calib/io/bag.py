@@ -4,8 +4,9 @@ The messages go, in bag order (log time), into the node's very pipeline, a
 :class:`~odom_laser_calib.pipeline.calibrator.Calibrator` run in the caller's thread
 (``threaded=False``): the same keyframe selection, deskew, PL-ICP and estimator. The pipeline
 times everything by header stamps, so a bag gives what the live node would have given, only
-as fast as the machine allows. No rclpy: messages are deserialised by ``rosbags`` (same field
-names as rclpy's) and converted here the way :mod:`odom_laser_calib.ros.conversions` converts
+as fast as the machine allows. No rclpy: rosbag2 messages of the three input types are read
+from their CDR bytes by :mod:`odom_laser_calib.io.cdr` (the node's reader), anything else by
+``rosbags`` (same field names as rclpy's), and converted here the way :mod:`odom_laser_calib.ros.conversions` converts
 rclpy's, with the node's input checks (frames, finite values), counted by the same reasons.
 
 Entry points: :func:`calibrate_bag` (read, feed, final estimate) and :func:`save_bag_outputs` (the files
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
@@ -24,6 +25,7 @@ from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.io import cdr
 from odom_laser_calib.io.outputs import save_outputs
 from odom_laser_calib.pipeline.calibrator import CalibrationContext, Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
@@ -181,10 +183,22 @@ def _messages(reader: Any, connections: list[Any], path: Path) -> Iterator[tuple
     errors = (AnyReaderError,) + _READ_ERRORS
     iterator = reader.messages(connections=connections)
     deserialize = reader.deserialize
+    # rosbag2 holds CDR: the three input types are read by io/cdr.py, anything it cannot
+    # read (and ROS 1's serialisation) by rosbags.
+    parsers = {c.id: cdr.PARSERS.get(c.msgtype.rsplit('/', 1)[-1]) for c in connections} \
+        if reader.is2 else {}
     while True:
         try:
             connection, _log_ns, raw = next(iterator)
-            msg = deserialize(raw, connection.msgtype)
+            parse = parsers.get(connection.id)
+            msg = None
+            if parse is not None:
+                try:
+                    msg = parse(raw)
+                except cdr.CdrError:
+                    msg = None
+            if msg is None:
+                msg = deserialize(raw, connection.msgtype)
         except StopIteration:
             return
         except errors as exc:
@@ -270,12 +284,16 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
     ``odometry.source`` says whether ``odom_topic`` (nav_msgs/Odometry) or
     ``joint_states_topic`` (sensor_msgs/JointState, with the configured wheel joint names) is
     read, with ``scan_topic`` (sensor_msgs/LaserScan). The final estimate is refined when
-    ``estimator.refine_on_save`` is true, as ``~/save`` does. ``progress`` is called every
+    ``estimator.refine_on_save`` is true, as ``~/save`` does. The live re-estimates wait for
+    ``NodeConfig.bag_update_min_growth`` of growth at least. ``progress`` is called every
     :data:`PROGRESS_EVERY` messages and at the end. Raises BagError subclasses for unusable
     bags and the estimator's CalibrationError (e.g. DegenerateDataError) when the data
     cannot be calibrated.
     """
     p = Path(path)
+    node = configs['node']
+    growth = max(node.update_min_growth, node.bag_update_min_growth)
+    configs = {**configs, 'node': replace(node, update_min_growth=growth)}
     calibrator = Calibrator(configs, threaded=False, log=log)
     feed = _feed(p, calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
                  joint_states_topic=joint_states_topic, progress=progress)

@@ -1,4 +1,4 @@
-"""ros/cdr.py against rclpy's own serialisation: every field the calibration reads, for frame
+"""io/cdr.py (and ros/cdr.py's read_message) against rclpy's own serialisation: every field the calibration reads, for frame
 names of every length (each shifts the alignment of what follows), both byte orders, and
 bytes it cannot read (the fallback to rclpy, then a counted rejection in the node)."""
 from __future__ import annotations
@@ -15,13 +15,8 @@ from ros_harness import Harness
 from sensor_msgs.msg import JointState, LaserScan
 
 from odom_laser_calib.pipeline.messages import joint_state_wheels, laser_scan_to_data, odometry_pose
-from odom_laser_calib.ros.cdr import (
-    CdrError,
-    parse_joint_state,
-    parse_laser_scan,
-    parse_odometry,
-    read_message,
-)
+from odom_laser_calib.io.cdr import CdrError, parse_joint_state, parse_laser_scan, parse_odometry
+from odom_laser_calib.ros.cdr import read_message
 
 #: Frame names of 0 to 8 bytes and a multi-byte UTF-8 one: every alignment after the string.
 FRAME_IDS = ['', 'l', 'la', 'las', 'lase', 'laser', 'laser_', 'laser_l', 'laser_li', 'lidar_ü']
