@@ -79,11 +79,15 @@ def test_bag_calibrates_to_the_ground_truth(bags, stream, fmt):
 
 
 def test_bag_gives_the_live_pipelines_estimate(bags, stream):
-    """The same Calibrator fed the events directly, with the float32 fields LaserScan has."""
+    """The same Calibrator fed the events directly, with the float32 fields LaserScan has,
+    and re-estimating at the bag's cadence (``NodeConfig.bag_update_min_growth``)."""
     def f32(v: float) -> float:
         return float(np.float32(v))
 
-    calibrator = Calibrator(build_configs({}), threaded=False)
+    configs = build_configs({})
+    node = configs['node']
+    configs['node'] = dataclasses.replace(node, update_min_growth=node.bag_update_min_growth)
+    calibrator = Calibrator(configs, threaded=False)
     for ev in stream:
         if isinstance(ev, OdomEvent):
             calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
