@@ -14,6 +14,11 @@ Run, in two steps (csm is built from its public source outside the project):
    and prints the table: failures, the 95th percentile and the count over 10 cm of the
    distance to the corrected relative pose, and the time per pair (ours: preprocess,
    reference build and match, the fastest of three; csm: its last column).
+
+The corrected poses are not exact: along the logs' corridors the SLAM that made them is as
+weakly constrained as a scan matcher. So the table also asks the scans themselves: where
+both matchers return a pose and the two differ by more than 5 cm, which of them (or the
+corrected pose) puts more of the current scan's points within 5 cm of a reference point.
 """
 from __future__ import annotations
 
@@ -22,6 +27,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -30,6 +36,7 @@ sys.path.insert(0, str(ROOT / 'benchmarks'))
 sys.path.insert(0, str(ROOT / 'test'))
 
 from bench_plicp import REAL_LOGS, poor_guess, real_scans  # noqa: E402
+from carmen import aligned_fraction  # noqa: E402
 
 from odom_laser_calib.config import IcpConfig  # noqa: E402
 from odom_laser_calib.core import se2  # noqa: E402
@@ -39,6 +46,8 @@ from odom_laser_calib.matching.scan import preprocess  # noqa: E402
 GUESSES = ('truth', 'poor')
 #: A match farther than this from the corrected relative pose is counted as wrong [m].
 WRONG_M = 0.1
+#: Poses this far apart disagree [m].
+DISAGREE_M = 0.05
 TIMING_REPEATS = 3
 
 
@@ -73,13 +82,26 @@ def write(folder: Path) -> None:
             print(f'wrote {path} ({len(todo)} pairs)')
 
 
-def ours(name: str, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per pair: matched?, distance to the corrected relative pose [m], time [µs]."""
+class Run(NamedTuple):
+    """One matcher on one list of pairs, per pair."""
+
+    ok: np.ndarray
+    #: The pose found (NaN where not ok).
+    pose: np.ndarray
+    #: Distance to the corrected relative pose [m] (NaN where not ok).
+    dist: np.ndarray
+    micros: np.ndarray
+
+
+def _distances(todo, poses: np.ndarray) -> np.ndarray:
+    return np.array([math.hypot(*se2.between(truth, pose)[:2]) for (_, truth, _), pose in zip(todo, poses)])
+
+
+def ours(scans, todo) -> Run:
     icp = IcpConfig()
-    scans, todo = pairs(name, kind)
     prev = plicp.ReferenceScan.build(preprocess(scans[0]), icp)
-    ok, dist, micros = [], [], []
-    for i, truth, guess in todo:
+    ok, poses, micros = [], [], []
+    for i, _, guess in todo:
         best = math.inf
         for _ in range(TIMING_REPEATS):
             t0 = time.perf_counter()
@@ -88,34 +110,59 @@ def ours(name: str, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             best = min(best, time.perf_counter() - t0)
         prev = cur
         ok.append(result.ok)
-        dist.append(math.hypot(*se2.between(truth, result.pose)[:2]) if result.ok else math.nan)
+        poses.append(result.pose)
         micros.append(best * 1e6)
-    return np.array(ok), np.array(dist), np.array(micros)
+    return Run(np.array(ok), np.array(poses), _distances(todo, np.array(poses)), np.array(micros))
 
 
-def theirs(path: Path, todo) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def theirs(path: Path, todo) -> Run:
     rows = np.atleast_2d(np.loadtxt(path))
     if rows.shape[0] != len(todo):
         raise SystemExit(f'{path}: {rows.shape[0]} lines for {len(todo)} pairs')
-    dist = np.array([math.hypot(*se2.between(truth, row[1:4])[:2]) for (_, truth, _), row in zip(todo, rows)])
-    return rows[:, 0] == 1, dist, rows[:, -1]
+    ok = rows[:, 0] == 1
+    poses = np.where(ok[:, None], rows[:, 1:4], np.nan)
+    return Run(ok, poses, _distances(todo, poses), rows[:, -1])
+
+
+def arbitrate(scans, todo, a: Run, b: Run) -> tuple[int, dict[str, int]]:
+    """Pairs where both matched and disagree by more than :data:`DISAGREE_M`, and how often
+    each of a, b and the corrected pose aligns the scans best."""
+    wins = {'ours': 0, 'csm': 0, 'corrected': 0}
+    n = 0
+    for k, (i, truth, _) in enumerate(todo):
+        if not (a.ok[k] and b.ok[k]) or math.hypot(*se2.between(a.pose[k], b.pose[k])[:2]) < DISAGREE_M:
+            continue
+        n += 1
+        ref, cur = preprocess(scans[i - 1]), preprocess(scans[i])
+        scores = {key: aligned_fraction(ref, cur, pose)
+                  for key, pose in (('ours', a.pose[k]), ('csm', b.pose[k]), ('corrected', truth))}
+        wins[max(scores, key=scores.get)] += 1
+    return n, wins
 
 
 def table(folder: Path) -> None:
     print('| log | guess | matcher | failed | p95 distance [mm] | > 10 cm | median / mean time [µs] |')
     print('|---|---|---|---|---|---|---|')
+    verdicts = []
     for name in REAL_LOGS:
         for kind in GUESSES:
-            _, todo = pairs(name, kind)
-            runs = {'ours': ours(name, kind)}
+            scans, todo = pairs(name, kind)
+            runs = {'ours': ours(scans, todo)}
             csm_path = folder / f'csm_{_stem(name, kind)}.txt'
             if csm_path.exists():
                 runs['csm'] = theirs(csm_path, todo)
-            for matcher, (ok, dist, micros) in runs.items():
-                good = dist[ok]
-                print(f'| {name.split("-")[0]} | {kind} | {matcher} | {100.0 * (1.0 - ok.mean()):.1f} % '
+                verdicts.append((name, kind, *arbitrate(scans, todo, runs['ours'], runs['csm'])))
+            for matcher, run in runs.items():
+                good = run.dist[run.ok]
+                print(f'| {name.split("-")[0]} | {kind} | {matcher} | {100.0 * (1.0 - run.ok.mean()):.1f} % '
                       f'| {1e3 * np.percentile(good, 95):.1f} | {int(np.sum(good > WRONG_M))} '
-                      f'| {np.median(micros):.0f} / {np.mean(micros):.0f} |')
+                      f'| {np.median(run.micros):.0f} / {np.mean(run.micros):.0f} |')
+    if verdicts:
+        print(f'\n| log | guess | pairs where both match, > {DISAGREE_M * 100:.0f} cm apart '
+              f'| best aligned: ours / csm / corrected pose |')
+        print('|---|---|---|---|')
+        for name, kind, n, wins in verdicts:
+            print(f'| {name.split("-")[0]} | {kind} | {n} | {wins["ours"]} / {wins["csm"]} / {wins["corrected"]} |')
 
 
 def main() -> None:

@@ -46,3 +46,17 @@ def flaser_scans(path: Path, limit: int | None = None
             count += 1
             if limit is not None and count >= limit:
                 return
+
+
+#: A point this close to a reference point is aligned (see :func:`aligned_fraction`) [m].
+ALIGNED_M = 0.05
+
+
+def aligned_fraction(reference, current, pose) -> float:
+    """Fraction of ``current``'s points that ``pose`` (x, y, θ of current in reference's
+    frame) puts within :data:`ALIGNED_M` of a point of ``reference`` (both PreparedScans):
+    what the scans themselves say of a pose, where the corrected poses are in doubt."""
+    ref = reference.points_xy_m[:, 0] + 1j * reference.points_xy_m[:, 1]
+    cur = current.points_xy_m[:, 0] + 1j * current.points_xy_m[:, 1]
+    moved = cur * complex(math.cos(pose[2]), math.sin(pose[2])) + complex(pose[0], pose[1])
+    return float(np.mean(np.min(np.abs(moved[:, None] - ref[None, :]), axis=1) < ALIGNED_M))

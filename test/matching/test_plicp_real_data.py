@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
-from carmen import DATA_DIR, flaser_scans
+from carmen import DATA_DIR, aligned_fraction, flaser_scans
 
 from odom_laser_calib.config import IcpConfig
 from odom_laser_calib.core import se2
@@ -54,6 +54,12 @@ RESTART_AGREE_M = 0.02
 #: pairs, fewest that must agree (Intel 800 of 880, ACES 374 of 417).
 REFUSED_UNDETERMINED_MIN = 0.6
 ACCEPTED_DETERMINED_MIN = 0.85
+
+#: Accepted matches this far from the corrected relative pose are put to the scans.
+DISAGREE_M = 0.05
+#: Of those, at least this fraction must align the scans at least as well as the corrected
+#: pose does (measured 2026-12-17: Intel 99 of 101, ACES 82 of 85).
+SCANS_SIDE_WITH_US_MIN = 0.9
 
 CONFIG = IcpConfig()
 NO_DEGENERACY_TEST = replace(CONFIG, min_normal_spread=0.0)
@@ -167,3 +173,22 @@ def test_pairs_refused_as_degenerate_are_undetermined(name):
     undetermined = 1.0 - float(np.mean(refused))
     assert undetermined >= REFUSED_UNDETERMINED_MIN, f'{undetermined:.0%} of {len(refused)}'
     assert float(np.mean(accepted)) >= ACCEPTED_DETERMINED_MIN
+
+
+@pytest.mark.parametrize('name', LOGS)
+def test_where_we_leave_the_corrected_poses_the_scans_side_with_us(name):
+    """The corrected poses are a SLAM's, as weakly constrained along a corridor as a scan
+    matcher: where an accepted match is more than 5 cm from them, the scans must say the
+    match is right, i.e. it puts at least as many points onto the reference scan."""
+    refs, poses = _load(name)
+    disagree = sided = 0
+    for i in range(1, len(refs)):
+        truth = se2.between(poses[i - 1], poses[i])
+        result = plicp.match(refs[i - 1], refs[i], truth, CONFIG)
+        if not result.ok or _error(truth, result.pose)[0] <= DISAGREE_M:
+            continue
+        disagree += 1
+        ref, cur = refs[i - 1].scan, refs[i].scan
+        sided += aligned_fraction(ref, cur, result.pose) >= aligned_fraction(ref, cur, truth)
+    assert disagree > 0
+    assert sided >= SCANS_SIDE_WITH_US_MIN * disagree, f'{sided} of {disagree}'
