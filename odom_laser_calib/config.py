@@ -281,8 +281,9 @@ class NodeConfig:
     update_min_growth: float = 0.02
     #: The ``bag`` command re-estimates only once the samples grew by at least this fraction:
     #: its intermediate estimates steer the first guesses and the deskew but nobody watches
-    #: them, and the final estimate uses every sample (a 20-minute drive: 152 re-estimates,
-    #: 5.5 s, at 0.02; 46, 2.0 s, at 0.1; the same final estimate within 0.05σ) [-].
+    #: them, and the final estimate uses every sample. A 20-minute drive took 152
+    #: re-estimates at 0.02 and 46 at 0.1; the whole bag took 18.7-23.4 s against
+    #: 12.5-16.6 s, with the same final estimate within 0.05σ [-].
     bag_update_min_growth: float = 0.1
     #: At most this many motion samples are kept (oldest dropped first).
     max_samples: int = 20000
