@@ -27,14 +27,17 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 import odom_laser_calib.pipeline.worker as worker_module
+from odom_laser_calib.config import BAG_UPDATE_MIN_GROWTH
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.io.bag import calibrate_bag
-from odom_laser_calib.parameters import PARAMETERS, build_configs
+from odom_laser_calib.io.params_file import parse_params
+from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.sim import SimConfig, iter_events
+from odom_laser_calib.sim.bag import truth_sidecar_path, write_sim_bag
 from odom_laser_calib.sim.config import LIDAR_270_40HZ
-from odom_laser_calib.sim.bag import write_sim_bag
 
 TARGET_S = 30.0
 
@@ -66,7 +69,11 @@ def main() -> None:
                     help='360: 10 Hz x 360 beams; 270: LIDAR_270_40HZ at --scan-rate')
     ap.add_argument('--scan-rate', type=float, default=20.0, help='scan rate of --scanner 270 [Hz]')
     ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                    help='a node parameter for the calibration, e.g. estimator.update_period=6')
+                    help='a node parameter for the calibration (a YAML value, checked as in a '
+                    'params file), e.g. estimator.update_period=6')
+    ap.add_argument('--bag-growth', type=float, default=BAG_UPDATE_MIN_GROWTH,
+                    help='re-estimate once the samples grew by this fraction, at least '
+                    '(the bag command: %(default)s)')
     ap.add_argument('--keep', default=None, help='write the bag into this directory and keep it (a later run with the same '
                     'options reuses it)')
     args = ap.parse_args()
@@ -76,15 +83,23 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.keep) if args.keep else Path(tmp)
         root.mkdir(parents=True, exist_ok=True)
-        path = root / (f'drive_{args.format}_{args.scanner}_{args.duration:g}s_seed{args.seed}'
-                       + ('.bag' if args.format == 'ros1' else ''))
+        rate = '' if args.scanner == '360' else f'_{args.scan_rate:g}hz'
+        stem = f'drive_{args.format}_{args.scanner}{rate}_{args.duration:g}s_seed{args.seed}'
+        suffix = '.bag' if args.format == 'ros1' else ''
+        path = root / (stem + suffix)
         if path.exists():
             print(f'bag: {path}, kept from an earlier run with the same options')
         else:
+            # Written under another name first, so that an interrupted run leaves no bag
+            # that a later run would take for a whole one.
+            partial = root / (stem + '.partial' + suffix)
             t = time.perf_counter()
-            info = write_sim_bag(path, iter_events(args.duration, config), fmt=args.format,
+            info = write_sim_bag(partial, iter_events(args.duration, config), fmt=args.format,
                                  config=config)
             record_s = time.perf_counter() - t
+            partial.rename(path)
+            if truth_sidecar_path(partial).exists():
+                truth_sidecar_path(partial).rename(truth_sidecar_path(path))
             size_mb = sum(f.stat().st_size for f in ([path] if path.is_file() else path.iterdir())
                           ) / 2**20
             print(f'bag: {path.name}, {args.duration:g} s simulated, {sum(info.counts.values())} '
@@ -94,12 +109,12 @@ def main() -> None:
         timed = TimedEstimator()
         worker_module.calibrate_with_time_offset = timed
         try:
-            specs = {spec.name: spec for spec in PARAMETERS}
-            overrides = (item.split('=', 1) for item in args.set)
-            configs = build_configs({'odometry.source': args.source,
-                                     **{k: type(specs[k].default)(v) for k, v in overrides}})
+            overrides = {name: yaml.safe_load(value)
+                         for name, value in (item.split('=', 1) for item in args.set)}
+            values = parse_params({'/**': {'ros__parameters': overrides}}, source='--set')
+            configs = build_configs({'odometry.source': args.source, **values})
             t, c = time.perf_counter(), time.process_time()
-            run = calibrate_bag(path, configs)
+            run = calibrate_bag(path, configs, update_min_growth=args.bag_growth)
             wall_s, cpu_s = time.perf_counter() - t, time.process_time() - c
         finally:
             worker_module.calibrate_with_time_offset = timed._inner

@@ -18,7 +18,9 @@ Run, in two steps (csm is built from its public source outside the project):
 The corrected poses are not exact: along the logs' corridors the SLAM that made them is as
 weakly constrained as a scan matcher. So the table also asks the scans themselves: where
 both matchers return a pose and the two differ by more than 5 cm, which of them (or the
-corrected pose) puts more of the current scan's points within 5 cm of a reference point.
+corrected pose) aligns the scans best by a point-to-point cost that is not PL-ICP's
+(``carmen.alignment_cost``); and, of the pairs we refuse as degenerate, on how many csm's
+pose is within 3 cm of the corrected one along the weakest direction.
 """
 from __future__ import annotations
 
@@ -26,6 +28,7 @@ import argparse
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -36,7 +39,7 @@ sys.path.insert(0, str(ROOT / 'benchmarks'))
 sys.path.insert(0, str(ROOT / 'test'))
 
 from bench_plicp import REAL_LOGS, poor_guess, real_scans  # noqa: E402
-from carmen import aligned_fraction  # noqa: E402
+from carmen import alignment_cost  # noqa: E402
 
 from odom_laser_calib.config import IcpConfig  # noqa: E402
 from odom_laser_calib.core import se2  # noqa: E402
@@ -48,6 +51,8 @@ GUESSES = ('truth', 'poor')
 WRONG_M = 0.1
 #: Poses this far apart disagree [m].
 DISAGREE_M = 0.05
+#: Along the weakest direction, this close to the corrected pose counts as found [m].
+WEAK_CLOSE_M = 0.03
 TIMING_REPEATS = 3
 
 
@@ -91,6 +96,8 @@ class Run(NamedTuple):
     #: Distance to the corrected relative pose [m] (NaN where not ok).
     dist: np.ndarray
     micros: np.ndarray
+    #: Our failure reasons ('' where ok, and for csm, which gives none).
+    failure: np.ndarray
 
 
 def _distances(todo, poses: np.ndarray) -> np.ndarray:
@@ -100,7 +107,7 @@ def _distances(todo, poses: np.ndarray) -> np.ndarray:
 def ours(scans, todo) -> Run:
     icp = IcpConfig()
     prev = plicp.ReferenceScan.build(preprocess(scans[0]), icp)
-    ok, poses, micros = [], [], []
+    ok, poses, micros, failure = [], [], [], []
     for i, _, guess in todo:
         best = math.inf
         for _ in range(TIMING_REPEATS):
@@ -112,7 +119,9 @@ def ours(scans, todo) -> Run:
         ok.append(result.ok)
         poses.append(result.pose)
         micros.append(best * 1e6)
-    return Run(np.array(ok), np.array(poses), _distances(todo, np.array(poses)), np.array(micros))
+        failure.append(result.failure or '')
+    return Run(np.array(ok), np.array(poses), _distances(todo, np.array(poses)), np.array(micros),
+               np.array(failure))
 
 
 def theirs(path: Path, todo) -> Run:
@@ -121,12 +130,13 @@ def theirs(path: Path, todo) -> Run:
         raise SystemExit(f'{path}: {rows.shape[0]} lines for {len(todo)} pairs')
     ok = rows[:, 0] == 1
     poses = np.where(ok[:, None], rows[:, 1:4], np.nan)
-    return Run(ok, poses, _distances(todo, poses), rows[:, -1])
+    return Run(ok, poses, _distances(todo, poses), rows[:, -1], np.full(len(ok), ''))
 
 
 def arbitrate(scans, todo, a: Run, b: Run) -> tuple[int, dict[str, int]]:
     """Pairs where both matched and disagree by more than :data:`DISAGREE_M`, and how often
-    each of a, b and the corrected pose aligns the scans best."""
+    each of a, b and the corrected pose aligns the scans best (lowest
+    :func:`carmen.alignment_cost`)."""
     wins = {'ours': 0, 'csm': 0, 'corrected': 0}
     n = 0
     for k, (i, truth, _) in enumerate(todo):
@@ -134,10 +144,31 @@ def arbitrate(scans, todo, a: Run, b: Run) -> tuple[int, dict[str, int]]:
             continue
         n += 1
         ref, cur = preprocess(scans[i - 1]), preprocess(scans[i])
-        scores = {key: aligned_fraction(ref, cur, pose)
-                  for key, pose in (('ours', a.pose[k]), ('csm', b.pose[k]), ('corrected', truth))}
-        wins[max(scores, key=scores.get)] += 1
+        costs = {key: alignment_cost(ref, cur, pose)
+                 for key, pose in (('ours', a.pose[k]), ('csm', b.pose[k]), ('corrected', truth))}
+        wins[min(costs, key=costs.get)] += 1
     return n, wins
+
+
+def refused_along_weak(scans, todo, a: Run, b: Run) -> tuple[int, int]:
+    """Of the pairs a (ours) refuses as degenerate_geometry and that can be measured: how
+    many, and on how many b (csm) ends within :data:`WEAK_CLOSE_M` of the corrected pose
+    along the weakest direction (from our match without the degeneracy test, started at
+    the corrected pose)."""
+    icp = replace(IcpConfig(), min_normal_spread=0.0)
+    measured = close = 0
+    for k, (i, truth, _) in enumerate(todo):
+        if a.failure[k] != 'degenerate_geometry' or not b.ok[k]:
+            continue
+        ref = plicp.ReferenceScan.build(preprocess(scans[i - 1]), icp)
+        cur = plicp.ReferenceScan.build(preprocess(scans[i]), icp)
+        unchecked = plicp.match(ref, cur, truth, icp)
+        if not unchecked.ok:
+            continue
+        weakest = np.linalg.eigh(unchecked.covariance[:2, :2])[1][:, 1]
+        measured += 1
+        close += abs(float(weakest @ (b.pose[k][:2] - truth[:2]))) < WEAK_CLOSE_M
+    return measured, close
 
 
 def table(folder: Path) -> None:
@@ -151,7 +182,8 @@ def table(folder: Path) -> None:
             csm_path = folder / f'csm_{_stem(name, kind)}.txt'
             if csm_path.exists():
                 runs['csm'] = theirs(csm_path, todo)
-                verdicts.append((name, kind, *arbitrate(scans, todo, runs['ours'], runs['csm'])))
+                verdicts.append((name, kind, *arbitrate(scans, todo, runs['ours'], runs['csm']),
+                                 *refused_along_weak(scans, todo, runs['ours'], runs['csm'])))
             for matcher, run in runs.items():
                 good = run.dist[run.ok]
                 print(f'| {name.split("-")[0]} | {kind} | {matcher} | {100.0 * (1.0 - run.ok.mean()):.1f} % '
@@ -159,10 +191,12 @@ def table(folder: Path) -> None:
                       f'| {np.median(run.micros):.0f} / {np.mean(run.micros):.0f} |')
     if verdicts:
         print(f'\n| log | guess | pairs where both match, > {DISAGREE_M * 100:.0f} cm apart '
-              f'| best aligned: ours / csm / corrected pose |')
-        print('|---|---|---|---|')
-        for name, kind, n, wins in verdicts:
-            print(f'| {name.split("-")[0]} | {kind} | {n} | {wins["ours"]} / {wins["csm"]} / {wins["corrected"]} |')
+              f'| best aligned: ours / csm / corrected pose | we refuse as degenerate (measured) '
+              f'| of those, csm within {WEAK_CLOSE_M * 100:.0f} cm along the weakest direction |')
+        print('|---|---|---|---|---|---|')
+        for name, kind, n, wins, refused, close in verdicts:
+            print(f'| {name.split("-")[0]} | {kind} | {n} | {wins["ours"]} / {wins["csm"]} / '
+                  f'{wins["corrected"]} | {refused} | {close} |')
 
 
 def main() -> None:

@@ -20,7 +20,7 @@
     keyframes.max_interval: 2.0  # a keyframe at the latest after this time, if the robot moved [s]
     keyframes.stationary_wheel_rotation: 0.02  # below this wheel rotation within max_interval the robot is stationary [rad]
     estimator.update_period: 2.0  # re-estimate after this much data time [s]
-    estimator.update_min_growth: 0.02  # and once the samples grew by this fraction since the last estimate
+    estimator.update_min_growth: 0.02  # and once the samples grew by this fraction since the last estimate (the bag command: at least 0.1)
     estimator.max_samples: 20000  # motion samples kept (oldest dropped first) [samples]
     estimator.outlier_iterations: 4  # outlier rejection rounds [rounds]
     estimator.outlier_fraction: 0.02  # fraction of the inliers dropped per round, by largest chi2

@@ -7,6 +7,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+#: The ``bag`` command re-estimates only once the samples grew by at least this fraction (or
+#: by ``estimator.update_min_growth``, if larger): a bag's intermediate estimates steer the
+#: first guesses and the deskew but nobody watches them, and the final estimate uses every
+#: sample. A 20-minute drive took 152 re-estimates at 0.02 and 46 at 0.1; the whole bag took
+#: 18.7-23.4 s against 12.5-16.6 s, with the same final estimate within 0.05σ [-].
+BAG_UPDATE_MIN_GROWTH = 0.1
+
 
 @dataclass(frozen=True)
 class EstimatorConfig:
@@ -279,12 +286,6 @@ class NodeConfig:
     #: ... and once the samples grew by this fraction since the last estimate, so that the
     #: cost of re-estimating all N samples stays about linear in N over a long drive.
     update_min_growth: float = 0.02
-    #: The ``bag`` command re-estimates only once the samples grew by at least this fraction:
-    #: its intermediate estimates steer the first guesses and the deskew but nobody watches
-    #: them, and the final estimate uses every sample. A 20-minute drive took 152
-    #: re-estimates at 0.02 and 46 at 0.1; the whole bag took 18.7-23.4 s against
-    #: 12.5-16.6 s, with the same final estimate within 0.05σ [-].
-    bag_update_min_growth: float = 0.1
     #: At most this many motion samples are kept (oldest dropped first).
     max_samples: int = 20000
     #: Give the estimator PL-ICP's covariances instead of estimating the noise from residuals.

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any, Iterable
 
 from odom_laser_calib.config import (
+    BAG_UPDATE_MIN_GROWTH,
     ConvergenceConfig,
     EstimatorConfig,
     IcpConfig,
@@ -95,7 +96,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _p('estimator.update_period', 'node', 'update_period_s',
        're-estimate after this much data time', 's', 0.1, 3600.0),
     _p('estimator.update_min_growth', 'node', 'update_min_growth',
-       'and once the samples grew by this fraction since the last estimate', '', 0.0, 1.0),
+       'and once the samples grew by this fraction since the last estimate (the bag command: '
+       f'at least {BAG_UPDATE_MIN_GROWTH:g})', '', 0.0, 1.0),
     _p('estimator.max_samples', 'node', 'max_samples',
        'motion samples kept (oldest dropped first)', 'samples', 10, 1000000),
     _p('estimator.outlier_iterations', 'estimator', 'outlier_iterations',

@@ -48,15 +48,17 @@ def flaser_scans(path: Path, limit: int | None = None
                 return
 
 
-#: A point this close to a reference point is aligned (see :func:`aligned_fraction`) [m].
-ALIGNED_M = 0.05
+#: Point-to-point distances are truncated at this in :func:`alignment_cost` [m].
+ALIGNMENT_TRUNCATION_M = 0.05
 
 
-def aligned_fraction(reference, current, pose) -> float:
-    """Fraction of ``current``'s points that ``pose`` (x, y, θ of current in reference's
-    frame) puts within :data:`ALIGNED_M` of a point of ``reference`` (both PreparedScans):
-    what the scans themselves say of a pose, where the corrected poses are in doubt."""
+def alignment_cost(reference, current, pose) -> float:
+    """Mean of min(d, :data:`ALIGNMENT_TRUNCATION_M`)² over ``current``'s points, d the
+    distance of a point moved by ``pose`` (x, y, θ of current in reference's frame) to the
+    nearest point of ``reference`` (both PreparedScans) [m²]: what the scans themselves say
+    of a pose, independently of PL-ICP's metric, where the corrected poses are in doubt."""
     ref = reference.points_xy_m[:, 0] + 1j * reference.points_xy_m[:, 1]
     cur = current.points_xy_m[:, 0] + 1j * current.points_xy_m[:, 1]
     moved = cur * complex(math.cos(pose[2]), math.sin(pose[2])) + complex(pose[0], pose[1])
-    return float(np.mean(np.min(np.abs(moved[:, None] - ref[None, :]), axis=1) < ALIGNED_M))
+    nearest = np.min(np.abs(moved[:, None] - ref[None, :]), axis=1)
+    return float(np.mean(np.minimum(nearest, ALIGNMENT_TRUNCATION_M) ** 2))

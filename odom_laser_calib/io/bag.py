@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
+from odom_laser_calib.config import BAG_UPDATE_MIN_GROWTH
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample
@@ -33,6 +34,9 @@ from odom_laser_calib.pipeline.frontend import Logger, no_log
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 LASER_SCAN_TYPE = 'sensor_msgs/msg/LaserScan'
+#: The readers of io/cdr.py, by the full type name of the messages they read.
+_CDR_PARSERS = {LASER_SCAN_TYPE: cdr.parse_laser_scan, ODOMETRY_TYPE: cdr.parse_odometry,
+                JOINT_STATE_TYPE: cdr.parse_joint_state}
 #: Progress callback: (messages read, messages in total on the topics read, samples so far).
 Progress = Callable[[int, int, int], None]
 #: Messages between progress callbacks.
@@ -185,12 +189,11 @@ def _messages(reader: Any, connections: list[Any], path: Path) -> Iterator[tuple
     deserialize = reader.deserialize
     # rosbag2 holds CDR: the three input types are read by io/cdr.py, anything it cannot
     # read (and ROS 1's serialisation) by rosbags.
-    parsers = {c.id: cdr.PARSERS.get(c.msgtype.rsplit('/', 1)[-1]) for c in connections} \
-        if reader.is2 else {}
+    parsers = _CDR_PARSERS if reader.is2 else {}
     while True:
         try:
             connection, _log_ns, raw = next(iterator)
-            parse = parsers.get(connection.id)
+            parse = parsers.get(connection.msgtype)
             msg = None
             if parse is not None:
                 try:
@@ -274,27 +277,36 @@ def _feed(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: st
     return _Feed(messages, timings)
 
 
+def bag_configs(configs: dict[str, Any], *,
+                update_min_growth: float = BAG_UPDATE_MIN_GROWTH) -> dict[str, Any]:
+    """``configs`` as a bag is calibrated with: re-estimating once the samples grew by
+    ``update_min_growth`` or ``estimator.update_min_growth``, whichever is larger (see
+    :data:`~odom_laser_calib.config.BAG_UPDATE_MIN_GROWTH`)."""
+    node = configs['node']
+    growth = max(node.update_min_growth, update_min_growth)
+    return {**configs, 'node': replace(node, update_min_growth=growth)}
+
+
 def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
                   odom_topic: str = '/odom', scan_topic: str = '/scan',
                   joint_states_topic: str = '/joint_states', progress: Progress | None = None,
-                  log: Logger = no_log) -> BagCalibration:
+                  log: Logger = no_log,
+                  update_min_growth: float = BAG_UPDATE_MIN_GROWTH) -> BagCalibration:
     """Run the node's pipeline over a bag and take the final estimate.
 
     ``configs`` is :func:`~odom_laser_calib.parameters.build_configs`'s mapping; its
     ``odometry.source`` says whether ``odom_topic`` (nav_msgs/Odometry) or
     ``joint_states_topic`` (sensor_msgs/JointState, with the configured wheel joint names) is
     read, with ``scan_topic`` (sensor_msgs/LaserScan). The final estimate is refined when
-    ``estimator.refine_on_save`` is true, as ``~/save`` does. The live re-estimates wait for
-    ``NodeConfig.bag_update_min_growth`` of growth at least. ``progress`` is called every
+    ``estimator.refine_on_save`` is true, as ``~/save`` does. The pipeline re-estimates as
+    :func:`bag_configs` says. ``progress`` is called every
     :data:`PROGRESS_EVERY` messages and at the end. Raises BagError subclasses for unusable
     bags and the estimator's CalibrationError (e.g. DegenerateDataError) when the data
     cannot be calibrated.
     """
     p = Path(path)
-    node = configs['node']
-    growth = max(node.update_min_growth, node.bag_update_min_growth)
-    configs = {**configs, 'node': replace(node, update_min_growth=growth)}
-    calibrator = Calibrator(configs, threaded=False, log=log)
+    calibrator = Calibrator(bag_configs(configs, update_min_growth=update_min_growth),
+                            threaded=False, log=log)
     feed = _feed(p, calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
                  joint_states_topic=joint_states_topic, progress=progress)
     node = calibrator.node_config

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
+import odom_laser_calib.io.bag as bag_module
 from odom_laser_calib.cli.bag import ProgressBar
 from odom_laser_calib.cli.main import EXIT_BAD_INPUT, EXIT_OK, EXIT_UNSOLVABLE, main
 from odom_laser_calib.core.likelihood import PARAM_NAMES
@@ -20,6 +21,7 @@ from odom_laser_calib.io.bag import (
     MissingTopicError,
     UnusableMessagesError,
     WrongMessageTypeError,
+    bag_configs,
     calibrate_bag,
     default_output_directory,
 )
@@ -80,14 +82,11 @@ def test_bag_calibrates_to_the_ground_truth(bags, stream, fmt):
 
 def test_bag_gives_the_live_pipelines_estimate(bags, stream):
     """The same Calibrator fed the events directly, with the float32 fields LaserScan has,
-    and re-estimating at the bag's cadence (``NodeConfig.bag_update_min_growth``)."""
+    and re-estimating at the bag's cadence (``bag_configs``)."""
     def f32(v: float) -> float:
         return float(np.float32(v))
 
-    configs = build_configs({})
-    node = configs['node']
-    configs['node'] = dataclasses.replace(node, update_min_growth=node.bag_update_min_growth)
-    calibrator = Calibrator(configs, threaded=False)
+    calibrator = Calibrator(bag_configs(build_configs({})), threaded=False)
     for ev in stream:
         if isinstance(ev, OdomEvent):
             calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
@@ -103,6 +102,36 @@ def test_bag_gives_the_live_pipelines_estimate(bags, stream):
     assert run.result.n_samples == live.n_samples
     diff = (run.result.estimate.params - live.estimate.params) / live.estimate.std
     assert np.all(np.abs(diff) < SAME_AS_LIVE_TOL_SIGMA), diff
+
+
+def test_bag_reads_its_input_messages_from_their_bytes(bags, monkeypatch):
+    """rosbag2 messages of the three input types go through io/cdr.py, not rosbags'
+    deserialiser (the whole point: 2-3 s of a 20-minute bag)."""
+    calls = {name: 0 for name in bag_module._CDR_PARSERS}
+
+    def counting(name, parse):
+        def wrapper(data):
+            calls[name] += 1
+            return parse(data)
+        return wrapper
+
+    monkeypatch.setattr(bag_module, '_CDR_PARSERS', {
+        name: counting(name, parse) for name, parse in bag_module._CDR_PARSERS.items()})
+    run = calibrate_bag(bags['mcap'], build_configs({}))
+    assert calls[bag_module.ODOMETRY_TYPE] == run.messages['/odom'] > 0
+    assert calls[bag_module.LASER_SCAN_TYPE] == run.messages['/scan'] > 0
+
+
+def test_bytes_io_cdr_cannot_read_go_to_rosbags(bags, monkeypatch):
+    """Bytes io/cdr.py refuses are read by rosbags instead: the same estimate."""
+    def refuse(data):
+        raise bag_module.cdr.CdrError('refused by the test')
+
+    expected = calibrate_bag(bags['sqlite3'], build_configs({})).result.estimate.params
+    monkeypatch.setattr(bag_module, '_CDR_PARSERS',
+                        {name: refuse for name in bag_module._CDR_PARSERS})
+    got = calibrate_bag(bags['sqlite3'], build_configs({})).result.estimate.params
+    np.testing.assert_array_equal(got, expected)
 
 
 def test_joint_states_source(bags, stream):

@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
-from carmen import DATA_DIR, aligned_fraction, flaser_scans
+from carmen import DATA_DIR, alignment_cost, flaser_scans
 
 from odom_laser_calib.config import IcpConfig
 from odom_laser_calib.core import se2
@@ -55,10 +55,14 @@ RESTART_AGREE_M = 0.02
 REFUSED_UNDETERMINED_MIN = 0.6
 ACCEPTED_DETERMINED_MIN = 0.85
 
-#: Accepted matches this far from the corrected relative pose are put to the scans.
+#: Accepted matches this far from the corrected relative pose are put to the scans [m].
 DISAGREE_M = 0.05
-#: Of those, at least this fraction must align the scans at least as well as the corrected
-#: pose does (measured 2026-12-17: Intel 99 of 101, ACES 82 of 85).
+#: ... which must align the scans better than the corrected pose does, and better than the
+#: mean of the match shifted this far along ±x and ±y [m] ...
+SHIFT_M = 0.03
+#: ... in at least this fraction of those pairs (measured 2026-12-17: Intel 100 of 101, ACES
+#: 80 of 85; the matches moved 4 cm, in a direction that varies from pair to pair: Intel 68,
+#: ACES 33).
 SCANS_SIDE_WITH_US_MIN = 0.9
 
 CONFIG = IcpConfig()
@@ -137,10 +141,11 @@ def test_poor_guesses(name):
     assert wrong <= max_wrong * (len(refs) - 1)
 
 
-def _restarts_agree(ref, cur, solution: plicp.MatchResult) -> bool:
+def _restarts_agree(ref, cur, solution: plicp.MatchResult) -> bool | None:
     """Whether matches restarted from ``solution`` ± :data:`RESTART_OFFSET_M` along its weakest
     direction (the largest eigenvector of its translation covariance) end within
-    :data:`RESTART_AGREE_M` of each other: the scans pull the pose back, so they determine it."""
+    :data:`RESTART_AGREE_M` of each other: the scans pull the pose back, so they determine it.
+    None when a restart fails (the pair then says nothing either way)."""
     _, vectors = np.linalg.eigh(solution.covariance[:2, :2])
     ends = []
     for sign in (1.0, -1.0):
@@ -148,7 +153,7 @@ def _restarts_agree(ref, cur, solution: plicp.MatchResult) -> bool:
         start[:2] += sign * RESTART_OFFSET_M * vectors[:, 1]
         result = plicp.match(ref, cur, start, NO_DEGENERACY_TEST)
         if not result.ok:
-            return False
+            return None
         ends.append(result.pose)
     return math.hypot(*(ends[0][:2] - ends[1][:2])) < RESTART_AGREE_M
 
@@ -156,9 +161,10 @@ def _restarts_agree(ref, cur, solution: plicp.MatchResult) -> bool:
 @pytest.mark.parametrize('name', LOGS)
 def test_pairs_refused_as_degenerate_are_undetermined(name):
     """"degenerate_geometry" means the scans do not fix the pose: matches of the refused
-    pairs (the test off) do not come back together from restarts 5 cm apart along the
-    weakest direction, while those of the accepted pairs do. So the refusals are not a
-    matter of taste, and a looser test would accept poses the scans leave open."""
+    pairs (the test off) do not come back together from restarts 5 cm either side along the
+    weakest direction, while those of the accepted pairs do (pairs where a restart fails
+    are left out). So the refusals are not a matter of taste, and a looser test would accept
+    poses the scans leave open."""
     refs, poses = _load(name)
     refused, accepted = [], []
     for i in range(1, len(refs)):
@@ -168,7 +174,10 @@ def test_pairs_refused_as_degenerate_are_undetermined(name):
             accepted.append(_restarts_agree(refs[i - 1], refs[i], result))
         elif result.failure == 'degenerate_geometry':
             unchecked = plicp.match(refs[i - 1], refs[i], truth, NO_DEGENERACY_TEST)
-            refused.append(unchecked.ok and _restarts_agree(refs[i - 1], refs[i], unchecked))
+            if unchecked.ok:
+                refused.append(_restarts_agree(refs[i - 1], refs[i], unchecked))
+    refused = [agree for agree in refused if agree is not None]
+    accepted = [agree for agree in accepted if agree is not None]
     assert len(refused) >= 10 and len(accepted) >= 0.9 * (len(refs) - 1)
     undetermined = 1.0 - float(np.mean(refused))
     assert undetermined >= REFUSED_UNDETERMINED_MIN, f'{undetermined:.0%} of {len(refused)}'
@@ -178,10 +187,13 @@ def test_pairs_refused_as_degenerate_are_undetermined(name):
 @pytest.mark.parametrize('name', LOGS)
 def test_where_we_leave_the_corrected_poses_the_scans_side_with_us(name):
     """The corrected poses are a SLAM's, as weakly constrained along a corridor as a scan
-    matcher: where an accepted match is more than 5 cm from them, the scans must say the
-    match is right, i.e. it puts at least as many points onto the reference scan."""
+    matcher. Where an accepted match is more than 5 cm from them, the scans must side with
+    the match: by a point-to-point cost that is not PL-ICP's, it aligns them better than the
+    corrected pose, and it is a minimum (shifted 3 cm either way along x and y, it aligns
+    them worse on average). A match 4 cm off fails this on most of those pairs."""
     refs, poses = _load(name)
     disagree = sided = 0
+    shifts = [np.array(v) for v in ((SHIFT_M, 0, 0), (-SHIFT_M, 0, 0), (0, SHIFT_M, 0), (0, -SHIFT_M, 0))]
     for i in range(1, len(refs)):
         truth = se2.between(poses[i - 1], poses[i])
         result = plicp.match(refs[i - 1], refs[i], truth, CONFIG)
@@ -189,6 +201,8 @@ def test_where_we_leave_the_corrected_poses_the_scans_side_with_us(name):
             continue
         disagree += 1
         ref, cur = refs[i - 1].scan, refs[i].scan
-        sided += aligned_fraction(ref, cur, result.pose) >= aligned_fraction(ref, cur, truth)
+        cost = alignment_cost(ref, cur, result.pose)
+        around = np.mean([alignment_cost(ref, cur, result.pose + shift) for shift in shifts])
+        sided += cost <= alignment_cost(ref, cur, truth) and cost <= around
     assert disagree > 0
     assert sided >= SCANS_SIDE_WITH_US_MIN * disagree, f'{sided} of {disagree}'

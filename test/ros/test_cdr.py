@@ -14,8 +14,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from ros_harness import Harness
 from sensor_msgs.msg import JointState, LaserScan
 
-from odom_laser_calib.pipeline.messages import joint_state_wheels, laser_scan_to_data, odometry_pose
 from odom_laser_calib.io.cdr import CdrError, parse_joint_state, parse_laser_scan, parse_odometry
+from odom_laser_calib.pipeline.messages import joint_state_wheels, laser_scan_to_data, odometry_pose
 from odom_laser_calib.ros.cdr import read_message
 
 #: Frame names of 0 to 8 bytes and a multi-byte UTF-8 one: every alignment after the string.
