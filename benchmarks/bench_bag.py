@@ -74,8 +74,8 @@ def main() -> None:
     ap.add_argument('--bag-growth', type=float, default=BAG_UPDATE_MIN_GROWTH,
                     help='re-estimate once the samples grew by this fraction, at least '
                     '(the bag command: %(default)s)')
-    ap.add_argument('--keep', default=None, help='write the bag into this directory and keep it (a later run with the same '
-                    'options reuses it)')
+    ap.add_argument('--keep', default=None, help='write the bag into this directory and keep '
+                    'it (a later run with the same options reuses it)')
     args = ap.parse_args()
 
     scanner = {} if args.scanner == '360' else {**LIDAR_270_40HZ, 'scan_rate_hz': args.scan_rate}

@@ -6,8 +6,9 @@ The messages go, in bag order (log time), into the node's very pipeline, a
 times everything by header stamps, so a bag gives what the live node would have given, only
 as fast as the machine allows. No rclpy: rosbag2 messages of the three input types are read
 from their CDR bytes by :mod:`odom_laser_calib.io.cdr` (the node's reader), anything else by
-``rosbags`` (same field names as rclpy's), and converted here the way :mod:`odom_laser_calib.ros.conversions` converts
-rclpy's, with the node's input checks (frames, finite values), counted by the same reasons.
+``rosbags`` (same field names as rclpy's), and converted here the way
+:mod:`odom_laser_calib.ros.conversions` converts rclpy's, with the node's input checks
+(frames, finite values), counted by the same reasons.
 
 Entry points: :func:`calibrate_bag` (read, feed, final estimate) and :func:`save_bag_outputs` (the files
 ``~/save`` writes). Every failure is a :class:`BagError` (a CalibrationError) saying what is
@@ -27,16 +28,11 @@ from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io import cdr
+from odom_laser_calib.io.cdr import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
 from odom_laser_calib.io.outputs import save_outputs
 from odom_laser_calib.pipeline.calibrator import CalibrationContext, Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
 
-ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
-JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
-LASER_SCAN_TYPE = 'sensor_msgs/msg/LaserScan'
-#: The readers of io/cdr.py, by the full type name of the messages they read.
-_CDR_PARSERS = {LASER_SCAN_TYPE: cdr.parse_laser_scan, ODOMETRY_TYPE: cdr.parse_odometry,
-                JOINT_STATE_TYPE: cdr.parse_joint_state}
 #: Progress callback: (messages read, messages in total on the topics read, samples so far).
 Progress = Callable[[int, int, int], None]
 #: Messages between progress callbacks.
@@ -189,7 +185,7 @@ def _messages(reader: Any, connections: list[Any], path: Path) -> Iterator[tuple
     deserialize = reader.deserialize
     # rosbag2 holds CDR: the three input types are read by io/cdr.py, anything it cannot
     # read (and ROS 1's serialisation) by rosbags.
-    parsers = _CDR_PARSERS if reader.is2 else {}
+    parsers = cdr.PARSERS if reader.is2 else {}
     while True:
         try:
             connection, _log_ns, raw = next(iterator)
@@ -199,7 +195,7 @@ def _messages(reader: Any, connections: list[Any], path: Path) -> Iterator[tuple
                 try:
                     msg = parse(raw)
                 except cdr.CdrError:
-                    msg = None
+                    pass
             if msg is None:
                 msg = deserialize(raw, connection.msgtype)
         except StopIteration:

@@ -5,9 +5,10 @@ rclpy turns every message into Python objects field by field: for 40 Hz × 1081-
 nothing with them: 8.8 % with the deserialisation, 4.5 % without; benchmarks/bench_node.py).
 The node subscribes with ``raw=True`` and reads only the fields the calibration uses, the
 ranges as one numpy view; the bag command reads rosbag2 messages the same way (rosbags'
-deserialiser, like rclpy's, builds every field: 2-3 s of a 20-minute bag). The result has the attribute paths of the message
-(``msg.header.stamp.sec``, ``msg.pose.pose.orientation.w``, ``msg.ranges``), so the
-pipeline's duck-typed readers (:mod:`odom_laser_calib.pipeline.messages`) take either.
+deserialiser, like rclpy's, builds every field: 2-3 s of a 20-minute bag). The result has
+the attribute paths of the message (``msg.header.stamp.sec``, ``msg.pose.pose.orientation.w``,
+``msg.ranges``), so the pipeline's duck-typed readers (:mod:`odom_laser_calib.pipeline.messages`)
+take either.
 
 The layout is the OMG CDR of ROS 2's rmw implementations (XCDR1, plain, either byte order):
 a 4-byte encapsulation header, then the fields in order, each primitive aligned to its size
@@ -187,6 +188,10 @@ def parse_joint_state(data: bytes) -> JointStateFields:
     return JointStateFields(header, names, position)
 
 
-#: The parser of each message type this module reads, by type name.
+LASER_SCAN_TYPE = 'sensor_msgs/msg/LaserScan'
+ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
+JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
+#: The parser of each message type this module reads, by its full ROS type name.
 PARSERS: dict[str, Callable[[bytes], Any]] = {
-    'LaserScan': parse_laser_scan, 'Odometry': parse_odometry, 'JointState': parse_joint_state}
+    LASER_SCAN_TYPE: parse_laser_scan, ODOMETRY_TYPE: parse_odometry,
+    JOINT_STATE_TYPE: parse_joint_state}

@@ -8,6 +8,9 @@ from rclpy.serialization import deserialize_message
 
 from odom_laser_calib.io.cdr import PARSERS, CdrError
 
+#: io/cdr.py's parsers by the class name of rclpy's message types (``LaserScan``).
+_BY_CLASS_NAME = {name.rsplit('/', 1)[-1]: parse for name, parse in PARSERS.items()}
+
 __all__ = ['CdrError', 'read_message']
 
 
@@ -15,7 +18,7 @@ def read_message(data: bytes, msg_type: type) -> Any:
     """The message ``data`` serialises, read by :mod:`odom_laser_calib.io.cdr`'s parser for
     ``msg_type`` (LaserScan, Odometry, JointState), else by rclpy's ``deserialize_message``
     (another encapsulation, another type). Raises CdrError when neither can read it."""
-    parse = PARSERS.get(msg_type.__name__)
+    parse = _BY_CLASS_NAME.get(msg_type.__name__)
     if parse is not None:
         try:
             return parse(data)

@@ -29,6 +29,7 @@ import numpy as np
 import yaml
 
 from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.io.cdr import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
 from odom_laser_calib.sim import Event, JointEvent, OdomEvent, ScanEvent, SimConfig, SimStream
 from odom_laser_calib.sim.config import POSE_COVARIANCE_DIAG, TWIST_COVARIANCE_DIAG
 
@@ -38,9 +39,6 @@ ODOMETRY_SOURCES: tuple[str, ...] = ('odom', 'joint_states', 'both')
 #: custom_data key (rosbag2) of the ground truth.
 TRUTH_KEY = 'odom_laser_calib.truth'
 ODOM_TOPIC, JOINT_STATES_TOPIC, SCAN_TOPIC = '/odom', '/joint_states', '/scan'
-ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
-JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
-LASER_SCAN_TYPE = 'sensor_msgs/msg/LaserScan'
 
 
 class SimBagError(CalibrationError):
