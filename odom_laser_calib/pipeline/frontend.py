@@ -1,7 +1,8 @@
 """The front end of the pipeline (cheap, runs in the subscription callbacks).
 
 :class:`Frontend` checks each input stream's stamps (:class:`StampGuard`), buffers wheel
-angles, holds each scan until odometry covers its sweep, and selects keyframes, emitting
+angles, holds each scan until the wheel angles' interpolant is final over its sweep (a few
+odometry messages later), and selects keyframes, emitting
 :class:`KeyframeJob` s for the ICP worker
 (:class:`~odom_laser_calib.pipeline.collector.SampleCollector`). Every rejection is counted
 by its reason.
@@ -26,13 +27,16 @@ from numpy.typing import NDArray
 from odom_laser_calib.config import InputConfig, KeyframeConfig, OdometryConfig
 from odom_laser_calib.core.odometry import merge_similar_steps
 from odom_laser_calib.matching.scan import LaserScanData, scan_problem
-from odom_laser_calib.pipeline.keyframes import Decision, KeyframeSelector
+from odom_laser_calib.pipeline.keyframes import Decision, KeyframeSelector, MessageAlignment
 from odom_laser_calib.pipeline.odom_buffer import (
     OdometryCoverageError,
     OdometryGapError,
     WheelAnglesFromPoses,
     WheelOdometryBuffer,
 )
+
+#: Scans dropped for too slow odometry are logged the first time and every this many.
+SLOW_LOG_EVERY = 1000
 
 #: Log callback: (severity 'info' | 'warn', message).
 Logger = Callable[[str, str], None]
@@ -166,6 +170,11 @@ class RateMonitor:
                 self._since_renew = 0
         self._last_ns = stamp_ns
 
+    @property
+    def period_ns(self) -> float | None:
+        """The median period [ns] (None until ``renew`` periods were seen)."""
+        return self._median_ns
+
     def restart(self) -> None:
         """After a time jump: forget the last stamp (the period is kept)."""
         self._last_ns = None
@@ -184,10 +193,13 @@ class Frontend:
         self._margin_ns = int(round(margin_s * 1e9))
         self._inputs = inputs
         self._buffer = WheelOdometryBuffer(max_gap_s=odometry.max_gap_s,
-                                           buffer_s=odometry.buffer_s)
+                                           buffer_s=odometry.buffer_s,
+                                           max_gap_periods=odometry.max_gap_periods,
+                                           max_substep_s=odometry.max_substep_s)
         self._poses = WheelAnglesFromPoses(nominal_wheel_radius_m=odometry.nominal_wheel_radius_m,
                                            nominal_wheel_base_m=odometry.nominal_wheel_base_m)
         self._selector = KeyframeSelector(keyframes)
+        self._alignment = MessageAlignment()
         self._pending: deque[LaserScanData] = deque()
         self._guards = {k: StampGuard(inputs.time_jump_messages) for k in ('odometry', 'scan')}
         self._rates = {k: RateMonitor() for k in ('odometry', 'scan')}
@@ -205,22 +217,26 @@ class Frontend:
         """Forget odometry, pending scans, the stamps and the keyframe chain (not the counts)."""
         self._buffer.clear()
         self._poses.reset()
-        self._selector.reset()
+        self._new_chain()
         self._pending.clear()
         for guard in self._guards.values():
             guard.reset()
         for rate in self._rates.values():
             rate.restart()
 
+    def _new_chain(self) -> None:
+        self._selector.reset()
+        self._alignment.reset()
+
     def restart_chain(self) -> None:
         """The next keyframe starts a new chain (after a freeze, a reset)."""
-        self._selector.reset()
+        self._new_chain()
 
     def resume_from(self, job: KeyframeJob | None) -> None:
         """The next keyframe is judged against ``job``'s scan (the later ones were dropped),
         or starts a new chain when there is none."""
         if job is None:
-            self._selector.reset()
+            self._new_chain()
         else:
             self._selector.accept(job.scan.stamp_ns, job.wheels_rad)
 
@@ -265,7 +281,7 @@ class Frontend:
             self.counts['scan_beam_count_changed'] += 1
             self._log('warn', f'LaserScan beam count changed from {self._beams} to '
                       f'{scan.n_beams}: the keyframe chain restarts with the new scans')
-            self._selector.reset()
+            self._new_chain()
         self._beams = scan.n_beams
         self._pending.append(scan)
         return self._drain()
@@ -305,10 +321,13 @@ class Frontend:
         wait_ns = int(self._odometry.max_wait_s * 1e9)
         newest = self._pending[-1].stamp_ns if self._pending else 0
         while self._pending:
+            if self._odometry_too_slow():
+                self._pending.popleft()
+                continue
             scan = self._pending[0]
             end = sweep_end_ns(scan)
-            latest = self._buffer.latest_ns
-            if latest is None or latest < end + self._margin_ns:
+            settled = self._buffer.settled_ns  # the interpolant is final up to here
+            if settled is None or settled < end + self._margin_ns:
                 if newest - scan.stamp_ns > wait_ns:
                     self._pending.popleft()
                     self.counts['scan_odometry_timeout'] += 1
@@ -320,14 +339,26 @@ class Frontend:
                 jobs.append(job)
         return jobs
 
+    def _aligned(self, stamp_ns: int, decision: Decision) -> bool:
+        """Whether a keyframe (or a chain's first) may be taken at this scan: any, unless
+        the odometry is slower than ``odometry.keyframe_alignment_period`` (then only near a
+        message, :class:`~odom_laser_calib.pipeline.keyframes.MessageAlignment`)."""
+        period_ns = self._buffer.median_period_ns
+        if decision is Decision.STATIONARY or period_ns is None or \
+                period_ns * 1e-9 <= self._odometry.keyframe_alignment_period_s:
+            return True
+        return self._alignment.allows(
+            stamp_ns, message_distance_ns=self._buffer.message_distance_ns(stamp_ns),
+            scan_period_ns=self._rates['scan'].period_ns, odometry_period_ns=period_ns)
+
     def _select(self, scan: LaserScanData, end_ns: int) -> KeyframeJob | None:
         try:
             wheels = self._buffer.at(scan.stamp_ns)
             r_l, r_r, b = self.wheel_params
             decision = self._selector.consider(scan.stamp_ns, wheels, radius_left_m=r_l,
                                                radius_right_m=r_r, wheel_base_m=b)
-            if decision is Decision.SKIP:  # most scans: no sweep path needed
-                return None
+            if decision is Decision.SKIP or not self._aligned(scan.stamp_ns, decision):
+                return None  # most scans: no sweep path needed
             times, wheels_path = self._buffer.path(scan.stamp_ns - self._margin_ns,
                                                    end_ns + self._margin_ns)
         except OdometryCoverageError:
@@ -335,20 +366,44 @@ class Frontend:
             return None
         except OdometryGapError:
             self.counts['scan_odometry_gap'] += 1
-            self._selector.reset()
+            self._new_chain()
             return None
         reference = self._selector.reference
         self._selector.accept(scan.stamp_ns, wheels)  # the next scan is judged against this one
+        self._alignment.reset()
         steps = np.zeros((0, 3))
         reference_ns = None
         if decision is Decision.KEYFRAME:
-            try:
-                steps = merge_similar_steps(self._buffer.steps(reference.stamp_ns, scan.stamp_ns),
-                                            tolerance_rad=self._odometry.merge_tolerance_rad)
-                reference_ns = reference.stamp_ns
-            except (OdometryGapError, OdometryCoverageError) as exc:
-                self.counts['interval_odometry_gap'] += 1
-                self._log('warn', f'keyframe interval dropped: {exc}')
+            interval = self._interval_steps(reference.stamp_ns, scan.stamp_ns)
+            if interval is None:
                 decision = Decision.FIRST
+            else:
+                steps, reference_ns = interval, reference.stamp_ns
         return KeyframeJob(decision, scan, reference_ns, steps, times, wheels_path, wheels,
                            self._margin_ns * 1e-9)
+
+    def _odometry_too_slow(self) -> bool:
+        """True (the scan is counted and dropped, with a warning now and then) while the
+        odometry's median period exceeds ``odometry.max_period``."""
+        period_ns = self._buffer.median_period_ns
+        limit_s = self._odometry.max_period_s
+        if period_ns is None or period_ns * 1e-9 <= limit_s:
+            return False
+        self.counts['scan_odometry_too_slow'] += 1
+        if self.counts['scan_odometry_too_slow'] % SLOW_LOG_EVERY == 1:
+            self._log('warn', f'odometry at {1e9 / period_ns:.3g} Hz (median period '
+                      f'{period_ns * 1e-9:.3f} s, more than odometry.max_period {limit_s} s): the '
+                      'wheel speeds change too much between its messages to be interpolated, so '
+                      f'scans are dropped. Publish odometry at {1.0 / limit_s:.3g} Hz or faster')
+        return True
+
+    def _interval_steps(self, start_ns: int, end_ns: int) -> NDArray[np.float64] | None:
+        """The wheel sub-steps of a keyframe interval, merged; None (counted and logged) when
+        the interval spans a gap."""
+        try:
+            return merge_similar_steps(self._buffer.steps(start_ns, end_ns),
+                                       tolerance_rad=self._odometry.merge_tolerance_rad)
+        except (OdometryGapError, OdometryCoverageError) as exc:
+            self.counts['interval_odometry_gap'] += 1
+            self._log('warn', f'keyframe interval dropped: {exc}')
+            return None

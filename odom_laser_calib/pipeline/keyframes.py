@@ -6,11 +6,14 @@ current estimate), or when ``max_interval_s`` passed and the robot moved at all.
 stood still for ``max_interval_s`` renews the reference without a sample, so that stationary
 periods produce nothing. The selector only decides; :meth:`KeyframeSelector.accept` moves the
 reference, so that a keyframe the ICP queue had no room for does not break the chain.
+
+With odometry slower than the laser, :class:`MessageAlignment` holds a keyframe back to the
+scan nearest an odometry message: there the wheel angles are read, not interpolated.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 
 from odom_laser_calib.config import KeyframeConfig
@@ -64,3 +67,31 @@ class KeyframeSelector:
 
     def accept(self, stamp_ns: int, wheels_rad: tuple[float, float]) -> None:
         self._reference = Reference(int(stamp_ns), (float(wheels_rad[0]), float(wheels_rad[1])))
+
+
+@dataclass
+class MessageAlignment:
+    """Which scans may end a keyframe interval when odometry is slower than the laser.
+
+    Between odometry messages the wheel angles are interpolated (the simulated 5 Hz
+    odometry's spline is off by 0.25 mm RMS at a random time, 4 Hz by 0.4 mm); at a message
+    they are read. So a scan that would be a keyframe waits for the scan within half a scan
+    period of a message (the one nearest it), for at most one odometry period.
+    """
+
+    _waiting_since_ns: int | None = field(default=None)
+
+    def allows(self, stamp_ns: int, *, message_distance_ns: int, scan_period_ns: float | None,
+               odometry_period_ns: float | None) -> bool:
+        """Whether the scan stamped ``stamp_ns``, ``message_distance_ns`` from the nearest
+        odometry message, may be a keyframe (periods None: not known yet, any scan may)."""
+        if scan_period_ns is None or odometry_period_ns is None or \
+                odometry_period_ns <= scan_period_ns or message_distance_ns <= 0.5 * scan_period_ns:
+            return True
+        if self._waiting_since_ns is None:
+            self._waiting_since_ns = stamp_ns
+        return stamp_ns - self._waiting_since_ns >= odometry_period_ns
+
+    def reset(self) -> None:
+        """A keyframe was taken (or the chain restarts): the next one waits afresh."""
+        self._waiting_since_ns = None

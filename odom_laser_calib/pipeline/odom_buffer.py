@@ -2,21 +2,37 @@
 
 Both odometry sources end up here: JointState wheel positions directly, and nav_msgs/Odometry
 poses through :class:`WheelAnglesFromPoses`, which inverts the robot's own (nominal) odometry
-into wheel rotations. Between two messages the wheel speeds are taken as constant, so the
-angles are interpolated linearly and each message interval is one exact-arc sub-step of a
-motion sample. Times are message stamps in integer nanoseconds.
+into wheel rotations. Between two messages the angles follow a cubic spline (see
+:class:`WheelOdometryBuffer`): the wheel speeds change within an interval of slow odometry,
+so interpolating linearly and taking each interval as one arc at constant speeds is off
+(5 Hz odometry: radii +5σ after 300 s). Long intervals are cut into sub-steps along the
+spline, each nearly an exact arc. Times are message stamps in integer nanoseconds.
 """
 from __future__ import annotations
 
 import bisect
 import math
+import statistics
+from collections import deque
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from odom_laser_calib.config import OdometryConfig
 from odom_laser_calib.core.odometry import wheel_rotations_from_motion
 from odom_laser_calib.errors import CalibrationError
+
+#: The median period is taken over this many of the last periods ...
+PERIOD_WINDOW = 50
+#: ... from this many on (before, only ``max_gap_s`` makes a gap) ...
+MIN_PERIODS = 3
+#: ... and renewed every this many messages (at every one before).
+PERIOD_RENEW = 10
+#: The spline's slope at a message is solved over this many intervals on either side: the
+#: influence of the far ends falls by 2 − √3 ≈ 0.27 per interval.
+SPLINE_REACH = 3
 
 
 class OdometryCoverageError(CalibrationError):
@@ -36,14 +52,95 @@ class AppendResult:
     jump_back_s: float = 0.0
 
 
-class WheelOdometryBuffer:
-    """Time-ordered ``(stamp_ns, φ_L [rad], φ_R [rad])`` with gap bookkeeping."""
+#: Plain floats (for every scan) or arrays (for paths).
+Real = TypeVar('Real', float, NDArray[np.float64])
 
-    def __init__(self, *, max_gap_s: float, buffer_s: float) -> None:
+
+def hermite(u: Real, h: Real, y0: Real, y1: Real, m0: Real, m1: Real) -> Real:
+    """The cubic Hermite interpolant at ``u = (t − t0) / h`` in [0, 1] with values ``y0, y1``
+    and slopes ``m0, m1`` (per unit of t) at its ends (de Boor, *A Practical Guide to
+    Splines*, 2001, ch. IV). Floats or broadcasting arrays alike."""
+    u2 = u * u
+    u3 = u2 * u
+    return ((2.0 * u3 - 3.0 * u2 + 1.0) * y0 + (u3 - 2.0 * u2 + u) * (h * m0)
+            + (3.0 * u2 - 2.0 * u3) * y1 + (u3 - u2) * (h * m1))
+
+
+def bessel_slope(h0: float, s0: float, h1: float, s1: float) -> float:
+    """The slope at the middle of three points of the parabola through them, from the
+    slopes ``s0, s1`` of the intervals of lengths ``h0, h1`` before and after it
+    (Bessel's slope, de Boor 2001, ch. IV): exact for constant acceleration. 0 when the
+    wheel stood over either interval (``s == 0``): it stood at the point too, and the
+    parabola would make it roll backwards before it starts or after it stops."""
+    if s0 == 0.0 or s1 == 0.0:
+        return 0.0
+    return (h1 * s0 + h0 * s1) / (h0 + h1)
+
+
+def spline_slopes(h: list[int], s: list[float], first: float, last: float) -> list[float]:
+    """The slopes at the inner points of the C2 cubic spline through K + 1 points, from the
+    K interval lengths ``h`` and slopes ``s`` and the slopes ``first``, ``last`` at its ends
+    (de Boor 2001, ch. IV, the complete spline): at each inner point i, with ``h_{i−1}``
+    before and ``h_i`` after it, ``h_i m_{i−1} + 2 (h_{i−1} + h_i) m_i + h_{i−1} m_{i+1}
+    = 3 (h_i s_{i−1} + h_{i−1} s_i)``; a tridiagonal system, solved by elimination (plain
+    floats: this runs once per message)."""
+    n = len(h) - 1
+    upper: list[float] = []
+    rhs: list[float] = []
+    for i in range(1, n + 1):
+        left, right = h[i - 1], h[i]
+        b = 3.0 * (right * s[i - 1] + left * s[i])
+        if i == 1:
+            b -= right * first
+        if i == n:
+            b -= left * last
+        diag = 2.0 * (left + right)
+        if upper:  # eliminate the sub-diagonal entry ``right``
+            diag -= right * upper[-1]
+            b -= right * rhs[-1]
+        upper.append(left / diag)
+        rhs.append(b / diag)
+    m = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        m[i] = rhs[i] - (upper[i] * m[i + 1] if i + 1 < n else 0.0)
+    return m
+
+
+class WheelOdometryBuffer:
+    """Time-ordered ``(stamp_ns, φ_L [rad], φ_R [rad])`` with gap bookkeeping.
+
+    Between messages each wheel's angle follows a cubic (Hermite) with the slope at each
+    message of the C2 cubic spline through the messages within :data:`SPLINE_REACH` of it
+    (:func:`spline_slopes`), cut where the wheel stood over an interval (slope 0 beside it,
+    :func:`bessel_slope`) or at a gap (the slope of the one interval beside it), its far ends
+    at Bessel's slope. It is exact for constant wheel accelerations, where linear
+    interpolation is off by up to ``a h² / 8`` (3 mm of wheel travel at 0.6 m/s² with 5 Hz
+    odometry; 0.03 mm with 50 Hz, which keeps Bessel's slopes, see ``_fast``). With 2 Hz
+    simulated odometry the spline's travel over a 100 ms sweep after a message was off by
+    1.7 mm RMS, −0.1 mm on average, against 2.4 mm and −0.7 mm with Bessel's slopes alone
+    (they underestimate the speed where a ramp ends). A slope is final once
+    SPLINE_REACH + 1 newer messages arrived; the interpolant is final up to
+    :attr:`settled_ns`, provisional after it (Bessel's slopes).
+
+    A gap is an interval longer than ``max_gap_s`` and than ``max_gap_periods`` of the median
+    of the last :data:`PERIOD_WINDOW` periods (the stream's own rate).
+    """
+
+    def __init__(self, *, max_gap_s: float, buffer_s: float,
+                 max_gap_periods: float = OdometryConfig.max_gap_periods,
+                 max_substep_s: float = OdometryConfig.max_substep_s) -> None:
         self._max_gap_ns = int(max_gap_s * 1e9)
+        self._gap_periods = max_gap_periods
+        self._gap_ns = self._max_gap_ns
+        self._substep_ns = int(max_substep_s * 1e9)
         self._horizon_ns = int(buffer_s * 1e9)
         self._t: list[int] = []
         self._phi: list[tuple[float, float]] = []
+        #: The spline's slopes at the messages [rad/ns], once final.
+        self._slopes: list[tuple[float, float] | None] = []
+        self._periods: deque[int] = deque(maxlen=PERIOD_WINDOW)
+        self._since_median = 0
+        self._median_period_ns: float | None = None
 
     def __len__(self) -> int:
         return len(self._t)
@@ -52,9 +149,23 @@ class WheelOdometryBuffer:
     def latest_ns(self) -> int | None:
         return self._t[-1] if self._t else None
 
+    @property
+    def median_period_ns(self) -> float | None:
+        """The median of the last periods [ns] (None before MIN_PERIODS of them)."""
+        return self._median_period_ns
+
+    @property
+    def settled_ns(self) -> int | None:
+        """Up to this stamp the interpolant is final (the slopes after it wait for newer
+        messages); None before there is such a stamp."""
+        lag = SPLINE_REACH + 2
+        return self._t[-lag] if len(self._t) >= lag else None
+
     def clear(self) -> None:
+        """Forget the readings (not the stream's period)."""
         self._t.clear()
         self._phi.clear()
+        self._slopes.clear()
 
     def append(self, stamp_ns: int, left_rad: float, right_rad: float) -> AppendResult:
         """Add a reading; older data beyond the buffer length is dropped."""
@@ -62,66 +173,176 @@ class WheelOdometryBuffer:
             if stamp_ns == self._t[-1]:
                 return AppendResult(False, 'duplicate_stamp')
             return AppendResult(False, 'time_backwards', (self._t[-1] - stamp_ns) * 1e-9)
+        if self._t:
+            self._add_period(stamp_ns - self._t[-1])
         self._t.append(int(stamp_ns))
         self._phi.append((float(left_rad), float(right_rad)))
+        self._slopes.append(None)
+        settled = len(self._t) - SPLINE_REACH - 2  # now has every message its slope needs
+        if settled >= 0 and not self._fast():
+            self._slopes[settled] = (self._spline_slope(settled, 0),
+                                     self._spline_slope(settled, 1))
         cut = bisect.bisect_left(self._t, stamp_ns - self._horizon_ns)
         if cut > 0:
             del self._t[:cut]
             del self._phi[:cut]
+            del self._slopes[:cut]
         return AppendResult(True)
+
+    def _fast(self) -> bool:
+        """Messages at most ``max_substep_s`` apart keep Bessel's slopes: the spline would move
+        their angles by less than an encoder tick, at ten times the cost per message."""
+        return self._median_period_ns is not None and self._median_period_ns <= self._substep_ns
+
+    def _add_period(self, period_ns: int) -> None:
+        """Track the median period and the gap it makes (renewed every PERIOD_RENEW)."""
+        self._periods.append(period_ns)
+        self._since_median += 1
+        n = len(self._periods)
+        if n >= MIN_PERIODS and (n <= PERIOD_RENEW or self._since_median >= PERIOD_RENEW):
+            self._median_period_ns = median_ns = float(statistics.median(self._periods))
+            self._gap_ns = max(self._max_gap_ns, int(self._gap_periods * median_ns))
+            self._since_median = 0
+
+    def message_distance_ns(self, stamp_ns: int) -> int:
+        """How far ``stamp_ns`` is from the nearest message [ns] (the buffer is not empty)."""
+        i = bisect.bisect_left(self._t, stamp_ns)
+        return min(abs(self._t[k] - stamp_ns) for k in (i - 1, i) if 0 <= k < len(self._t))
 
     def covers(self, start_ns: int, end_ns: int) -> bool:
         return bool(self._t) and self._t[0] <= start_ns and end_ns <= self._t[-1]
 
     def at(self, stamp_ns: int) -> tuple[float, float]:
-        """Wheel angles at ``stamp_ns``, interpolated; raises OdometryCoverageError/GapError."""
-        return self._interval(stamp_ns, stamp_ns)[1][0]
+        """Wheel angles at ``stamp_ns``, interpolated; raises OdometryCoverageError/GapError.
+        Plain floats: this runs for every scan."""
+        i0, i1 = self._span(stamp_ns, stamp_ns)
+        if i0 == i1:
+            return self._phi[i0]
+        h = self._t[i1] - self._t[i0]
+        u = (stamp_ns - self._t[i0]) / h
+        (l0, r0), (l1, r1) = self._phi[i0], self._phi[i1]
+        (ml0, mr0), (ml1, mr1) = self._slope(i0), self._slope(i1)
+        return (float(hermite(u, h, l0, l1, ml0, ml1)), float(hermite(u, h, r0, r1, mr0, mr1)))
 
     def path(self, start_ns: int, end_ns: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Times ``(K + 1,)`` [ns] and wheel angles ``(K + 1, 2)`` [rad] from ``start_ns`` to
-        ``end_ns``: the messages in between, the ends interpolated. Raises OdometryGapError
-        over a gap, OdometryCoverageError outside the buffer."""
-        times, phis = self._interval(start_ns, end_ns)
-        t = np.asarray(times, dtype=np.int64)
-        phi = np.asarray(phis, dtype=float)
-        keep = np.concatenate([[True], np.diff(t) > 0])
-        return t[keep], phi[keep]
+        ``end_ns``: the messages in between and the ends, each piece longer than
+        ``max_substep_s`` cut into equal sub-steps, all on the interpolant. Raises
+        OdometryGapError over a gap, OdometryCoverageError outside the buffer."""
+        i0, i1 = self._span(start_ns, end_ns)
+        if start_ns == end_ns:
+            return np.array([start_ns], dtype=np.int64), np.array([self.at(start_ns)])
+        knots = np.asarray(self._t[i0:i1 + 1], dtype=np.int64)
+        ends = np.concatenate([[start_ns], knots[(knots > start_ns) & (knots < end_ns)],
+                               [end_ns]]).astype(np.int64)
+        t = cut_pieces(ends, self._substep_ns)
+        return t, self._interpolate(i0, knots, t)
 
     def steps(self, start_ns: int, end_ns: int) -> NDArray[np.float64]:
         """Sub-steps ``(K, 3)`` ``[Δφ_L, Δφ_R, Δt]`` from ``start_ns`` to ``end_ns``, one per
-        message interval (see :meth:`path`)."""
+        piece of :meth:`path`."""
         return path_steps(*self.path(start_ns, end_ns))
 
-    def _interval(self, start_ns: int, end_ns: int
-                  ) -> tuple[list[int], list[tuple[float, float]]]:
+    def _span(self, start_ns: int, end_ns: int) -> tuple[int, int]:
+        """Indices of the messages at or before ``start_ns`` and at or after ``end_ns`` (one
+        message when it is stamped ``start_ns == end_ns``); raises
+        OdometryCoverageError/GapError."""
         if not self.covers(start_ns, end_ns):
             have = f'[{self._t[0]}, {self._t[-1]}]' if self._t else 'nothing'
             raise OdometryCoverageError(f'odometry covers {have} ns, need [{start_ns}, {end_ns}]')
-        i0 = max(bisect.bisect_right(self._t, start_ns) - 1, 0)
-        i1 = min(bisect.bisect_left(self._t, end_ns), len(self._t) - 1)
-        span = self._t[i0:i1 + 1]
-        if len(span) > 1 and max(np.diff(span)) > self._max_gap_ns:
+        i0 = bisect.bisect_right(self._t, start_ns) - 1
+        i1 = bisect.bisect_left(self._t, end_ns)
+        widest = max((self._t[i + 1] - self._t[i] for i in range(i0, i1)), default=0)
+        if widest > self._gap_ns:
             raise OdometryGapError(
-                f'odometry has a gap of {max(np.diff(span)) * 1e-9:.3f} s (more than '
-                f'{self._max_gap_ns * 1e-9:.3f} s) between {start_ns} and {end_ns} ns')
-        times = [start_ns] + span[1:-1] + [end_ns] if len(span) > 1 else [start_ns, end_ns]
-        return times, [self._lerp(t) for t in times]
+                f'odometry has a gap of {widest * 1e-9:.3f} s (more than {self._gap_cause()}) '
+                f'between {start_ns} and {end_ns} ns')
+        return i0, i1
 
-    def _lerp(self, stamp_ns: int) -> tuple[float, float]:
-        i = bisect.bisect_left(self._t, stamp_ns)
-        if self._t[i] == stamp_ns:
-            return self._phi[i]
-        t0, t1 = self._t[i - 1], self._t[i]
-        w = (stamp_ns - t0) / (t1 - t0)
-        (l0, r0), (l1, r1) = self._phi[i - 1], self._phi[i]
-        return l0 + w * (l1 - l0), r0 + w * (r1 - r0)
+    def _gap_cause(self) -> str:
+        """The longest interval that is no gap, and which setting makes it so."""
+        if self._gap_ns > self._max_gap_ns:
+            median_s = self._median_period_ns * 1e-9
+            return (f'{self._gap_ns * 1e-9:.3f} s, odometry.max_gap_periods '
+                    f'{self._gap_periods:g} × the median period {median_s:.3f} s')
+        return f'odometry.max_gap {self._max_gap_ns * 1e-9:.3f} s'
+
+    def _slope(self, i: int) -> tuple[float, float]:
+        """dφ/dt at message ``i`` [rad/ns]: the spline's once final, else Bessel's."""
+        final = self._slopes[i]
+        return final if final is not None else (self._local_slope(i, 0),
+                                                self._local_slope(i, 1))
+
+    def _interval_slope(self, j: int, wheel: int) -> float | None:
+        """Slope of ``wheel`` (0 left, 1 right) over the interval from message j to j + 1
+        [rad/ns]; None when there is no such interval or it is a gap."""
+        if not 0 <= j < len(self._t) - 1:
+            return None
+        h = self._t[j + 1] - self._t[j]
+        return None if h > self._gap_ns else (self._phi[j + 1][wheel] - self._phi[j][wheel]) / h
+
+    def _local_slope(self, i: int, wheel: int) -> float:
+        """Bessel's slope at message i from the intervals beside it; the slope of the one
+        interval that is there and no gap; 0 with neither."""
+        before, after = self._interval_slope(i - 1, wheel), self._interval_slope(i, wheel)
+        if before is None or after is None:
+            return after if before is None and after is not None else (before or 0.0)
+        return bessel_slope(self._t[i] - self._t[i - 1], before, self._t[i + 1] - self._t[i],
+                            after)
+
+    def _spline_slope(self, k: int, wheel: int) -> float:
+        """The slope at message k of the C2 spline through the messages within SPLINE_REACH
+        of it that moving intervals join (no gap, the wheel turning), its ends at their local
+        slopes (so 0 beside a standing interval)."""
+        def moving(j: int) -> bool:
+            slope = self._interval_slope(j, wheel)
+            return slope is not None and slope != 0.0
+
+        lo, hi = k, k
+        while lo > k - SPLINE_REACH and moving(lo - 1):
+            lo -= 1
+        while hi < k + SPLINE_REACH and moving(hi):
+            hi += 1
+        if k in (lo, hi):
+            return self._local_slope(k, wheel)
+        h = [self._t[j + 1] - self._t[j] for j in range(lo, hi)]
+        s = [(self._phi[j + 1][wheel] - self._phi[j][wheel]) / h[j - lo] for j in range(lo, hi)]
+        inner = spline_slopes(h, s, self._local_slope(lo, wheel), self._local_slope(hi, wheel))
+        return inner[k - lo - 1]
+
+    def _interpolate(self, i0: int, knots: NDArray[np.int64], t: NDArray[np.int64]
+                     ) -> NDArray[np.float64]:
+        """Wheel angles ``(len(t), 2)`` on the interpolant at times ``t`` within ``knots``
+        (the messages ``i0 ..``)."""
+        j = np.clip(np.searchsorted(knots, t, side='right') - 1, 0, knots.size - 2)
+        phi = np.asarray(self._phi[i0:i0 + knots.size], dtype=float)
+        slope = np.asarray([self._slope(i0 + k) for k in range(knots.size)], dtype=float)
+        h = (knots[j + 1] - knots[j]).astype(float)[:, None]
+        u = ((t - knots[j]).astype(float))[:, None] / h
+        return hermite(u, h, phi[j], phi[j + 1], slope[j], slope[j + 1])
+
+
+def cut_pieces(times_ns: NDArray[np.int64], max_step_ns: int) -> NDArray[np.int64]:
+    """``times_ns`` (increasing) with every piece longer than ``max_step_ns`` cut into the
+    fewest equal parts no longer than it (``max_step_ns <= 0``: none cut)."""
+    if max_step_ns <= 0 or times_ns.size < 2:
+        return times_ns
+    length = np.diff(times_ns)
+    parts = np.maximum(-(-length // max_step_ns), 1)
+    if np.all(parts == 1):
+        return times_ns
+    piece = np.repeat(np.arange(length.size), parts)
+    k = np.arange(piece.size) - np.repeat(np.cumsum(parts) - parts, parts)
+    inner = times_ns[piece] + (length[piece] * k) // parts[piece]
+    return np.concatenate([inner, times_ns[-1:]]).astype(np.int64)
 
 
 def sub_path(times_ns: NDArray[np.int64], wheels_rad: NDArray[np.float64], start_ns: int,
              end_ns: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """The part ``[start_ns, end_ns]`` of a path (times ``(K,)`` increasing, wheel angles
-    ``(K, 2)``), its ends interpolated, as :meth:`WheelOdometryBuffer.path` gives it. The
-    path must cover the part (OdometryCoverageError otherwise)."""
+    ``(K, 2)``) as :meth:`WheelOdometryBuffer.path` gives it, its ends interpolated linearly
+    (the path's points are at most ``max_substep_s`` apart). The path must cover the part
+    (OdometryCoverageError otherwise)."""
     if not (times_ns[0] <= start_ns <= end_ns <= times_ns[-1]):
         raise OdometryCoverageError(f'the path covers [{times_ns[0]}, {times_ns[-1]}] ns, '
                                     f'need [{start_ns}, {end_ns}]')
