@@ -12,6 +12,8 @@
     odometry.right_wheel_joint: 'right_wheel_joint'  # JointState name of the right wheel joint (source joint_states)
     odometry.reliability: 'auto'  # QoS reliability of the odometry subscription: 'auto' (reliable; best effort once a best-effort publisher appears), 'reliable' or 'best_effort'
     odometry.max_gap: 0.25  # odometry messages farther apart are a gap; intervals spanning it are dropped [s]
+    odometry.max_gap_periods: 1.5  # and farther apart than this many of the stream median periods (a steady slow stream is not all gaps) [periods]
+    odometry.max_period: 0.25  # odometry whose median period is longer is refused (scans dropped, counted and warned about): its wheel speeds cannot be interpolated [s]
     odometry.max_wait: 5.0  # a scan waits this long (data time) for odometry covering its sweep [s]
     odometry.buffer: 10.0  # odometry kept in memory [s]
     odometry.merge_tolerance: 0.01  # odometry intervals of nearly equal wheel-speed ratio merge into one sub-step [rad]
@@ -42,7 +44,10 @@
     input.quaternion_norm_tolerance: 0.01  # odometry quaternions whose norm differs from 1 by more are rejected
     time_offset.estimate: true  # estimate the laser-odometry time offset (laser stamp minus capture time) with the six parameters
     time_offset.initial: 0.0  # time offset assumed until estimated (or for good with estimation off) [s]
-    time_offset.max: 0.2  # the time offset is searched within +/- this; odometry is kept this long around each keyframe [s]
+    time_offset.max: 0.3  # the time offset is searched within +/- this; odometry is kept this long around each keyframe; an estimate at its end is refused [s]
+    time_offset.max_std_inflation: 0.05  # the time offset is determined once estimating it inflates no parameter sigma by more than this fraction over a known offset
+    time_offset.drift_blocks: 4  # the final estimate checks the time offset on this many consecutive blocks of the drive (below 2: never) [blocks]
+    time_offset.drift_probability: 0.999  # the blocks say the time offset drifts when their chi2 is beyond this quantile
     input.timeout: 5.0  # a needed input silent this long (wall time) is reported missing, with its topic, publishers and what to set [s]
     base_frame: 'base_link'  # robot base frame; Odometry child_frame_id
     laser_frame: ''  # expected LaserScan frame_id ('' accepts any)

@@ -147,9 +147,26 @@ class OdometryConfig:
     #: JointState names of the wheel joints (source 'joint_states').
     left_wheel_joint: str = 'left_wheel_joint'
     right_wheel_joint: str = 'right_wheel_joint'
-    #: Consecutive odometry messages farther apart than this are a gap; an interval that spans
-    #: one is dropped [s].
+    #: Consecutive odometry messages farther apart than this, and than ``max_gap_periods`` of
+    #: the stream's median period, are a gap; an interval that spans one is dropped [s].
     max_gap_s: float = 0.25
+    #: ... the gap in periods: the messages of a steady slow stream (4 Hz, jittered) are no
+    #: gaps, while a lost one is (its interval is twice as long) [-].
+    max_gap_periods: float = 1.5
+    #: Between messages the wheel angles follow a cubic spline through them
+    #: (``pipeline.odom_buffer``); intervals longer than this are cut into equal sub-steps of
+    #: at most this along it, so that each is nearly an arc at constant wheel speeds, as the
+    #: model takes it (50 Hz odometry is used as it comes). With 5 Hz odometry, linear
+    #: interpolation and one arc per interval, the radii were +5σ off after 300 s [s].
+    max_substep_s: float = 0.02
+    #: Odometry with a median period longer than this (and than the laser's) ends keyframe
+    #: intervals only at the scan nearest an odometry message, waiting for it at most one
+    #: odometry period: there the wheel angles are read, not interpolated. With 5 Hz odometry
+    #: and 40 Hz scans the rotation noise fell from 0.041° to 0.030° and the radii's σ by
+    #: 10 %, with 16 % fewer samples; with 10 Hz odometry it gained nothing and cost 6 % of the
+    #: samples (``max_period_s`` or more: never) [s].
+    keyframe_alignment_period_s: float = 0.15
+    max_period_s: float = 0.25
     #: A scan waits for odometry to cover its sweep until newer scans are this much later;
     #: then it is dropped and counted [s]. Generous, so that data played faster than real
     #: time survives a busy moment (messages then arrive in bursts, odometry behind scans).
@@ -203,18 +220,21 @@ class PlausibilityConfig:
     fails it is reported with what to check and is saved only when forced.
 
     The bounds are wide: a calibrated robot differs from its nominal values by a few percent,
-    and a working scan matcher on a 2D laser has millimetre, sub-degree noise. Results beyond
-    them come from mismatched inputs (rates, stamps, frames, units), not from the robot.
+    and wheels and laser that measure the same motion agree on most of it, however noisy.
+    Results beyond them come from mismatched inputs (rates, stamps, frames, units), not from
+    the robot. The noise level itself is no test: it is reported with its likely cause.
     """
 
     #: Largest ratio of an estimated wheel radius or base to its nominal value (or inverse).
     max_nominal_ratio: float = 1.5
     #: Largest ratio of the left and right wheel radius (or inverse).
     max_left_right_ratio: float = 1.2
-    #: Largest estimated scan-matching noise σ_x, σ_y [m] ...
-    max_noise_std_m: float = 0.02
-    #: ... and σ_θ [rad] (1°).
-    max_noise_std_rad: float = 0.0175
+    #: Largest fraction of the laser's rotations, or of its translations, that the wheel
+    #: motions leave unexplained (``core.fit_quality``: Σ|e|² / Σ|s|² over the inliers).
+    #: Honest noise leaves a few percent (simulated robots 0.02-0.07 %, with stamp jitter
+    #: too; the real logs 0.2-2.1 %); laser motions paired with the next or previous interval
+    #: leave 9-28 %, another clock or another body most of it [-].
+    max_unexplained_fraction: float = 0.1
     #: Largest inlier χ² per degree of freedom when the samples carry covariances [-].
     max_chi2_per_dof: float = 25.0
     #: Fewest inliers as a fraction of the samples [-].
@@ -237,7 +257,7 @@ class TimeOffsetConfig:
     #: δ assumed until estimated, or for good with ``estimate`` off [s].
     initial_s: float = 0.0
     #: The search range is ±this; also the odometry kept around each end of a sample [s].
-    max_s: float = 0.2
+    max_s: float = 0.3
     #: Grid of the odometry kept around the ends of samples [s].
     edge_step_s: float = 0.005
     #: Grid of the profile search over the range [s] ...
@@ -246,11 +266,21 @@ class TimeOffsetConfig:
     tolerance_s: float = 1.0e-4
     #: A new estimate searches at least ±this around the previous δ [s].
     min_search_width_s: float = 0.02
-    #: δ is determined when its σ is below this, from at least ``min_samples`` inliers;
-    #: otherwise the advice says what to drive [s]. Only a determined δ steers the deskew.
+    #: δ is determined once estimating it inflates no parameter's σ by more than this
+    #: fraction over a known δ (from the 7×7 Fisher information), from at least
+    #: ``min_samples`` inliers: its uncertainty no longer matters. Otherwise the advice says
+    #: what to drive. Only a determined δ steers the deskew [-].
+    max_std_inflation: float = 0.05
+    #: Once δ's σ is below this, a live re-estimate takes one parabola step of the profile
+    #: around the previous δ instead of a search [s].
     target_std_s: float = 0.002
     #: Fewest inlier samples for a determined δ.
     min_samples: int = 50
+    #: The final estimate checks δ again on this many consecutive blocks of the drive (each
+    #: with at least ``min_samples`` inliers, else not checked; below 2 never) ...
+    drift_blocks: int = 4
+    #: ... and calls δ drifting when their χ² about the common δ is beyond this quantile [-].
+    drift_probability: float = 0.999
     #: Samples whose scans were deskewed with a δ farther than this from the estimate are
     #: left out of it (at 2 ms the deskew error of 0.6 m/s² is 0.1 mm over a 100 ms sweep) [s].
     deskew_tolerance_s: float = 0.002

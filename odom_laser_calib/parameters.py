@@ -79,6 +79,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _p('odometry.max_gap', 'odometry', 'max_gap_s',
        'odometry messages farther apart are a gap; intervals spanning it are dropped', 's',
        0.001, 10.0),
+    _p('odometry.max_gap_periods', 'odometry', 'max_gap_periods',
+       'and farther apart than this many of the stream median periods (a steady slow stream '
+       'is not all gaps)', 'periods', 1.0, 100.0),
+    _p('odometry.max_period', 'odometry', 'max_period_s',
+       'odometry whose median period is longer is refused (scans dropped, counted and '
+       'warned about): its wheel speeds cannot be interpolated', 's', 0.01, 10.0),
     _p('odometry.max_wait', 'odometry', 'max_wait_s',
        'a scan waits this long (data time) for odometry covering its sweep', 's', 0.0, 60.0),
     _p('odometry.buffer', 'odometry', 'buffer_s', 'odometry kept in memory', 's', 1.0, 600.0),
@@ -147,7 +153,16 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        'time offset assumed until estimated (or for good with estimation off)', 's', -1.0, 1.0),
     _p('time_offset.max', 'time_offset', 'max_s',
        'the time offset is searched within +/- this; odometry is kept this long around each '
-       'keyframe', 's', 0.0, 1.0),
+       'keyframe; an estimate at its end is refused', 's', 0.0, 1.0),
+    _p('time_offset.max_std_inflation', 'time_offset', 'max_std_inflation',
+       'the time offset is determined once estimating it inflates no parameter sigma by more '
+       'than this fraction over a known offset', '', 0.0, 10.0),
+    _p('time_offset.drift_blocks', 'time_offset', 'drift_blocks',
+       'the final estimate checks the time offset on this many consecutive blocks of the '
+       'drive (below 2: never)', 'blocks', 0, 100),
+    _p('time_offset.drift_probability', 'time_offset', 'drift_probability',
+       'the blocks say the time offset drifts when their chi2 is beyond this quantile', '',
+       0.5, 0.999999),
     _p('input.timeout', 'node', 'input_timeout_s',
        'a needed input silent this long (wall time) is reported missing, with its topic, '
        'publishers and what to set', 's', 0.5, 3600.0),

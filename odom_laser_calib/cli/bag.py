@@ -171,6 +171,8 @@ def run_bag(args: argparse.Namespace) -> int:
         print(f'missing (gaps in the stamps): {lost}')
     if rejected:
         print('rejected: ' + ', '.join(f'{k} {v}' for k, v in rejected.items()))
+    for sentence in run.losses.sentences:
+        print(f'lost: {sentence}')
     print(f'time: {_format_timings(run.timings)}')
     for name in ('calibration', 'samples', 'picture'):
         print(f'wrote {paths[name]}')

@@ -20,6 +20,7 @@ from scipy.stats import chi2 as chi2_dist
 
 from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.closed_form import solve_closed_form
+from odom_laser_calib.core.fit_quality import FitQuality, assess_fit
 from odom_laser_calib.core.likelihood import (
     PARAM_NAMES,
     chain_covariance,
@@ -80,18 +81,30 @@ class Estimate:
 class TimeOffsetEstimate:
     """The laser-odometry time offset δ [s] and its 1σ [s] (``core.time_offset``).
     ``estimated``: found from the data (else the configured initial value, e.g. estimation
-    off); ``determined``: its σ is below the configured target; ``note``: what to drive or
-    do, '' when nothing."""
+    off); ``determined``: its uncertainty no longer matters (estimating δ inflates no
+    parameter's σ by more than ``time_offset.max_std_inflation`` over a known δ);
+    ``std_inflation``: that largest inflation [-] (0 when not estimated); ``std_s`` is widened
+    when δ's blocks along the drive scatter beyond their σ; ``at_limit``: δ came
+    out at the end of its search range, so the true offset is probably beyond it; ``note``:
+    what to drive or do, '' when nothing."""
 
     value_s: float
     std_s: float
     estimated: bool
     determined: bool
     note: str = ''
+    std_inflation: float = 0.0
+    at_limit: bool = False
+    #: δ of consecutive blocks of the drive [s] (``core.time_offset.offset_drift``), and
+    #: whether they differ beyond their σ (a drifting clock).
+    blocks_s: tuple[float, ...] = ()
+    drifting: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return {'value': self.value_s, 'std': self.std_s, 'estimated': self.estimated,
-                'determined': self.determined, 'note': self.note}
+                'determined': self.determined, 'note': self.note,
+                'std_inflation': self.std_inflation, 'at_limit': self.at_limit,
+                'blocks': list(self.blocks_s), 'drifting': self.drifting}
 
 
 @dataclass(frozen=True)
@@ -111,6 +124,8 @@ class CalibrationResult:
     time_offset: TimeOffsetEstimate | None = None
     #: (N,) samples left out before the solve (``calibrate(exclude=...)``), or None.
     excluded_mask: NDArray[np.bool_] | None = None
+    #: How well the wheel motions explain the laser motions (``core.fit_quality``).
+    fit: FitQuality | None = None
 
     @property
     def n_samples(self) -> int:
@@ -139,6 +154,8 @@ class CalibrationResult:
         out['noise'] = self.noise.to_dict()
         out['observability'] = self.observability.to_dict()
         out['refined'] = self.refined
+        if self.fit is not None:
+            out['fit'] = self.fit.to_dict()
         if self.time_offset is not None:
             out['time_offset'] = self.time_offset.to_dict()
         if include_closed_form:
@@ -195,7 +212,8 @@ def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(
         estimate=final, closed_form=closed, refined=config.refine, inlier_mask=inliers,
         chi2=noise.chi2(e), noise=summary, observability=report,
         diagnostics={'j21': sol.j21, 'j22': sol.j22, 'step2_cost': sol.step2_cost},
-        excluded_mask=None if exclude is None else ~allowed)
+        excluded_mask=None if exclude is None else ~allowed,
+        fit=assess_fit(samples, e, inliers, allowed))
 
 
 def _check_motion_content(samples: MotionSamples, config: EstimatorConfig) -> None:

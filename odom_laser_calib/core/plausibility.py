@@ -9,10 +9,13 @@ bound from :class:`~odom_laser_calib.config.PlausibilityConfig`, and says what t
 
 - radii or base far from the nominal values the robot's odometry uses, or left and right
   radii far apart;
-- a scan-matching noise (estimated from the residuals, Censi et al. 2013, Sec. VI) far
-  beyond what a scan matcher gives: the laser and the wheels disagree;
+- wheel motions that leave much of the laser motions unexplained (``core.fit_quality``):
+  the laser and the wheels do not measure the same motion. Not the noise level: a real robot
+  with slow odometry, receive-time stamps and slipping wheels is noisy but consistent, and
+  its covariance says so;
 - a χ² per degree of freedom far above 1 with given covariances, or few inliers;
-- a laser far from the robot.
+- a laser far from the robot;
+- a time offset δ at the end of its search range: the true one is beyond it.
 """
 from __future__ import annotations
 
@@ -71,12 +74,20 @@ def assess_plausibility(result: CalibrationResult, *, nominal_wheel_radius_m: fl
         problems.append(f'the left and right wheel radii differ by a factor {left_right:.2f}: '
                         'check the wheel joints and encoder scaling, or ' + _INPUT_HINT)
     noise = result.noise
-    if noise.estimated and (max(noise.std[:2]) > config.max_noise_std_m
-                            or noise.std[2] > config.max_noise_std_rad):
-        problems.append(f'the scan-matching noise estimated from the residuals (σx '
-                        f'{noise.std[0] * 1e3:.1f} mm, σy {noise.std[1] * 1e3:.1f} mm, σθ '
-                        f'{np.rad2deg(noise.std[2]):.2f}°) is far beyond a scan matcher\'s: the '
-                        'laser and the wheels do not measure the same motion; ' + _INPUT_HINT)
+    fit = result.fit
+    if fit is not None and max(fit.unexplained_rotation,
+                               fit.unexplained_translation) > config.max_unexplained_fraction:
+        problems.append(f'the wheel motions leave {fit.unexplained_rotation:.0%} of the laser\'s '
+                        f'rotations and {fit.unexplained_translation:.0%} of its translations '
+                        'unexplained (noise leaves a few percent): the laser and the wheels do '
+                        'not measure the same motion; ' + _INPUT_HINT)
+    offset = result.time_offset
+    if offset is not None and offset.estimated and offset.at_limit:
+        problems.append(f'the time offset came out at the end of its search range '
+                        f'({offset.value_s * 1e3:+.1f} ms): the scan and odometry stamps are '
+                        'farther apart than time_offset.max (another clock, or intervals '
+                        'paired wrongly); if the laser\'s stamps really lag that much, raise '
+                        'time_offset.max')
     if not noise.estimated and noise.chi2_per_dof > config.max_chi2_per_dof:
         problems.append(f'the residuals are {noise.chi2_per_dof:.1f}× the given covariances '
                         '(χ²/dof): the model does not fit; ' + _INPUT_HINT)

@@ -27,6 +27,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
+from scipy.stats import chi2 as chi2_dist
 
 from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.closed_form import solve_closed_form
@@ -54,6 +55,8 @@ _CONVERGED_S = 2.0e-4
 _MAX_ROUNDS = 4
 #: Samples deskewed with another δ are left out only while they are at most this fraction.
 _MAX_LEFT_OUT = 0.5
+#: δ closer than this to ±``max_s`` is at the end of the search range [s].
+_AT_LIMIT_S = 1.0e-3
 #: A quick step of δ below this many of its σ keeps the estimate at the previous δ.
 _NEGLIGIBLE_STEP = 0.25
 
@@ -218,6 +221,9 @@ def calibrate_with_time_offset(samples: MotionSamples, estimator: EstimatorConfi
             note = 'not estimated: the samples carry no odometry around their ends'
         return dataclasses.replace(result, time_offset=TimeOffsetEstimate(
             delta, 0.0, estimated=False, determined=False, note=note))
+    if samples.edge_grid is not None and samples.edge_grid.half_width_s < config.max_s:
+        # Samples collected with a narrower range (an older file): search what they cover.
+        config = dataclasses.replace(config, max_s=samples.edge_grid.half_width_s)
     known = previous_s is not None and previous_std_s is not None and \
         math.isfinite(previous_std_s)
     delta = previous_s if known else config.initial_s
@@ -242,7 +248,8 @@ def calibrate_with_time_offset(samples: MotionSamples, estimator: EstimatorConfi
             width = config.min_search_width_s
             if moved < _CONVERGED_S:
                 break
-    return _with_offset_uncertainty(result, samples, delta, config, estimator)
+    result = _with_offset_uncertainty(result, samples, delta, config, estimator)
+    return result if quick else _with_drift_check(result, samples, config, estimator)
 
 
 def _solve_at(samples: MotionSamples, delta_s: float, estimator: EstimatorConfig,
@@ -297,13 +304,104 @@ def _with_offset_uncertainty(result: CalibrationResult, samples: MotionSamples, 
         result = _solve_at(samples, config.initial_s, estimator, config)
         return _advised(dataclasses.replace(result, time_offset=TimeOffsetEstimate(
             config.initial_s, std, estimated=False, determined=False, note=_ADVICE)))
-    estimate = Estimate(result.estimate.params, covariance[:N_PARAMS, :N_PARAMS])
+    marginal = covariance[:N_PARAMS, :N_PARAMS]
+    estimate = Estimate(result.estimate.params, marginal)
+    inflation = std_inflation(marginal, result.estimate.covariance)
     # Early, from few samples, σ is not to be trusted yet (nor the deskew it would steer).
-    determined = std <= config.target_std_s and result.n_inliers >= config.min_samples
+    determined = inflation <= config.max_std_inflation and \
+        result.n_inliers >= config.min_samples
+    at_limit = config.max_s - abs(delta_s) < _AT_LIMIT_S
     offset = TimeOffsetEstimate(delta_s, std, estimated=True, determined=determined,
-                                note='' if determined else _ADVICE)
+                                note='' if determined else _ADVICE, std_inflation=inflation,
+                                at_limit=at_limit)
     result = dataclasses.replace(result, estimate=estimate, time_offset=offset)
     return result if determined else _advised(result)
+
+
+@dataclasses.dataclass(frozen=True)
+class OffsetDrift:
+    """δ of consecutive blocks of the drive (``values_s``, ``std_s``, at the block's middle
+    ``times_s`` after the first sample) and their consistency: ``chi2`` of the blocks about
+    the common δ, with ``len(values_s) − 1`` degrees of freedom; ``drifting`` when it is
+    beyond the ``time_offset.drift_probability`` quantile."""
+
+    values_s: tuple[float, ...]
+    std_s: tuple[float, ...]
+    times_s: tuple[float, ...]
+    chi2: float
+    drifting: bool
+
+    @property
+    def birge_ratio(self) -> float:
+        """``sqrt(χ²/dof)``: how much the blocks scatter beyond their σ (1 when honest)."""
+        return math.sqrt(self.chi2 / max(len(self.values_s) - 1, 1))
+
+
+def offset_drift(samples: MotionSamples, result: CalibrationResult, config: TimeOffsetConfig,
+                 estimator: EstimatorConfig) -> OffsetDrift | None:
+    """δ estimated again on ``config.drift_blocks`` consecutive blocks of the samples (in
+    stamp order), each with the six parameters free (:func:`search_time_offset` on the
+    block's inliers, σ from :func:`joint_covariance` over them), and the χ² of the blocks
+    about ``result``'s δ. None when the blocks would have fewer than ``config.min_samples``
+    inliers each, or a block's δ is not determined by its data."""
+    k = config.drift_blocks
+    inliers = result.inlier_mask
+    if k < 2 or int(inliers.sum()) < k * config.min_samples or result.time_offset is None:
+        return None
+    order = np.argsort(samples.start_ns) if samples.start_ns is not None else \
+        np.arange(len(samples))
+    delta = result.time_offset.value_s
+    values, stds, times = [], [], []
+    t0 = None if samples.start_ns is None else int(np.min(samples.start_ns))
+    for block in np.array_split(order, k):
+        mask = np.zeros(len(samples), dtype=bool)
+        mask[block] = True
+        part = dataclasses.replace(result, inlier_mask=inliers & mask)
+        value = search_time_offset(samples, part, config, estimator)
+        variance = joint_covariance(part, samples, value)[-1, -1]
+        if not (np.isfinite(variance) and variance > 0.0):
+            return None
+        values.append(value)
+        stds.append(math.sqrt(variance))
+        times.append(0.0 if t0 is None else float(np.median(samples.start_ns[block]) - t0) * 1e-9)
+    v, w = np.array(values), 1.0 / np.array(stds) ** 2
+    chi2 = float(np.sum(w * (v - delta) ** 2))
+    drifting = chi2 > chi2_dist.ppf(config.drift_probability, k - 1)
+    return OffsetDrift(tuple(values), tuple(stds), tuple(times), chi2, bool(drifting))
+
+
+def _with_drift_check(result: CalibrationResult, samples: MotionSamples,
+                      config: TimeOffsetConfig, estimator: EstimatorConfig
+                      ) -> CalibrationResult:
+    """``result`` with δ's blocks checked (:func:`offset_drift`): σ_δ is widened by their
+    Birge ratio when they scatter beyond their σ (so that it stays honest), and a δ that
+    drifts is said so, with the blocks' values, instead of claimed constant."""
+    offset = result.time_offset
+    if offset is None or not offset.estimated:
+        return result
+    drift = offset_drift(samples, result, config, estimator)
+    if drift is None:
+        return result
+    std = offset.std_s * max(drift.birge_ratio, 1.0)
+    note = offset.note
+    if drift.drifting:
+        blocks = ', '.join(f'{v * 1e3:+.1f}' for v in drift.values_s)
+        span = drift.times_s[-1] - drift.times_s[0]
+        note = (f'the time offset varies along the drive: {blocks} ms in {len(drift.values_s)} '
+                f'blocks over {span / 60.0:.0f} min (χ² {drift.chi2:.1f}, '
+                f'{len(drift.values_s) - 1} dof): a drifting clock or stamps that lag more at times; σ is widened to '
+                'cover it; set the driver to stamp at capture, or sync the clocks')
+    return dataclasses.replace(result, time_offset=dataclasses.replace(
+        offset, std_s=std, note=note, drifting=drift.drifting,
+        blocks_s=drift.values_s))
+
+
+def std_inflation(with_offset: NDArray[np.float64], known_offset: NDArray[np.float64]) -> float:
+    """The largest ``σ_i(δ estimated) / σ_i(δ known) − 1`` over the six parameters, from the
+    marginal block of the 7×7 covariance and the 6×6 one at a fixed δ: what not knowing δ
+    costs. δ is determined once this is small."""
+    ratio = np.diag(with_offset) / np.maximum(np.diag(known_offset), 1e-300)
+    return float(np.sqrt(np.max(ratio)) - 1.0)
 
 
 def _advised(result: CalibrationResult) -> CalibrationResult:

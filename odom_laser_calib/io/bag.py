@@ -26,12 +26,13 @@ from odom_laser_calib.config import BAG_UPDATE_MIN_GROWTH
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample
-from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.errors import CalibrationError, TooFewSamplesError
 from odom_laser_calib.io import cdr
 from odom_laser_calib.io.cdr import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
 from odom_laser_calib.io.outputs import save_outputs
 from odom_laser_calib.pipeline.calibrator import CalibrationContext, Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
+from odom_laser_calib.pipeline.losses import LossReport, explain_losses
 
 #: Progress callback: (messages read, messages in total on the topics read, samples so far).
 Progress = Callable[[int, int, int], None]
@@ -157,6 +158,8 @@ class BagCalibration:
     plausibility: Plausibility = Plausibility(())
     #: Messages the stamps say never reached the bag, per stream.
     missing: dict[str, int] = field(default_factory=dict)
+    #: The dominant losses of scans and intervals, with their causes (``pipeline.losses``).
+    losses: LossReport = LossReport(())
 
 
 @dataclass
@@ -308,10 +311,24 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
     node = calibrator.node_config
     t0 = time.perf_counter()
     samples = calibrator.worker.samples()
+    losses = explain_losses(calibrator.all_counts(), scans_received=calibrator.received['scan'])
     try:
         result = calibrator.final_estimate(samples, refine=node.refine_on_save)
+    except TooFewSamplesError as exc:
+        if losses.driving_helps:
+            exc.add_note(_summary(feed, calibrator))
+            raise
+        # More driving would not help: say what lost the data instead.
+        error = TooFewSamplesError(
+            f'{len(samples)} motion samples, at least '
+            f'{calibrator.estimator_config.min_samples} needed.',
+            advice=f'Most of the input was lost: {losses.summary()}.')
+        error.add_note(_summary(feed, calibrator))
+        raise error from exc
     except CalibrationError as exc:
         exc.add_note(_summary(feed, calibrator))
+        if losses.sentences:
+            exc.add_note(f'most of the input was lost: {losses.summary()}')
         raise
     feed.timings.final_estimate_s = time.perf_counter() - t0
     context = calibrator.context(source=f'odom-laser-calib bag {p}')
@@ -319,7 +336,7 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
                           counts=calibrator.all_counts(), context=context,
                           messages=feed.messages, timings=feed.timings,
                           plausibility=calibrator.worker.status().plausibility,
-                          missing=calibrator.frontend.missing)
+                          missing=calibrator.frontend.missing, losses=losses)
 
 
 def _summary(feed: _Feed, calibrator: Calibrator) -> str:

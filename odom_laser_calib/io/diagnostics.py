@@ -12,7 +12,8 @@ from typing import Mapping, Sequence
 
 from odom_laser_calib.core.convergence import Convergence
 from odom_laser_calib.core.likelihood import PARAM_NAMES
-from odom_laser_calib.io.report import DISPLAY
+from odom_laser_calib.core.fit_quality import noise_causes
+from odom_laser_calib.io.report import DISPLAY, fit_lines
 from odom_laser_calib.pipeline.worker import WorkerStatus
 
 OK, WARN, ERROR = 'ok', 'warn', 'error'
@@ -49,7 +50,8 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
                        inputs: Mapping[str, str] | None = None,
                        input_problems: Sequence[str] = (),
                        convergence: Convergence | None = None, mounting: str = '',
-                       output_directory: str = '', last_save: str = '') -> CalibrationStatus:
+                       output_directory: str = '', last_save: str = '',
+                       losses: Sequence[str] = ()) -> CalibrationStatus:
     """The diagnostics of the calibration: see the module docstring. ``counts`` are the
     rejections by reason (``Calibrator.all_counts``), ``received`` the messages per stream,
     ``missing`` the messages the stamps say were lost, ``ignored`` what was set aside on
@@ -58,7 +60,9 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
     (:mod:`odom_laser_calib.io.input_watch`); ``convergence``: the estimate against the
     targets; ``mounting``: the upside-down diagnosis ('' when none,
     :func:`odom_laser_calib.core.mounting.upside_down_advice`); ``output_directory``: where
-    ~/save writes; ``last_save``: the calibration.yaml of the last save ('' if none).
+    ~/save writes; ``last_save``: the calibration.yaml of the last save ('' if none);
+    ``losses``: the dominant losses of scans and intervals with their causes
+    (:func:`odom_laser_calib.pipeline.losses.explain_losses`), empty when little is lost.
 
     States, first that applies: 'frozen', 'implausible', 'converged' (every 1σ below its
     target), 'waiting_for_input' (a needed input is missing), 'estimating', 'collecting'."""
@@ -88,6 +92,13 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
     if result is not None:
         values += estimate_values(result)
         values.append(('observability', result.observability.summary()))
+        if result.fit is not None:
+            values.append(('fit', fit_lines(result)[0]))
+            causes = noise_causes(result.fit)
+            if causes:
+                values.append(('noise_causes', '; '.join(causes)))
+    if losses:
+        values.append(('losses', '; '.join(losses)))
     if convergence is not None and result is not None:
         values.append(('convergence', convergence.summary()))
     if implausible:
@@ -104,6 +115,9 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
         summary = convergence.summary()
     elif result is not None:
         summary = result.observability.summary()
+    elif losses:
+        summary = f'{status.n_samples} samples so far; most of the input is lost: ' + \
+            '; '.join(losses)
     else:
         summary = (f'{status.n_samples} samples so far; drive straight runs, turns in place '
                    'and arcs')

@@ -6,6 +6,7 @@ from typing import Sequence
 import numpy as np
 
 from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.fit_quality import noise_causes
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 
 #: Display label, unit, and the factor from SI (m, rad) to that unit, per parameter.
@@ -45,9 +46,24 @@ def time_offset_line(result: CalibrationResult) -> str:
     if t.estimated:
         text = f'time offset (laser stamp − capture, odometry clock): {t.value_s * 1e3:+.2f} ± ' \
                f'{t.std_s * 1e3:.2f} ms'
-        return text if t.determined else f'{text} ({t.note})'
+        if not t.determined or t.drifting:
+            return f'{text} ({t.note})'
+        return (f'{text}, determined (σ of the six {t.std_inflation:.1%} above a known δ); '
+                f'to stamp at capture, set the laser driver\'s time offset to '
+                f'{-t.value_s:+.4f} s (or time_offset.initial {t.value_s:+.4f} here)')
     return f'time offset: {t.value_s * 1e3:+.2f} ms assumed ({t.note})' if t.note else \
         f'time offset: {t.value_s * 1e3:+.2f} ms assumed'
+
+
+def fit_lines(result: CalibrationResult) -> list[str]:
+    """How much of the laser motion the wheels leave unexplained, and the noise's likely
+    causes (``core.fit_quality``); nothing without a fit summary."""
+    fit = result.fit
+    if fit is None:
+        return []
+    return [f'unexplained by the wheels: {fit.unexplained_rotation:.2%} of the rotations, '
+            f'{fit.unexplained_translation:.2%} of the translations'] + \
+        [f'noise: {cause}' for cause in noise_causes(fit)]
 
 
 def format_result(result: CalibrationResult, *, truth: Sequence[float] | None = None,
@@ -66,6 +82,7 @@ def format_result(result: CalibrationResult, *, truth: Sequence[float] | None = 
               f'{result.n_samples - result.n_inliers} rejected as outliers)',
               f'scan-matching noise {kind}: σx {n.std[0] * 1e3:.2f} mm, σy {n.std[1] * 1e3:.2f} mm, '
               f'σθ {np.rad2deg(n.std[2]):.3f} deg; χ²/dof {n.chi2_per_dof:.2f}',
+              *fit_lines(result),
               time_offset_line(result),
               f'observability: {result.observability.summary()} (linear step condition '
               f'{result.observability.linear_condition:.3g}, Fisher condition '

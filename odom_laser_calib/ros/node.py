@@ -55,6 +55,7 @@ from odom_laser_calib.parameters import (
     unknown_parameters_message,
 )
 from odom_laser_calib.pipeline.calibrator import Calibrator, mirrored_scan
+from odom_laser_calib.pipeline.losses import explain_losses
 from odom_laser_calib.pipeline.messages import laser_scan_to_data
 from odom_laser_calib.pipeline.worker import WorkerStatus
 from odom_laser_calib.ros.cdr import CdrError, read_message
@@ -533,7 +534,9 @@ class CalibrationNode(Node):
                 missing=c.frontend.missing, ignored=dict(c.ignored),
                 worker_alive=self._worker.alive, inputs=inputs, input_problems=problems,
                 convergence=convergence, mounting=mounting,
-                output_directory=self.output_directory(), last_save=self._last_save)
+                output_directory=self.output_directory(), last_save=self._last_save,
+                losses=explain_losses(c.all_counts(),
+                                      scans_received=c.received['scan']).sentences)
         fqn = self.get_fully_qualified_name()
         return diagnostics_message(name=f'{fqn}: calibration', hardware_id=fqn,
                                    stamp=self.get_clock().now().to_msg(), report=report)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from sim_feed import feed, z_scores
 
+from odom_laser_calib.config import TimeOffsetConfig
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.sim import SimConfig, generate
@@ -95,7 +96,9 @@ def test_through_a_bag_and_back_from_its_sample_file(tmp_path, capsys):
     assert doc['time_offset']['value'] == pytest.approx(offset.value_s)
     assert f'{-offset.value_s:+.4f} s' in doc['time_offset']['what_to_do']
     samples, _ = read_samples(paths['samples'])
-    assert samples.edges is not None and samples.edges.shape[1:] == (2, 81, 2)
+    config = TimeOffsetConfig()
+    grid_points = int(round(2 * config.max_s / config.edge_step_s)) + 1
+    assert samples.edges is not None and samples.edges.shape[1:] == (2, grid_points, 2)
     capsys.readouterr()
     assert main(['solve', str(paths['samples']), '--json']) == EXIT_OK
     solved = json.loads(capsys.readouterr().out)['time_offset']

@@ -1,0 +1,268 @@
+"""The real robot recordings of ../shared/data (see its README) as rosbag2 (sqlite3) bags,
+written as an independent user would have recorded them from ROS drivers, and params files
+with the robots' nominal values. No rclpy: messages are built with the ``rosbags`` Jazzy
+typestore.
+
+- Mines rover (``*.dat``): /joint_states (sensor_msgs/JointState, wheel angles from the
+  cumulative encoder ticks) and /scan (sensor_msgs/LaserScan of the Hokuyo URG-04LX, as
+  ``urg_node`` publishes it), both stamped with the line's timestamp (field 0, µs).
+- Radish CARMEN logs (``*.clf.bz2``): /odom (nav_msgs/Odometry from ODOM lines) and /scan
+  (FLASER lines), stamped with the logger timestamp.
+
+Record (log) times are arrival times, monotone in file order, as a recorder would have
+received the messages: a scan after its last beam (rover); for CARMEN, the latest stamp seen
+so far in the file, at least 1 ns after the previous message (see :func:`_record_times`).
+"""
+from __future__ import annotations
+
+import bz2
+import functools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+import yaml
+from carmen import DATA_DIR
+
+from odom_laser_calib.io.cdr import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
+
+#: Mines rover: encoder ticks per wheel turn, and the line layout (README).
+ROVER_TICKS_PER_TURN = 2000
+ROVER_LEFT_FIELD, ROVER_RIGHT_FIELD, ROVER_FIRST_RANGE_FIELD, ROVER_BEAMS = 2, 3, 24, 682
+#: Hokuyo URG-04LX as urg_node reports it: 1024 steps per turn, so 2π/1024 between beams.
+#: 682 beams span 681 × 360°/1024 = 239.41°, within one beam (0.35°) of the 240° field of
+#: view. One sweep takes the 0.1 s period: time_increment = 0.1 s / 1024.
+URG_ANGLE_MIN_RAD = -math.radians(120.0)
+URG_ANGLE_INCREMENT_RAD = 2.0 * math.pi / 1024
+URG_SCAN_TIME_S = 0.1
+URG_TIME_INCREMENT_S = URG_SCAN_TIME_S / 1024
+#: urg_node's range limits for the URG-04LX; a 0 (no return) becomes NaN as urg_node writes
+#: it, and the URG's error codes 1–19 mm stay below range_min (rejected as below_min).
+URG_RANGE_MIN_M, URG_RANGE_MAX_M = 0.02, 5.6
+#: CARMEN FLASER scans: readings at the logs' 81.83 m "no return" are above this [m]. ACES
+#: has no 81.83 but clips at 50.00 (0.8 % of its readings): those stay, as points at 50 m.
+CARMEN_RANGE_MIN_M, CARMEN_RANGE_MAX_M, CARMEN_SCAN_TIME_S = 0.01, 50.0, 0.2
+LEFT_JOINT, RIGHT_JOINT = 'left_wheel_joint', 'right_wheel_joint'
+ODOM_TOPIC, JOINT_STATES_TOPIC, SCAN_TOPIC = '/odom', '/joint_states', '/scan'
+
+
+def _stamp(typestore: Any, stamp_ns: int, frame_id: str) -> Any:
+    t = typestore.types
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    stamp = t['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
+    return t['std_msgs/msg/Header'](stamp=stamp, frame_id=frame_id)
+
+
+def _laser_scan(typestore: Any, stamp_ns: int, ranges_m: np.ndarray, *, angle_min: float,
+                angle_increment: float, time_increment: float, scan_time: float,
+                range_min: float, range_max: float) -> Any:
+    return typestore.types[LASER_SCAN_TYPE](
+        header=_stamp(typestore, stamp_ns, 'laser'), angle_min=angle_min,
+        angle_max=angle_min + (ranges_m.size - 1) * angle_increment,
+        angle_increment=angle_increment, time_increment=time_increment, scan_time=scan_time,
+        range_min=range_min, range_max=range_max, ranges=ranges_m.astype(np.float32),
+        intensities=np.zeros(0, dtype=np.float32))
+
+
+def _window(stamps_ns: np.ndarray, start_s: float | None, end_s: float | None) -> np.ndarray:
+    """Mask of the stamps within [first + start_s, first + end_s)."""
+    t = (stamps_ns - stamps_ns.min()) * 1e-9
+    keep = np.ones(t.shape, dtype=bool)
+    if start_s is not None:
+        keep &= t >= start_s
+    if end_s is not None:
+        keep &= t < end_s
+    return keep
+
+
+def _write(bag_dir: Path, topics: dict[str, str],
+           messages: Iterator[tuple[str, int, Any]], typestore: Any) -> Path:
+    """``(topic, record time [ns], message)`` into a new rosbag2 sqlite3 bag ``bag_dir``."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    with Writer(bag_dir, version=Writer.VERSION_LATEST,
+                storage_plugin=StoragePlugin.SQLITE3) as writer:
+        conns = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
+                 for topic, msgtype in topics.items()}
+        for topic, record_ns, msg in messages:
+            writer.write(conns[topic], int(record_ns),
+                         typestore.serialize_cdr(msg, topics[topic]))
+    return bag_dir
+
+
+def _typestore() -> Any:
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def write_rover_bag(dat_path: Path, bag_dir: Path, *, start_s: float | None = None,
+                    end_s: float | None = None) -> Path:
+    """A Mines rover drive as a new bag ``bag_dir``: /joint_states (left_wheel_joint,
+    right_wheel_joint; cumulative ticks × 2π/2000 [rad]) and /scan (682 beams from −120°,
+    counter-clockwise, mm → m, 0 → NaN), both stamped with field 0 [µs]; a scan is recorded
+    after its last beam. ``start_s``/``end_s``: only lines that long after the first."""
+    rows = np.loadtxt(dat_path)  # field 7 is not an integer
+    stamps_ns = rows[:, 0].astype(np.int64) * 1000
+    keep = _window(stamps_ns, start_s, end_s)
+    ticks = rows[keep][:, [ROVER_LEFT_FIELD, ROVER_RIGHT_FIELD]]
+    mm = rows[keep][:, ROVER_FIRST_RANGE_FIELD:ROVER_FIRST_RANGE_FIELD + ROVER_BEAMS]
+    ts = _typestore()
+    js = ts.types[JOINT_STATE_TYPE]
+    sweep_ns = int(round((ROVER_BEAMS - 1) * URG_TIME_INCREMENT_S * 1e9))
+    out: list[tuple[str, int, Any]] = []
+    for stamp, wheel_ticks, line_mm in zip(stamps_ns[keep], ticks, mm):
+        out.append((JOINT_STATES_TOPIC, stamp, js(
+            header=_stamp(ts, stamp, ''), name=[LEFT_JOINT, RIGHT_JOINT],
+            position=wheel_ticks * (2.0 * math.pi / ROVER_TICKS_PER_TURN),
+            velocity=np.zeros(0), effort=np.zeros(0))))
+        out.append((SCAN_TOPIC, stamp + sweep_ns, _laser_scan(
+            ts, stamp, np.where(line_mm == 0, np.nan, line_mm * 1e-3),
+            angle_min=URG_ANGLE_MIN_RAD, angle_increment=URG_ANGLE_INCREMENT_RAD,
+            time_increment=URG_TIME_INCREMENT_S, scan_time=URG_SCAN_TIME_S,
+            range_min=URG_RANGE_MIN_M, range_max=URG_RANGE_MAX_M)))
+    out.sort(key=lambda m: m[1])  # stable: a joint state before a scan recorded with it
+    return _write(Path(bag_dir), {JOINT_STATES_TOPIC: JOINT_STATE_TYPE,
+                                  SCAN_TOPIC: LASER_SCAN_TYPE}, iter(out), ts)
+
+
+def carmen_lines(clf_bz2_path: Path) -> list[list[str]]:
+    """The fields of a CARMEN log's ODOM and FLASER lines, in file order."""
+    with bz2.open(clf_bz2_path, 'rt') as f:
+        return [w for w in (line.split() for line in f) if w and w[0] in ('ODOM', 'FLASER')]
+
+
+def _record_times(stamps_ns: np.ndarray) -> np.ndarray:
+    """Arrival times in file order: no earlier than any stamp before (a message cannot arrive
+    before one that came ahead of it was sent) and 1 ns after the previous one, so that
+    readers keep the file order."""
+    out = np.maximum.accumulate(stamps_ns)
+    for i in range(1, out.size):
+        out[i] = max(out[i], out[i - 1] + 1)
+    return out
+
+
+def write_carmen_bag(clf_bz2_path: Path, bag_dir: Path, *, start_s: float | None = None,
+                     end_s: float | None = None, odometry: str = 'odom') -> Path:
+    """A Radish CARMEN log as a new bag ``bag_dir``: /odom (frame odom → base_link, the ODOM
+    pose) and /scan (frame laser, n beams from −90° to +90°, range_max 50 m), stamped with the
+    logger timestamp plus the log's constant ipc − logger difference (so that no stamp is 0,
+    which ROS reads as unset; both timestamps differ by a constant in these logs) and
+    recorded at :func:`_record_times`. ``start_s``/``end_s``: only messages stamped that long
+    after the first. ``odometry='flaser'``: /odom from the odometry pose each FLASER line
+    carries, at the scan's own stamp, instead of the ODOM lines: the pairing the robot made
+    when it logged the scan, whatever the stamps (the Intel log's are bursts of arrival
+    times)."""
+    lines = carmen_lines(clf_bz2_path)
+    if odometry == 'flaser':
+        lines = [w for w in lines if w[0] == 'FLASER']
+        lines = [w2 for w in lines for w2 in (['ODOM'] + w[5 + int(w[1]):8 + int(w[1])]
+                                              + w[-3:], w)]
+    epoch_s = float(lines[0][-3]) - float(lines[0][-1])
+    stamps_ns = np.array([int(round((float(w[-1]) + epoch_s) * 1e9)) for w in lines])
+    record_ns = _record_times(stamps_ns)
+    keep = _window(stamps_ns, start_s, end_s)
+    ts = _typestore()
+    t = ts.types
+    zeros36 = np.zeros(36, dtype=np.float64)
+    vec = t['geometry_msgs/msg/Vector3']
+
+    def messages() -> Iterator[tuple[str, int, Any]]:
+        for w, stamp, record, kept in zip(lines, stamps_ns, record_ns, keep):
+            if not kept:
+                continue
+            if w[0] == 'ODOM':
+                x, y, th = (float(v) for v in w[1:4])
+                pose = t['geometry_msgs/msg/Pose'](
+                    position=t['geometry_msgs/msg/Point'](x=x, y=y, z=0.0),
+                    orientation=t['geometry_msgs/msg/Quaternion'](
+                        x=0.0, y=0.0, z=math.sin(0.5 * th), w=math.cos(0.5 * th)))
+                twist = t['geometry_msgs/msg/Twist'](linear=vec(x=0.0, y=0.0, z=0.0),
+                                                     angular=vec(x=0.0, y=0.0, z=0.0))
+                yield ODOM_TOPIC, record, t[ODOMETRY_TYPE](
+                    header=_stamp(ts, stamp, 'odom'), child_frame_id='base_link',
+                    pose=t['geometry_msgs/msg/PoseWithCovariance'](pose=pose, covariance=zeros36),
+                    twist=t['geometry_msgs/msg/TwistWithCovariance'](twist=twist,
+                                                                    covariance=zeros36))
+            else:
+                n = int(w[1])
+                yield SCAN_TOPIC, record, _laser_scan(
+                    ts, stamp, np.array(w[2:2 + n], dtype=np.float64), angle_min=-math.pi / 2,
+                    angle_increment=math.pi / (n - 1), time_increment=0.0,
+                    scan_time=CARMEN_SCAN_TIME_S, range_min=CARMEN_RANGE_MIN_M,
+                    range_max=CARMEN_RANGE_MAX_M)
+
+    return _write(Path(bag_dir), {ODOM_TOPIC: ODOMETRY_TYPE, SCAN_TOPIC: LASER_SCAN_TYPE},
+                  messages(), ts)
+
+
+#: Node parameters per robot kind (names of odom_laser_calib.parameters). CARMEN odometry is
+#: poses: the radii and base are relative to these nominal values (unknown for those robots).
+NOMINAL_PARAMETERS: dict[str, dict[str, Any]] = {
+    'rover': {'odometry.source': 'joint_states', 'odometry.nominal_wheel_radius': 0.077,
+              'odometry.nominal_wheel_base': 0.330, 'initial.laser_x': 0.145},
+    'carmen': {'odometry.source': 'odom', 'odometry.nominal_wheel_radius': 0.1,
+               'odometry.nominal_wheel_base': 0.5},
+    # The odometry of each FLASER line at the scan's stamp: the pairing is the robot's own,
+    # but the stamps are bursts of arrival times (the Intel log), so gaps are long, the
+    # offset δ is zero by construction and the stamps cannot time a sweep.
+    'carmen-flaser': {'odometry.source': 'odom', 'odometry.nominal_wheel_radius': 0.1,
+                      'odometry.nominal_wheel_base': 0.5, 'odometry.max_gap': 5.0,
+                      'time_offset.estimate': False, 'scan.deskew': False},
+}
+
+
+def params_file(robot: str, path: Path) -> Path:
+    """Write the node's params file (``/**`` → ``ros__parameters``, as
+    config/calibration.yaml) for ``robot`` (a key of :data:`NOMINAL_PARAMETERS`) at
+    ``path``."""
+    document = {'/**': {'ros__parameters': dict(NOMINAL_PARAMETERS[robot])}}
+    Path(path).write_text(f'# Nominal values of the {robot} recordings (../shared/data/README.md)\n'
+                          + yaml.safe_dump(document, sort_keys=False))
+    return Path(path)
+
+
+@dataclass
+class RealLog:
+    """One recording: its file in :data:`DATA_DIR`, its bag writer and its robot kind."""
+
+    file: str
+    writer: Callable[..., Path]
+    robot: str
+
+    @property
+    def path(self) -> Path:
+        return DATA_DIR / self.file
+
+    @functools.cached_property
+    def duration_s(self) -> float:
+        """Span of the recording's stamps [s]."""
+        if self.robot == 'rover':
+            t = np.loadtxt(self.path, usecols=0) * 1e-6
+        else:
+            t = np.array([float(w[-1]) for w in carmen_lines(self.path)])
+        return float(t.max() - t.min())
+
+    def write_bag(self, bag_dir: Path, **window: float | None) -> Path:
+        """:attr:`writer` of this recording (``start_s``, ``end_s``) into ``bag_dir``."""
+        return self.writer(self.path, bag_dir, **window)
+
+
+REAL_LOGS: dict[str, RealLog] = {
+    'rover1': RealLog('mines-rover-exp1.dat', write_rover_bag, 'rover'),
+    'rover2': RealLog('mines-rover-exp2.dat', write_rover_bag, 'rover'),
+    'aces': RealLog('aces-raw.clf.bz2', write_carmen_bag, 'carmen'),
+    'intel': RealLog('intel-raw.clf.bz2', write_carmen_bag, 'carmen'),
+    'intel-flaser': RealLog('intel-raw.clf.bz2', functools.partial(write_carmen_bag,
+                                                                  odometry='flaser'),
+                            'carmen-flaser'),
+}
+
+
+def skip_reason(name: str) -> str:
+    """Why a test of recording ``name`` must be skipped ('' when its file is there)."""
+    path = REAL_LOGS[name].path
+    return '' if path.is_file() else \
+        f'{path} not found: the real-data logs live in ../shared/data beside the project'
