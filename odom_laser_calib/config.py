@@ -232,8 +232,8 @@ class PlausibilityConfig:
     #: Largest fraction of the laser's rotations, or of its translations, that the wheel
     #: motions leave unexplained (``core.fit_quality``: Σ|e|² / Σ|s|² over the inliers).
     #: Honest noise leaves a few percent (simulated robots 0.02-0.07 %, with stamp jitter
-    #: too; the real logs 0.2-2.1 %); laser motions paired with the next or previous interval
-    #: leave 9-28 %, another clock or another body most of it [-].
+    #: too; the Mines rover 0.7-2.3 %, ACES 0.1-0.3 %); laser motions paired with the next or
+    #: previous interval leave 9-28 %, another clock or another body most of it [-].
     max_unexplained_fraction: float = 0.1
     #: Largest inlier χ² per degree of freedom when the samples carry covariances [-].
     max_chi2_per_dof: float = 25.0

@@ -125,14 +125,13 @@ class CalibrationWorker:
         return None if plausibility is not None and not plausibility.ok else result
 
     def _determined_offset(self) -> TimeOffsetEstimate | None:
-        """δ of the plausible estimate once it is determined and its σ is below
-        ``time_offset.target_std`` (an early, uncertain δ would deskew scans with a wrong one,
-        and every later step of it would deskew them again), else None."""
+        """δ of the plausible estimate once it is determined (estimating it no longer
+        inflates the six's σ: an early, uncertain δ would deskew scans with a wrong one), else
+        None. On the Mines rover (σ_δ about 3 ms after 75 s) deskewing with it makes the folds
+        honest for the laser's x, where the initial δ left them optimistic."""
         result = self._plausible_result()
         offset = None if result is None else result.time_offset
-        steady = offset is not None and offset.estimated and offset.determined and \
-            offset.std_s <= self._time_offset.target_std_s
-        return offset if steady else None
+        return offset if offset is not None and offset.estimated and offset.determined else None
 
     def prediction_params(self) -> NDArray[np.float64]:
         """The current plausible estimate, else the initial guess."""
