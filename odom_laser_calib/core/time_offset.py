@@ -363,7 +363,8 @@ def offset_drift(samples: MotionSamples, result: CalibrationResult, config: Time
             return None
         values.append(value)
         stds.append(math.sqrt(variance))
-        times.append(0.0 if t0 is None else float(np.median(samples.start_ns[block]) - t0) * 1e-9)
+        times.append(0.0 if t0 is None else
+                     float(np.median(samples.start_ns[block]) - t0) * 1e-9)
     v, w = np.array(values), 1.0 / np.array(stds) ** 2
     chi2 = float(np.sum(w * (v - delta) ** 2))
     drifting = chi2 > chi2_dist.ppf(config.drift_probability, k - 1)
@@ -389,8 +390,9 @@ def _with_drift_check(result: CalibrationResult, samples: MotionSamples,
         span = drift.times_s[-1] - drift.times_s[0]
         note = (f'the time offset varies along the drive: {blocks} ms in {len(drift.values_s)} '
                 f'blocks over {span / 60.0:.0f} min (χ² {drift.chi2:.1f}, '
-                f'{len(drift.values_s) - 1} dof): a drifting clock or stamps that lag more at times; σ is widened to '
-                'cover it; set the driver to stamp at capture, or sync the clocks')
+                f'{len(drift.values_s) - 1} dof): a drifting clock or stamps that lag more at '
+                'times; σ is widened to cover it; set the driver to stamp at capture, or sync '
+                'the clocks')
     return dataclasses.replace(result, time_offset=dataclasses.replace(
         offset, std_s=std, note=note, drifting=drift.drifting,
         blocks_s=drift.values_s))

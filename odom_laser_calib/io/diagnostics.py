@@ -13,7 +13,7 @@ from typing import Mapping, Sequence
 from odom_laser_calib.core.convergence import Convergence
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.core.fit_quality import noise_causes
-from odom_laser_calib.io.report import DISPLAY, fit_lines
+from odom_laser_calib.io.report import DISPLAY, unexplained_line
 from odom_laser_calib.pipeline.worker import WorkerStatus
 
 OK, WARN, ERROR = 'ok', 'warn', 'error'
@@ -93,7 +93,7 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
         values += estimate_values(result)
         values.append(('observability', result.observability.summary()))
         if result.fit is not None:
-            values.append(('fit', fit_lines(result)[0]))
+            values.append(('fit', unexplained_line(result.fit)))
             causes = noise_causes(result.fit)
             if causes:
                 values.append(('noise_causes', '; '.join(causes)))

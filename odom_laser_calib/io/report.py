@@ -6,7 +6,7 @@ from typing import Sequence
 import numpy as np
 
 from odom_laser_calib.core.estimator import CalibrationResult
-from odom_laser_calib.core.fit_quality import noise_causes
+from odom_laser_calib.core.fit_quality import FitQuality, noise_causes
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 
 #: Display label, unit, and the factor from SI (m, rad) to that unit, per parameter.
@@ -55,15 +55,19 @@ def time_offset_line(result: CalibrationResult) -> str:
         f'time offset: {t.value_s * 1e3:+.2f} ms assumed'
 
 
+def unexplained_line(fit: FitQuality) -> str:
+    """How much of the laser motion the wheels leave unexplained (``core.fit_quality``)."""
+    return (f'unexplained by the wheels: {fit.unexplained_rotation:.2%} of the rotations, '
+            f'{fit.unexplained_translation:.2%} of the translations')
+
+
 def fit_lines(result: CalibrationResult) -> list[str]:
-    """How much of the laser motion the wheels leave unexplained, and the noise's likely
-    causes (``core.fit_quality``); nothing without a fit summary."""
+    """:func:`unexplained_line` and the noise's likely causes; nothing without a fit
+    summary."""
     fit = result.fit
     if fit is None:
         return []
-    return [f'unexplained by the wheels: {fit.unexplained_rotation:.2%} of the rotations, '
-            f'{fit.unexplained_translation:.2%} of the translations'] + \
-        [f'noise: {cause}' for cause in noise_causes(fit)]
+    return [unexplained_line(fit)] + [f'noise: {cause}' for cause in noise_causes(fit)]
 
 
 def format_result(result: CalibrationResult, *, truth: Sequence[float] | None = None,

@@ -40,8 +40,9 @@ _FIXES: dict[str, str] = {
 _STAMP_COUNTS = {'odometry': ('odometry_time_backwards', 'odometry_time_jump'),
                  'scan': ('scan_time_backwards', 'scan_time_jump')}
 #: Losses that more driving does not fix (stamps, clocks, publishers, the machine).
-_NOT_DRIVING = {'scan_odometry_gap', 'scan_odometry_too_slow', 'interval_odometry_gap', 'scan_odometry_timeout',
-                'scan_older_than_odometry', 'scan_ahead_of_odometry', 'keyframe_queue_full'}
+_NOT_DRIVING = {'scan_odometry_gap', 'scan_odometry_too_slow', 'interval_odometry_gap',
+                'scan_odometry_timeout', 'scan_older_than_odometry', 'scan_ahead_of_odometry',
+                'keyframe_queue_full'}
 #: Count names that are not losses of scans or intervals.
 _NOT_LOSSES = ('samples_', 'beams_', 'interval_chain_mismatch')
 

@@ -529,14 +529,14 @@ class CalibrationNode(Node):
                      mounting: str) -> DiagnosticArray:
         with self._lock:
             c = self._calibrator
+            counts = c.all_counts()
             report = calibration_status(
-                status, frozen=c.frozen, counts=c.all_counts(), received=dict(c.received),
+                status, frozen=c.frozen, counts=counts, received=dict(c.received),
                 missing=c.frontend.missing, ignored=dict(c.ignored),
                 worker_alive=self._worker.alive, inputs=inputs, input_problems=problems,
                 convergence=convergence, mounting=mounting,
                 output_directory=self.output_directory(), last_save=self._last_save,
-                losses=explain_losses(c.all_counts(),
-                                      scans_received=c.received['scan']).sentences)
+                losses=explain_losses(counts, scans_received=c.received['scan']).sentences)
         fqn = self.get_fully_qualified_name()
         return diagnostics_message(name=f'{fqn}: calibration', hardware_id=fqn,
                                    stamp=self.get_clock().now().to_msg(), report=report)
