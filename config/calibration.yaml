@@ -14,6 +14,7 @@
     odometry.max_gap: 0.25  # odometry messages farther apart are a gap; intervals spanning it are dropped [s]
     odometry.max_gap_periods: 1.5  # and farther apart than this many of the stream median periods (a steady slow stream is not all gaps) [periods]
     odometry.max_period: 0.25  # odometry whose median period is longer is refused (scans dropped, counted and warned about): its wheel speeds cannot be interpolated [s]
+    odometry.max_wheel_speed: 10.0  # an odometry message whose wheels would have moved faster since the last one (over at least 0.1 s) is a glitch: dropped and counted (odometry_jump); input.time_jump_messages in a row restart the odometry there (odometry_restart) [m/s]
     odometry.max_wait: 5.0  # a scan waits this long (data time) for odometry covering its sweep [s]
     odometry.buffer: 10.0  # odometry kept in memory [s]
     odometry.merge_tolerance: 0.01  # odometry intervals of nearly equal wheel-speed ratio merge into one sub-step [rad]
@@ -36,7 +37,7 @@
     scan.upside_down: false  # the laser is mounted upside down (roll pi, beams sweep clockwise seen from above): scans are mirrored, the outputs add roll pi
     scan.min_range: 0.0  # readings below max(range_min, this) are dropped [m]
     scan.max_range: .inf  # readings above min(range_max, this) are dropped [m]
-    input.time_jump_messages: 5  # consecutive messages stamped before the last one that make a time jump (a bag looping); fewer are rejected on their own [messages]
+    input.time_jump_messages: 5  # consecutive messages stamped before the last one (a bag looping), or far after it (max(10 s, 100 periods): a clock step), that make a time jump; fewer are rejected on their own [messages]
     input.max_sweep: 1.0  # scans whose beams span more time than this are rejected (wrong timing fields) [s]
     input.max_scan_lead: 60.0  # scans stamped more than this after the newest odometry are rejected (another clock) [s]
     input.max_beams: 100000  # scans with more beams are rejected [beams]

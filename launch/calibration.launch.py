@@ -10,9 +10,13 @@ their descriptions. Relative topic names resolve in the namespace (/robot1/odom)
 """
 import os
 
-from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from ament_index_python.packages import (
+    PackageNotFoundError,
+    get_package_prefix,
+    get_package_share_directory,
+)
+from launch import LaunchContext, LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
@@ -39,6 +43,19 @@ ARGUMENTS = {
 }
 
 
+def check_rviz_installed(context: LaunchContext) -> list:
+    """With ``rviz:=true``, refuse before anything starts when rviz2 is not installed (launch
+    would otherwise start the calibration node, then fail on rviz2 and leave it running)."""
+    if IfCondition(LaunchConfiguration('rviz')).evaluate(context):
+        try:
+            get_package_prefix('rviz2')
+        except PackageNotFoundError as exc:
+            raise RuntimeError('rviz:=true, but rviz2 is not installed (on Jazzy: sudo apt '
+                               'install ros-jazzy-rviz2); nothing was started. Launch without '
+                               'rviz:=true to calibrate without it.') from exc
+    return []
+
+
 def generate_launch_description() -> LaunchDescription:
     share = get_package_share_directory('odom_laser_calib')
     args = [DeclareLaunchArgument(name, default_value=default.format(share=share),
@@ -57,4 +74,4 @@ def generate_launch_description() -> LaunchDescription:
     rviz = Node(package='rviz2', executable='rviz2', output='screen',
                 arguments=['-d', os.path.join(share, 'config', 'calibration.rviz')],
                 condition=IfCondition(LaunchConfiguration('rviz')))
-    return LaunchDescription(args + [node, rviz])
+    return LaunchDescription(args + [OpaqueFunction(function=check_rviz_installed), node, rviz])

@@ -167,6 +167,11 @@ class OdometryConfig:
     #: samples (``max_period_s`` or more: never) [s].
     keyframe_alignment_period_s: float = 0.15
     max_period_s: float = 0.25
+    #: An odometry message whose wheels would have moved faster than this since the last one
+    #: kept (over at least 0.1 s, ``pipeline.odom_buffer.OdometryJumpFilter``) is a glitch of
+    #: its publisher, dropped and counted: no differential-drive robot's wheel moves at
+    #: 36 km/h, while a pose 100 m off for one message implies 5 km/s [m/s].
+    max_wheel_speed_mps: float = 10.0
     #: A scan waits for odometry to cover its sweep until newer scans are this much later;
     #: then it is dropped and counted [s]. Generous, so that data played faster than real
     #: time survives a busy moment (messages then arrive in bursts, odometry behind scans).
@@ -188,10 +193,13 @@ class InputConfig:
     A stamp that goes back is rejected on its own (a stray publisher, another clock);
     only when ``time_jump_messages`` consecutive messages continue from the earlier time, with
     none on the old timeline in between, is it a jump (recorded data looping, a clock reset):
-    then odometry and the keyframe chain restart on the new timeline.
+    then odometry and the keyframe chain restart on the new timeline. Likewise forward: a
+    stamp more than max(10 s, 100 of the stream's periods) after the last is rejected on its
+    own, and ``time_jump_messages`` in a row are a jump forward (a clock step), not messages
+    lost (``pipeline.frontend.JUMP_AHEAD_MIN_S``).
     """
 
-    #: Consecutive messages on an earlier timeline that make a time jump.
+    #: Consecutive messages on an earlier (or far later) timeline that make a time jump.
     time_jump_messages: int = 5
     #: A scan whose beams span more than this (``(n − 1) · time_increment``) is rejected: no
     #: 2D scanner sweeps that slowly, so its timing fields are wrong [s].
@@ -389,8 +397,8 @@ class ConvergenceConfig:
 class OutputConfig:
     """How the files of ``~/save`` and ``bag`` are written as one set (``io.atomic``)."""
 
-    #: Hidden directory, inside the output directory, that holds the generations of the file
-    #: set; ``<output>/calibration.yaml`` etc. are symbolic links into its ``current``.
+    #: Hidden directory, inside the output directory, that holds the lock, and while a save
+    #: runs or after one was interrupted, its staging directory and journal.
     state_directory: str = '.odom_laser_calib'
     #: A save waits this long for another save into the same directory to finish [s].
     lock_timeout_s: float = 30.0

@@ -85,6 +85,11 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _p('odometry.max_period', 'odometry', 'max_period_s',
        'odometry whose median period is longer is refused (scans dropped, counted and '
        'warned about): its wheel speeds cannot be interpolated', 's', 0.01, 10.0),
+    _p('odometry.max_wheel_speed', 'odometry', 'max_wheel_speed_mps',
+       'an odometry message whose wheels would have moved faster since the last one (over at '
+       'least 0.1 s) is a glitch: dropped and counted (odometry_jump); '
+       'input.time_jump_messages in a row restart the odometry there (odometry_restart)',
+       'm/s', 0.1, 1000.0),
     _p('odometry.max_wait', 'odometry', 'max_wait_s',
        'a scan waits this long (data time) for odometry covering its sweep', 's', 0.0, 60.0),
     _p('odometry.buffer', 'odometry', 'buffer_s', 'odometry kept in memory', 's', 1.0, 600.0),
@@ -132,8 +137,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _p('scan.max_range', 'scan', 'max_range_m',
        'readings above min(range_max, this) are dropped', 'm', 0.0, float('inf')),
     _p('input.time_jump_messages', 'input', 'time_jump_messages',
-       'consecutive messages stamped before the last one that make a time jump (a bag '
-       'looping); fewer are rejected on their own', 'messages', 1, 1000),
+       'consecutive messages stamped before the last one (a bag looping), or far after it '
+       '(max(10 s, 100 periods): a clock step), that make a time jump; fewer are rejected on '
+       'their own', 'messages', 1, 1000),
     _p('input.max_sweep', 'input', 'max_sweep_s',
        'scans whose beams span more time than this are rejected (wrong timing fields)', 's',
        0.0, 10.0),

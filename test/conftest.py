@@ -1,5 +1,105 @@
-"""Shared test set-up: make test/ importable (the tests own their data generators)."""
+"""Shared test set-up: make test/ importable (the tests own their data generators), and the
+ROS-free run: with ODOM_LASER_CALIB_ROS_FREE=1 (set by scripts/noble-check, whose Python has no
+rclpy wheels) each test module that needs rclpy or ROS message packages is skipped, with the
+imports that need them as the reason, instead of failing to import. Works with pytest 7.4 and 9."""
+from __future__ import annotations
+
+import ast
+import os
 import sys
 from pathlib import Path
+from typing import NoReturn
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import pytest
+
+TEST_DIR = Path(__file__).resolve().parent
+sys.path.insert(0, str(TEST_DIR))
+
+#: Set to 1 to skip the test modules that need ROS 2 instead of failing on them.
+ROS_FREE_ENV = 'ODOM_LASER_CALIB_ROS_FREE'
+#: Top-level names of ROS Python packages (rclpy, the message, launch and ament packages).
+ROS_PACKAGES = frozenset({'rclpy', 'sensor_msgs', 'nav_msgs', 'geometry_msgs', 'std_msgs',
+                          'std_srvs', 'diagnostic_msgs', 'builtin_interfaces', 'rosgraph_msgs',
+                          'rcl_interfaces', 'tf2_msgs', 'tf2_ros', 'launch', 'launch_ros',
+                          'launch_testing', 'ament_index_python', 'rosidl_parser',
+                          'rosidl_runtime_py'})
+#: The package's adapters: the only modules of it that import those when imported.
+ROS_MODULES = ('odom_laser_calib.ros', 'odom_laser_calib.sim.node', 'odom_laser_calib.cli.demo')
+#: Test modules (relative to test/) that need ROS only in a subprocess they start.
+ROS_BY_SUBPROCESS = {'cli/test_demo.py': 'its subprocess runs the demo over rclpy'}
+
+
+def ros_free_run() -> bool:
+    """Whether this run skips the tests that need ROS 2 (``ODOM_LASER_CALIB_ROS_FREE=1``)."""
+    return os.environ.get(ROS_FREE_ENV, '') not in ('', '0')
+
+
+def _test_helper(path: Path, name: str) -> Path | None:
+    """The helper module of test/ (or of ``path``'s folder) that ``import name`` loads."""
+    for folder in (path.parent, TEST_DIR):
+        if (folder / f'{name}.py').is_file():
+            return folder / f'{name}.py'
+    return None
+
+
+def ros_imports(path: Path, seen: set[Path] | None = None) -> list[str]:
+    """The ROS packages, adapters and test helpers needing them that the Python file ``path``
+    imports, at any depth (lazy imports too; helpers such as ros_harness followed)."""
+    seen = set() if seen is None else seen
+    seen.add(path)
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            names.update([node.module] + [f'{node.module}.{a.name}' for a in node.names])
+    found = set()
+    for name in names:
+        top = name.split('.')[0]
+        helper = _test_helper(path, top)
+        if top in ROS_PACKAGES or (helper is not None and helper not in seen
+                                   and ros_imports(helper, seen)):
+            found.add(top)
+        found.update(m for m in ROS_MODULES if name == m or name.startswith(m + '.'))
+    return sorted(found)
+
+
+def ros_skip_reason(path: Path) -> str | None:
+    """Why the test module ``path`` needs ROS 2, or None if it does not."""
+    relative = path.relative_to(TEST_DIR).as_posix()
+    why = ROS_BY_SUBPROCESS.get(relative)
+    if why is None:
+        imports = ros_imports(path)
+        why = f'it imports {", ".join(imports)}' if imports else None
+    return None if why is None else f'{relative} needs ROS 2: {why} ({ROS_FREE_ENV}=1)'
+
+
+class RosSkippedModule(pytest.Module):
+    """A test module of a ROS-free run that needs ROS: collected as one skip, never imported."""
+
+    skip_reason = ''
+
+    def collect(self) -> NoReturn:
+        pytest.skip(self.skip_reason, allow_module_level=True)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_pycollect_makemodule(module_path: Path,
+                                parent: pytest.Collector) -> pytest.Module | None:
+    """In a ROS-free run, a module that needs ROS becomes a skip (pytest 7.4 and 9 hook)."""
+    if not ros_free_run() or module_path.name in ('conftest.py', '__init__.py'):
+        return None
+    reason = ros_skip_reason(module_path)
+    if reason is None:
+        return None
+    module = RosSkippedModule.from_parent(parent, path=module_path)
+    module.skip_reason = reason
+    return module
+
+
+def pytest_report_header(config: pytest.Config) -> str | None:
+    """Say at the top of the run when the ROS tests are skipped."""
+    if ros_free_run():
+        return f'{ROS_FREE_ENV}=1: test modules that need rclpy or ROS messages are skipped'
+    return None

@@ -28,6 +28,17 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def node_overrides(stream, directory=None, **extra: Any) -> dict[str, Any]:
+    """The node's parameters for a simulated ``stream``: its nominal wheel radius and base,
+    an estimate every 2 s, ``output.directory`` when given, then ``extra``."""
+    values: dict[str, Any] = {'odometry.nominal_wheel_radius': stream.nominal['wheel_radius'],
+                              'odometry.nominal_wheel_base': stream.nominal['wheel_base'],
+                              'estimator.update_period': 2.0}
+    if directory is not None:
+        values['output.directory'] = str(directory)
+    values.update(extra)
+    return values
+
 class Harness:
     """``with Harness(overrides) as h: h.play(stream); h.save()`` …
 
@@ -67,6 +78,7 @@ class Harness:
             'laser_pose': self.subscribe(PoseWithCovarianceStamped, f'{self.fqn}/laser_pose'),
             'diagnostics': self.subscribe(DiagnosticArray, '/diagnostics', 10)}
         self.params = AsyncParameterClient(self.driver, self.fqn)
+        self._lost = 0  # published messages a stall of play() showed lost
         # As in main(): the node on its own SingleThreadedExecutor; the driver on another.
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -143,6 +155,7 @@ class Harness:
         t0_sim: int | None = None
         n = 0
         start = self._progress()
+        self._lost = 0
         for event in events:
             if t0_sim is None:
                 t0_sim = event.available_ns
@@ -164,19 +177,21 @@ class Harness:
     def _wait_for_the_node(self, start: tuple[int, int], stall_s: float = 0.5) -> float:
         """Wait while the node is behind (see :meth:`play`), counting from ``start``, and
         while it makes progress (none for ``stall_s``: messages lost, or sent where the node
-        does not listen); returns the seconds waited."""
+        does not listen); returns the seconds waited. Messages that a stall shows lost are
+        counted as such (``self._lost``), so that later scans do not wait for them again."""
         worker = self.node._calibrator.worker
         half = max(1, worker._queue.maxsize // 2)
         began = last_change = time.monotonic()
         last = None
         while True:
             now = (*self._progress(), worker.status().queued)
-            lag = (now[0] - start[0]) - (now[1] - start[1])
+            lag = (now[0] - start[0]) - (now[1] - start[1]) - self._lost
             if now[2] <= half and lag <= LAG_MESSAGES:
                 break
             if now != last:
                 last, last_change = now, time.monotonic()
             elif time.monotonic() - last_change > stall_s:
+                self._lost += max(lag, 0)
                 break
             time.sleep(0.002)
         return time.monotonic() - began

@@ -28,6 +28,7 @@ from odom_laser_calib.core.plausibility import assess_plausibility
 from odom_laser_calib.core.samples import MotionSamples
 from odom_laser_calib.core.time_offset import calibrate_with_time_offset
 from odom_laser_calib.errors import CalibrationError, DegenerateDataError, ImplausibleResultError
+from odom_laser_calib.io.outputs import complete_saved_set
 from odom_laser_calib.io.report import format_result
 
 EXIT_OK, EXIT_UNSOLVABLE, EXIT_BAD_INPUT = 0, 1, 2
@@ -99,6 +100,8 @@ def _gate(result: CalibrationResult, meta: dict, args: argparse.Namespace) -> No
 
 
 def _solve(args: argparse.Namespace) -> int:
+    for text in complete_saved_set(args.samples):  # a save interrupted, files mixed
+        note(text)
     sample_file = load_samples(args.samples)
     truth = load_truth(sample_file)
     config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,

@@ -20,7 +20,9 @@ from odom_laser_calib.cli.inputs import load_samples, load_truth, note
 from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.estimator import calibrate
 from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.io.outputs import PNG_SAVE_ID_KEYWORD, complete_saved_set
 from odom_laser_calib.io.picture import render_report, write_report
+from odom_laser_calib.io.samples_file import header_save_id
 
 #: The picture's file name when ``--output`` is not given (next to the samples).
 DEFAULT_PICTURE = 'calibration.png'
@@ -90,6 +92,8 @@ def initial_laser_pose(meta: dict[str, Any], *, source: str) -> tuple[float, flo
 
 def run(args: argparse.Namespace) -> int:
     """Calibrate ``args.samples`` and write the picture; prints its path. Returns 0."""
+    for text in complete_saved_set(args.samples):  # a save interrupted, files mixed
+        note(text)
     sample_file = load_samples(args.samples)
     samples, meta = sample_file.samples, sample_file.meta
     radius, base = nominal_values(meta, wheel_radius_m=args.nominal_wheel_radius,
@@ -104,5 +108,7 @@ def run(args: argparse.Namespace) -> int:
                           initial_laser_pose=initial_laser_pose(meta, source=args.samples),
                           truth=load_truth(sample_file),
                           title=f'Calibration report: {Path(args.samples).name}')
-    print(write_report(output, image))
+    # the picture of a saved set's samples carries their save id: the set stays one save
+    save_id = header_save_id(args.samples)
+    print(write_report(output, image, text={PNG_SAVE_ID_KEYWORD: save_id} if save_id else None))
     return 0

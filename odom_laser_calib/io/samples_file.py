@@ -13,10 +13,14 @@ read:
   "sm_cov": [[...], [...], [...]]}`` with wheel *rotations* [rad] and sub-step durations [s]
   (``start_ns`` and ``sm_cov`` optional).
 
-An optional first object ``{"format": "odom_laser_calib/samples", "version": 1, "meta":
-{...}}`` carries metadata (nominal values, frames, the ground truth of a simulation).
+An optional first object ``{"format": "odom_laser_calib/samples", "version": 1, "save_id":
+"...", "meta": {...}}`` carries the id of the save it belongs to (optional) and metadata
+(nominal values, frames, the ground truth of a simulation).
 
-Numbers must be JSON numbers (``true`` or ``"0.5"`` are not). Duplicated records (a bag
+Numbers must be JSON numbers (``true`` or ``"0.5"`` are not); an integer longer than Python
+converts (``sys.get_int_max_str_digits()``, 4300 digits by default) is read as an
+:class:`OversizedInteger`, which no field takes for a number (a sample holding one is refused
+with its field named, like any other value that is not a number). Duplicated records (a bag
 replayed, a file appended twice) are not new information: a record with the ``start_ns`` of
 an earlier one, or without a stamp and identical to an earlier one, is dropped, and
 :func:`read_sample_file` says which. Errors name the file and the line (and column).
@@ -28,6 +32,7 @@ import json
 import math
 import os
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -60,6 +65,28 @@ _SHAPES = {(3,): '[x, y, theta]', (3, 3): 'a 3x3 list of lists',
            (None, 3): 'a list of [dphi_l, dphi_r, dt]', (None, 2): 'a list of [phi_l, phi_r]'}
 #: Decimals of the edges' wheel angles written [rad] (their interpolation error is ~1e-4).
 _EDGE_DECIMALS = 7
+#: The most of a file's first line read for its header's save id [bytes].
+_HEADER_MAX_BYTES = 1 << 20
+
+
+@dataclass(frozen=True)
+class OversizedInteger:
+    """A JSON integer with more digits than Python converts to an int
+    (``sys.get_int_max_str_digits()``): what the reader holds in its place, so that the field's
+    check names it instead of a ``ValueError`` from the JSON decoder. Not a number."""
+
+    digits: int
+
+    def __repr__(self) -> str:
+        return f'an integer of {self.digits} digits'
+
+
+def _parse_int(literal: str) -> int | OversizedInteger:
+    """``int(literal)`` for the JSON decoder, or an OversizedInteger beyond the digit limit."""
+    try:
+        return int(literal)
+    except ValueError:  # the decoder passes only valid literals: this is the digit limit
+        return OversizedInteger(len(literal.lstrip('-')))
 
 
 @dataclass(frozen=True)
@@ -193,7 +220,7 @@ def iter_json_objects(text: str, path: str | os.PathLike[str] = '<text>'
     """The JSON values of ``text`` in order, each with the line it starts on: one per line,
     several on a line or one over several lines, separated by white space or nothing.
     Raises SampleFormatError with the line and column of bad JSON."""
-    decoder = json.JSONDecoder()
+    decoder = json.JSONDecoder(parse_int=_parse_int)
     position = _Position(text)
     pos, end = 0, len(text)
     while True:
@@ -343,6 +370,9 @@ def _kind(value: Any) -> str:
 
 def _number(value: Any, name: str) -> float:
     """A JSON number as float; booleans, strings and null are not numbers."""
+    if isinstance(value, OversizedInteger):
+        raise SampleFormatError(f'"{name}" holds a number too large for a float ({value!r}, '
+                                f'more than the {sys.get_int_max_str_digits()} Python reads)')
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise SampleFormatError(f'"{name}" must be a number, got {_kind(value)}')
     try:
@@ -405,8 +435,26 @@ def sample_to_record(sample: MotionSample) -> dict[str, Any]:
 
 
 def write_samples(path: str | os.PathLike[str], samples: Iterable[MotionSample], *,
-                  meta: dict[str, Any] | None = None) -> Path:
-    """Write samples in the package's own format, atomically. Raises OutputPathError."""
-    lines = [json.dumps({'format': FORMAT_NAME, 'version': FORMAT_VERSION, 'meta': meta or {}})]
+                  meta: dict[str, Any] | None = None, save_id: str | None = None) -> Path:
+    """Write samples in the package's own format, atomically; ``save_id`` (the save the
+    file belongs to) goes into the header. Raises OutputPathError."""
+    header: dict[str, Any] = {'format': FORMAT_NAME, 'version': FORMAT_VERSION}
+    if save_id is not None:
+        header['save_id'] = save_id
+    lines = [json.dumps({**header, 'meta': meta or {}})]
     lines += [json.dumps(sample_to_record(s)) for s in samples]
     return write_text_atomic(path, '\n'.join(lines) + '\n')
+
+
+def header_save_id(path: str | os.PathLike[str]) -> str | None:
+    """The ``save_id`` in the header (the first line) of a sample file this package wrote;
+    None when it has none. Raises OSError when the file cannot be read."""
+    with open(path, 'rb') as f:
+        line = f.readline(_HEADER_MAX_BYTES)
+    try:
+        record = json.loads(line)
+    except (ValueError, RecursionError):
+        return None
+    value = record.get('save_id') if isinstance(record, dict) and \
+        record.get('format') == FORMAT_NAME else None
+    return value if isinstance(value, str) else None

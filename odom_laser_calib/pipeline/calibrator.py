@@ -8,7 +8,8 @@ calls it under its own lock.
 
 Counters: :attr:`Calibrator.received` (messages per stream), :meth:`Calibrator.all_counts`
 (every rejection by reason), :attr:`Calibrator.ignored` (scans while frozen: not a fault)
-and ``frontend.missing`` (messages the stamps say never arrived).
+and ``frontend.missing`` (messages the stamps say never arrived: neither those set aside
+while frozen nor those rejected for their content).
 """
 from __future__ import annotations
 
@@ -33,6 +34,7 @@ from odom_laser_calib.pipeline.messages import (
     joint_state_wheels,
     laser_scan_to_data,
     odometry_pose,
+    stamp_to_ns,
 )
 from odom_laser_calib.pipeline.worker import CalibrationWorker
 
@@ -156,6 +158,7 @@ class Calibrator:
             stamp_ns, pose = odometry_pose(
                 msg, quaternion_norm_tolerance=self.input_config.quaternion_norm_tolerance)
         except MessageError as exc:
+            self.frontend.arrived('odometry', stamp_to_ns(msg.header.stamp))  # not lost
             return self._reject('odom_invalid', str(exc))
         self.last_odometry_pose = (stamp_ns, pose)
         self.add_odometry_pose(stamp_ns, pose)
@@ -168,6 +171,9 @@ class Calibrator:
             stamp_ns, left, right = joint_state_wheels(msg, self.odometry_config.left_wheel_joint,
                                                        self.odometry_config.right_wheel_joint)
         except MessageError as exc:
+            odo = self.odometry_config
+            if {odo.left_wheel_joint, odo.right_wheel_joint} <= set(msg.name):
+                self.frontend.arrived('odometry', stamp_to_ns(msg.header.stamp))  # not lost
             return self._reject('joint_states_invalid', str(exc))
         self.add_wheel_angles(stamp_ns, left, right)
         return ''
@@ -243,9 +249,10 @@ class Calibrator:
 
     # -- control ---------------------------------------------------------------------------
     def freeze(self, on: bool) -> None:
-        """Stop collecting scans; resuming starts a new keyframe chain."""
+        """Stop collecting scans; resuming starts a new keyframe chain, and the scans' stamps
+        afresh (those set aside were not lost, and the pause is no time jump)."""
         if self.frozen and not on:
-            self.frontend.restart_chain()
+            self.frontend.resume_scans()
             self.worker.restart_chain()
             self._last_queued = None
         self.frozen = on

@@ -31,6 +31,7 @@ from odom_laser_calib.pipeline.keyframes import Decision, KeyframeSelector, Mess
 from odom_laser_calib.pipeline.odom_buffer import (
     OdometryCoverageError,
     OdometryGapError,
+    OdometryJumpFilter,
     WheelAnglesFromPoses,
     WheelOdometryBuffer,
 )
@@ -105,85 +106,203 @@ def scan_geometry_problem(scan: LaserScanData, config: InputConfig = InputConfig
 class StampGuard:
     """One input stream's timeline: stamps must increase (see :class:`InputConfig`).
 
-    :meth:`check` returns '' for a message to use, else the rejection reason: 'stamp_zero',
-    'duplicate_stamp', 'time_backwards' (a message behind the timeline: kept out, nothing
-    reset), or 'time_jump' — the message is the ``jump_messages``-th in a row that continues
-    an earlier timeline with none on the current one in between: the caller restarts on the
-    new timeline (from the next message; :attr:`jump_back_s` says by how much it went back).
+    :meth:`check` returns '' for a message to use, else the rejection reason: 'stamp_zero'
+    (unset), 'stamp_negative' (before 1970), 'duplicate_stamp', 'time_backwards' (a message
+    behind the timeline: kept out, nothing reset), 'time_far_ahead' (more than
+    ``jump_ahead_ns`` past it: kept out likewise), or 'time_jump' / 'time_jump_forward' —
+    the message is the ``jump_messages``-th in a row that continues an earlier (a later)
+    timeline with none on the current one in between: the caller restarts on the new
+    timeline (from the next message; :attr:`jump_s` says by how much it went back or ahead).
     """
 
     jump_messages: int
     last_ns: int | None = None
     _candidate_ns: int | None = None
     _candidate_count: int = 0
-    jump_back_s: float = 0.0
+    _ahead: bool = False
+    #: The last jump [s]: negative back, positive ahead.
+    jump_s: float = 0.0
 
-    def check(self, stamp_ns: int) -> str:
+    @property
+    def jump_back_s(self) -> float:
+        return -self.jump_s
+
+    def check(self, stamp_ns: int, jump_ahead_ns: float = math.inf) -> str:
         if stamp_ns <= 0:
-            return 'stamp_zero'
-        if self.last_ns is None or stamp_ns > self.last_ns:
+            return 'stamp_zero' if stamp_ns == 0 else 'stamp_negative'
+        last = self.last_ns
+        if last is not None and stamp_ns == last:
+            return 'duplicate_stamp'
+        ahead = last is not None and stamp_ns - last > jump_ahead_ns
+        if last is None or (stamp_ns > last and not ahead):
             self.last_ns = stamp_ns
             self._candidate_ns, self._candidate_count = None, 0
             return ''
-        if stamp_ns == self.last_ns:
-            return 'duplicate_stamp'
-        if self._candidate_ns is not None and stamp_ns > self._candidate_ns:
+        if self._candidate_ns is not None and self._ahead == ahead and \
+                stamp_ns > self._candidate_ns:
             self._candidate_count += 1
         else:
             self._candidate_count = 1
-        self._candidate_ns = stamp_ns
+        self._candidate_ns, self._ahead = stamp_ns, ahead
         if self._candidate_count < self.jump_messages:
-            return 'time_backwards'
-        self.jump_back_s = (self.last_ns - stamp_ns) * 1e-9
+            return 'time_far_ahead' if ahead else 'time_backwards'
+        self.jump_s = (stamp_ns - last) * 1e-9
         self.reset()
-        return 'time_jump'
+        return 'time_jump_forward' if ahead else 'time_jump'
 
     def reset(self) -> None:
         self.last_ns, self._candidate_ns, self._candidate_count = None, None, 0
 
 
+#: Missing messages: a stream's period is the median of the spans of RATE_SPAN consecutive
+#: periods, divided by RATE_SPAN: a burst of fewer messages with nearly equal stamps (a
+#: logger that stamps on receipt, a driver flushing its queue) shortens a span by less than
+#: half, and longer bursts are left out (:class:`RateMonitor`) [messages].
+RATE_SPAN = 10
+#: A message closer than this many periods after the last is an extra one (a burst) [-].
+BURST_PERIODS = 0.5
+#: A gap longer than this many periods is messages short ...
+GAP_PERIODS = 1.5
+#: ... and shortfalls and extras within this many periods of each other cancel (a gap that
+#: a burst of the same messages catches up, or messages stamped behind the stream) [-].
+COMPENSATION_PERIODS = 10.0
+#: One gap counts at most this many messages missing [messages].
+MAX_MISSING_PER_GAP = 1000
+#: A stamp this far past the last (and JUMP_AHEAD_PERIODS of the stream's period) is no gap
+#: but a jump of its timeline [s]: an outage worth counting lasts seconds (a Wi-Fi roam, a
+#: busy publisher; input.timeout reports a silent input after 5 s), and 100 periods of a
+#: slow stream (1 Hz odometry) are still a gap; a clock step or a stamp of another clock is
+#: hours to years, which would count millions of messages that never existed.
+JUMP_AHEAD_MIN_S = 10.0
+JUMP_AHEAD_PERIODS = 100.0
+
+
 @dataclass
 class RateMonitor:
-    """Messages missing from a stream, estimated from gaps in its stamps: a gap longer than
-    1.5 × the median of the last ``window`` periods counts ``round(gap / period) − 1``. The
-    median is renewed every ``renew`` messages (it costs more than the rest of a message)."""
+    """Messages missing from a stream, from the gaps in its stamps (see :data:`RATE_SPAN`).
+
+    Each message that arrived with a stamp on the stream's timeline is :meth:`add` ed (also
+    the ones rejected for their content: they were not lost); messages stamped behind it
+    (late, or a stray stamp) are :meth:`late`. A gap longer than GAP_PERIODS periods is
+    ``round(gap / period) − 1`` messages short (at most MAX_MISSING_PER_GAP); a message
+    closer than BURST_PERIODS periods after the last, or a late one, is an extra. Shortfalls
+    and extras within COMPENSATION_PERIODS periods of each other cancel: stamps taken on
+    receipt of a bursty link lose nothing. :attr:`missing` is the shortfall left. Spans
+    shorter than BURST_PERIODS periods (a long burst) stay out of the period, unless
+    ``window`` of them in a row say the stream got faster."""
 
     window: int = 50
     renew: int = 10
-    missing: int = 0
+    _committed: int = 0
     _last_ns: int | None = None
-    _periods: deque = field(default_factory=deque)
+    _recent: deque = field(default_factory=lambda: deque(maxlen=RATE_SPAN + 1))
+    _spans: deque = field(default_factory=deque)
     _median_ns: float | None = None
     _since_renew: int = 0
+    _burst_run: int = 0
+    #: [stamp_ns, messages] shortfalls that an extra may still cancel.
+    _short: deque = field(default_factory=deque)
+    #: Stamps [ns] of extras not yet set against a shortfall.
+    _extra: deque = field(default_factory=lambda: deque(maxlen=MAX_MISSING_PER_GAP))
 
-    def add(self, stamp_ns: int) -> None:
-        if self._last_ns is not None:
-            period_ns = stamp_ns - self._last_ns
-            if self._median_ns is not None and period_ns > 1.5 * self._median_ns:
-                self.missing += int(round(period_ns / self._median_ns)) - 1
-            self._periods.append(period_ns)
-            if len(self._periods) > self.window:
-                self._periods.popleft()
-            self._since_renew += 1
-            if len(self._periods) >= self.renew and self._since_renew >= self.renew:
-                self._median_ns = float(statistics.median(self._periods))
-                self._since_renew = 0
-        self._last_ns = stamp_ns
+    @property
+    def missing(self) -> int:
+        """Messages the stamps say were lost (the last few periods' still provisional)."""
+        return self._committed + sum(n for _, n in self._short)
 
     @property
     def period_ns(self) -> float | None:
-        """The median period [ns] (None until ``renew`` periods were seen)."""
+        """The stream's period [ns] (None until ``renew`` spans were seen)."""
         return self._median_ns
 
+    @property
+    def jump_ahead_ns(self) -> float:
+        """A stamp farther than this past the last is a jump of the timeline [ns]."""
+        floor_ns = JUMP_AHEAD_MIN_S * 1e9
+        period = self._median_ns
+        return floor_ns if period is None else max(floor_ns, JUMP_AHEAD_PERIODS * period)
+
+    def add(self, stamp_ns: int) -> None:
+        """A message stamped ``stamp_ns`` arrived."""
+        last = self._last_ns
+        if last is not None and not 0 < stamp_ns - last <= self.jump_ahead_ns:
+            self.late()
+            return
+        self._last_ns = stamp_ns
+        period = self._median_ns
+        if last is not None and period is not None:
+            self._expire(stamp_ns, period)
+            gaps = (stamp_ns - last) / period
+            if gaps > GAP_PERIODS:
+                self._shortfall(stamp_ns, min(int(round(gaps)) - 1, MAX_MISSING_PER_GAP))
+            elif gaps < BURST_PERIODS:
+                self._surplus(stamp_ns)
+        self._recent.append(stamp_ns)
+        if len(self._recent) == self._recent.maxlen:
+            self._add_span((stamp_ns - self._recent[0]) / RATE_SPAN)
+
+    def late(self) -> None:
+        """A message of the stream arrived stamped behind it (or far ahead): an extra."""
+        if self._last_ns is not None:
+            self._surplus(self._last_ns)
+
     def restart(self) -> None:
-        """After a time jump: forget the last stamp (the period is kept)."""
+        """After a time jump or a pause: forget the last stamps (the period is kept); the
+        shortfalls so far are final."""
+        self._committed = self.missing
+        self._short.clear()
+        self._extra.clear()
+        self._recent.clear()
         self._last_ns = None
+        self._burst_run = 0
+
+    def _add_span(self, span_ns: float) -> None:
+        if self._median_ns is not None and span_ns < BURST_PERIODS * self._median_ns:
+            self._burst_run += 1
+            if self._burst_run < self.window:
+                return  # a burst: no period
+            self._spans.clear()  # that many in a row: the stream runs faster now
+            self._median_ns = None
+        self._burst_run = 0
+        self._spans.append(span_ns)
+        if len(self._spans) > self.window:
+            self._spans.popleft()
+        self._since_renew += 1
+        if len(self._spans) >= self.renew and (self._since_renew >= self.renew
+                                               or self._median_ns is None):
+            self._median_ns = float(statistics.median(self._spans))
+            self._since_renew = 0
+
+    def _expire(self, now_ns: int, period_ns: float) -> None:
+        """Shortfalls and extras older than COMPENSATION_PERIODS periods are final."""
+        horizon = now_ns - COMPENSATION_PERIODS * period_ns
+        while self._short and self._short[0][0] < horizon:
+            self._committed += self._short.popleft()[1]
+        while self._extra and self._extra[0] < horizon:
+            self._extra.popleft()
+
+    def _shortfall(self, stamp_ns: int, n: int) -> None:
+        while n > 0 and self._extra:
+            self._extra.popleft()
+            n -= 1
+        if n > 0:
+            self._short.append([stamp_ns, n])
+
+    def _surplus(self, stamp_ns: int) -> None:
+        if self._short:
+            self._short[-1][1] -= 1
+            if self._short[-1][1] == 0:
+                self._short.pop()
+        else:
+            self._extra.append(stamp_ns)
 
 
 class Frontend:
     """Stamp checks, odometry buffer, pending scans and keyframe selection. Not thread-safe:
     one caller. ``counts`` holds every rejection by reason; ``missing`` the messages that
-    the stamps say never arrived, per stream ('scan', 'odometry')."""
+    the stamps say never arrived, per stream ('scan', 'odometry'): a message that arrived
+    but was rejected is not missing (the caller reports those it rejects itself with
+    :meth:`arrived`)."""
 
     def __init__(self, odometry: OdometryConfig, keyframes: KeyframeConfig,
                  inputs: InputConfig = InputConfig(), *, margin_s: float = 0.0,
@@ -198,6 +317,9 @@ class Frontend:
                                            max_substep_s=odometry.max_substep_s)
         self._poses = WheelAnglesFromPoses(nominal_wheel_radius_m=odometry.nominal_wheel_radius_m,
                                            nominal_wheel_base_m=odometry.nominal_wheel_base_m)
+        self._jumps = OdometryJumpFilter(max_wheel_speed_mps=odometry.max_wheel_speed_mps,
+                                         wheel_radius_m=odometry.nominal_wheel_radius_m,
+                                         restart_messages=inputs.time_jump_messages)
         self._selector = KeyframeSelector(keyframes)
         self._alignment = MessageAlignment()
         self._pending: deque[LaserScanData] = deque()
@@ -217,6 +339,7 @@ class Frontend:
         """Forget odometry, pending scans, the stamps and the keyframe chain (not the counts)."""
         self._buffer.clear()
         self._poses.reset()
+        self._jumps.reset()
         self._new_chain()
         self._pending.clear()
         for guard in self._guards.values():
@@ -232,6 +355,23 @@ class Frontend:
         """The next keyframe starts a new chain (after a freeze, a reset)."""
         self._new_chain()
 
+    def resume_scans(self) -> None:
+        """After scans were set aside (a freeze): a new keyframe chain, and the scans' stamp
+        timeline and rate start afresh, so that the pause is neither a gap of missing scans
+        nor a jump."""
+        self._new_chain()
+        self._guards['scan'].reset()
+        self._rates['scan'].restart()
+
+    def arrived(self, stream: str, stamp_ns: int) -> None:
+        """A message of ``stream`` ('odometry', 'scan') arrived but was rejected for its
+        content (by the caller or here): its stamp says it was not lost on the way. It moves
+        no timeline."""
+        guard = self._guards[stream]
+        if stamp_ns <= 0 or (guard.last_ns is not None and stamp_ns <= guard.last_ns):
+            return  # no stamp to go by, or behind: not a message of the timeline
+        self._rates[stream].add(stamp_ns)
+
     def resume_from(self, job: KeyframeJob | None) -> None:
         """The next keyframe is judged against ``job``'s scan (the later ones were dropped),
         or starts a new chain when there is none."""
@@ -246,23 +386,59 @@ class Frontend:
         the nominal values: turned into wheel angles once its stamp is accepted."""
         if not self._accept('odometry', stamp_ns):
             return []
-        return self._add_wheels(stamp_ns, *self._poses.update(pose))
+        wheels = self._poses.angles_at(pose)
+        verdict = self._check_step(stamp_ns, wheels)
+        if verdict == 'jump':
+            return []
+        if verdict == 'restart':  # the odometry begins again here: no motion to the last
+            wheels = self._poses.angles
+            self._jumps.restart_at(stamp_ns, wheels)
+        self._poses.keep(pose, wheels)
+        return self._add_wheels(stamp_ns, *wheels)
 
     def add_wheels(self, stamp_ns: int, left_rad: float, right_rad: float) -> list[KeyframeJob]:
         """Cumulative wheel angles [rad] (e.g. sensor_msgs/JointState positions)."""
         if not self._accept('odometry', stamp_ns):
             return []
+        if self._check_step(stamp_ns, (left_rad, right_rad)) == 'jump':
+            return []
         return self._add_wheels(stamp_ns, left_rad, right_rad)
+
+    def _check_step(self, stamp_ns: int, wheels_rad: tuple[float, float]) -> str:
+        """The odometry jump check (:class:`OdometryJumpFilter`): '' (use the message),
+        'jump' (counted and dropped) or 'restart' (counted; odometry and the keyframe chain
+        start again at this message)."""
+        verdict = self._jumps.check(stamp_ns, wheels_rad)
+        if verdict == 'jump':
+            self.counts['odometry_jump'] += 1
+            self._log('warn', f'odometry message ignored: its wheels would have moved at '
+                      f'{self._jumps.last_speed_mps:.3g} m/s since the last one kept, more than '
+                      f'odometry.max_wheel_speed {self._odometry.max_wheel_speed_mps:g} m/s: a '
+                      'glitch of the odometry publisher (a pose or wheel angle far off), or a '
+                      'wrong odometry.nominal_wheel_radius (units?); '
+                      f'{self._jumps.restart_messages} such messages in a row restart the '
+                      'odometry there')
+        elif verdict == 'restart':
+            self.counts['odometry_restart'] += 1
+            self._log('warn', f'odometry restarts: {self._jumps.restart_messages} messages in a '
+                      'row continue from a place no robot reaches that fast (its driver '
+                      'restarted, or its odom frame was reset); odometry and the keyframe chain '
+                      'start again there')
+            self._buffer.clear()
+            self._new_chain()
+        return verdict
 
     def add_scan(self, scan: LaserScanData) -> list[KeyframeJob]:
         if scan.n_beams == 0:
             self.counts['scan_empty'] += 1
             self._log('warn', 'empty LaserScan (no ranges) ignored')
+            self.arrived('scan', scan.stamp_ns)
             return []
         problem = scan_geometry_problem(scan, self._inputs)
         if problem:
             self.counts['scan_invalid_geometry'] += 1
             self._log('warn', f'LaserScan ignored: {problem}')
+            self.arrived('scan', scan.stamp_ns)
             return []
         latest = self._buffer.latest_ns
         ahead_s = 0.0 if latest is None else (scan.stamp_ns - latest) * 1e-9
@@ -288,15 +464,31 @@ class Frontend:
 
     def _accept(self, stream: str, stamp_ns: int) -> bool:
         """The stamp check of one stream; a confirmed time jump resets everything."""
-        guard = self._guards[stream]
-        reason = guard.check(stamp_ns)
+        guard, rate = self._guards[stream], self._rates[stream]
+        reason = guard.check(stamp_ns, rate.jump_ahead_ns)
         if not reason:
-            self._rates[stream].add(stamp_ns)
+            rate.add(stamp_ns)
             return True
         self.counts[f'{stream}_{reason}'] += 1
+        if reason in ('time_backwards', 'time_far_ahead'):
+            rate.late()  # it arrived, off the timeline: not missing
         if reason == 'stamp_zero':
             self._log('warn', f'{stream} message stamped 0 ignored: its publisher does not set '
                       'header.stamp (or another publisher shares the topic)')
+        elif reason == 'stamp_negative':
+            self._log('warn', f'{stream} message stamped {stamp_ns * 1e-9:.3f} s, before 1970, '
+                      'ignored: header.stamp has negative seconds (a clock or a conversion that '
+                      'subtracts an offset below 0, or a time left uninitialised)')
+        elif reason == 'time_far_ahead':
+            self._log('warn', f'{stream} message stamped {(stamp_ns - guard.last_ns) * 1e-9:.3f} '
+                      f's after the last one ignored (more than {rate.jump_ahead_ns * 1e-9:.3g} s: '
+                      'a stray stamp, or another clock); a jump ahead is accepted after '
+                      f'{guard.jump_messages} consecutive messages on the later time')
+        elif reason == 'time_jump_forward':
+            self._log('warn', f'{stream} time jumped forward by {guard.jump_s:.3f} s (a clock '
+                      'step, or a recording with a pause): odometry and the keyframe chain '
+                      'restart; no messages are counted missing for the jump')
+            self.reset()
         elif reason == 'time_backwards':
             self._log('warn', f'{stream} message stamped before the last one ignored (another '
                       'publisher or clock on the topic?); a jump back is accepted after '

@@ -29,6 +29,8 @@ _FIXES: dict[str, str] = {
     'scan_older_than_odometry': 'scans older than the odometry kept (odometry.buffer): the '
                                 'laser stamps lag the odometry\'s by more than that',
     'scan_ahead_of_odometry': 'scans stamped far ahead of the odometry: another clock',
+    'scan_stamp_negative': 'scans stamped before 1970 (negative header.stamp seconds): the '
+                           'driver\'s clock or its stamp conversion is broken',
     'keyframe_queue_full': 'keyframes dropped because the scan matcher fell behind: a slower '
                            'scan rate or fewer beams (or a faster machine)',
     'icp_degenerate_geometry': 'scan matches refused as degenerate (corridors, open space): '
@@ -36,13 +38,14 @@ _FIXES: dict[str, str] = {
     'icp_too_few_correspondences': 'scan matches with too little overlap: drive slower, or '
                                    'take keyframes closer together (keyframes.*)',
 }
-#: The stamp problems of each stream, by count name.
-_STAMP_COUNTS = {'odometry': ('odometry_time_backwards', 'odometry_time_jump'),
-                 'scan': ('scan_time_backwards', 'scan_time_jump')}
+#: The stamp problems of each stream, by count name: back, jump back, far ahead, jump ahead.
+_STAMP_COUNTS = {stream: tuple(f'{stream}_{k}' for k in ('time_backwards', 'time_jump',
+                                                         'time_far_ahead', 'time_jump_forward'))
+                 for stream in ('odometry', 'scan')}
 #: Losses that more driving does not fix (stamps, clocks, publishers, the machine).
 _NOT_DRIVING = {'scan_odometry_gap', 'scan_odometry_too_slow', 'interval_odometry_gap',
                 'scan_odometry_timeout', 'scan_older_than_odometry', 'scan_ahead_of_odometry',
-                'keyframe_queue_full'}
+                'keyframe_queue_full', 'scan_stamp_negative'}
 #: Count names that are not losses of scans or intervals.
 _NOT_LOSSES = ('samples_', 'beams_', 'interval_chain_mismatch')
 
@@ -80,13 +83,16 @@ def explain_losses(counts: Mapping[str, int], *, scans_received: int) -> LossRep
 
 def _stamp_sentence(counts: Mapping[str, int]) -> str:
     """'odometry stamps go back N times and jump M times ...' for the streams whose stamps
-    are not monotone, with the likely cause; '' when they are."""
+    are not monotone (or leap far ahead), with the likely cause; '' when they are."""
     parts = []
-    for stream, (back, jump) in _STAMP_COUNTS.items():
-        n_back, n_jump = counts.get(back, 0), counts.get(jump, 0)
+    for stream, names in _STAMP_COUNTS.items():
+        n_back, n_jump, n_ahead, n_forward = (counts.get(k, 0) for k in names)
         if n_back or n_jump:
             parts.append(f'{stream} stamps go back {n_back} times and jump to a new timeline '
                          f'{n_jump} times')
+        if n_ahead or n_forward:
+            parts.append(f'{stream} stamps leap far ahead {n_ahead} times and jump forward to a '
+                         f'new timeline {n_forward} times')
     if not parts:
         return ''
     return (' and '.join(parts) + ': stamped on receipt by a logger, or several clocks? '

@@ -11,6 +11,7 @@ calibration comes from message stamps.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -40,7 +41,6 @@ from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.mounting import rotation_signs, upside_down_advice
 from odom_laser_calib.core.samples import MotionSamples
 from odom_laser_calib.errors import CalibrationError
-from odom_laser_calib.io.atomic import OutputPathError
 from odom_laser_calib.io.diagnostics import calibration_status
 from odom_laser_calib.io.input_watch import BEST_EFFORT, RELIABLE, describe_stream, stream_problem
 from odom_laser_calib.io.outputs import check_output_directory, save_outputs
@@ -76,12 +76,18 @@ from odom_laser_calib.ros.visuals import (
     tf_static_publisher,
 )
 
-#: Parameters that may change while running (read at the time they are used).
-MUTABLE_PARAMETERS = frozenset({'output.directory', 'output.save_implausible',
-                                'convergence.target_std.wheel_radius',
-                                'convergence.target_std.wheel_base',
-                                'convergence.target_std.laser_position',
-                                'convergence.target_std.laser_yaw', 'convergence.auto_save'})
+#: Parameters that may change while running, read at the time they are used: the output
+#: ones by ~/save, convergence.* at every check of the estimate (each PUBLISH_PERIOD_S).
+MUTABLE_PARAMETERS = frozenset({'output.directory', 'output.save_implausible'} |
+                               {p.name for p in PARAMETERS if p.section == 'convergence'})
+#: The result parameters, by name: declared writable so that the node updates them through
+#: the public set_parameters; a set from outside is refused (:meth:`_on_set_parameters`).
+RESULT_NAMES = tuple(name for name, _ in RESULT_PARAMETERS)
+RESULT_CONSTRAINTS = ('read-only: a result the node sets with every estimate (NaN, or 0 '
+                      'samples, before the first one and after ~/reset); a set from outside '
+                      'is refused')
+#: A value longer than this is shortened in messages [characters].
+SHOWN_VALUE_CHARS = 120
 #: How long ~/save waits for the ICP queue to drain [s].
 SAVE_DRAIN_TIMEOUT_S = 30.0
 #: Output timer period [s] (wall clock): new estimates are published this often at most.
@@ -117,6 +123,19 @@ def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
                       read_only=spec.name not in MUTABLE_PARAMETERS)
 
 
+def _result_descriptor(name: str, description: str) -> ParameterDescriptor:
+    return ParameterDescriptor(name=name, description=f'{description} (read-only result, set '
+                               'by the node)', additional_constraints=RESULT_CONSTRAINTS)
+
+
+def _shown(value: str) -> str:
+    """``repr(value)``, its middle cut out when it is long."""
+    if len(value) <= SHOWN_VALUE_CHARS:
+        return repr(value)
+    half = SHOWN_VALUE_CHARS // 2
+    return f'{value[:half]!r}…{value[-half:]!r} ({len(value)} characters)'
+
+
 def _result_default(name: str) -> Any:
     """A result parameter's value before the first estimate."""
     return 0 if name.endswith('samples') else \
@@ -127,18 +146,20 @@ class CalibrationNode(Node):
     """``odom_laser_calib``: see the module docstring and the README for the interface."""
 
     def __init__(self, **kwargs: Any) -> None:
+        kwargs['automatically_declare_parameters_from_overrides'] = True  # see _given_names
         super().__init__(NODE_NAME, **kwargs)
+        given = self._given_names()
         values = {s.name: self.declare_parameter(s.name, s.default, _descriptor(s)).value
                   for s in PARAMETERS}
         self._check_choices(values)
         # Results are never inputs: a params file of `ros2 param dump` must not show an old
         # estimate as if it were this run's.
-        given_results = [n for n, _ in RESULT_PARAMETERS if n in self._overrides()]
+        given_results = [n for n in RESULT_NAMES if n in given]
         for name, description in RESULT_PARAMETERS:
-            self.declare_parameter(name, _result_default(name), ParameterDescriptor(
-                name=name, description=description + ' (read-only, set by the node)',
-                read_only=True), ignore_override=True)
-        self._check_unknown_overrides()
+            self.declare_parameter(name, _result_default(name),
+                                   _result_descriptor(name, description), ignore_override=True)
+        self._own_update = threading.local()  # .active: this thread sets the results
+        self._check_unknown_names(given)
         cfg = build_configs(values)
         self._odom_cfg, self._node_cfg = cfg['odometry'], cfg['node']
         self._check_output_directory(str(values['output.directory']))
@@ -154,6 +175,7 @@ class CalibrationNode(Node):
         self._published_sequence = -1
         self._epoch = 0  # increases with every ~/reset
         self._last_save = ''
+        self._save_froze = False  # the current freeze is that of the last save (not ~/freeze)
         self._auto_save_epoch = -1
         self._warned_at: dict[str, float] = {}
         self._started_s = time.monotonic()
@@ -205,17 +227,22 @@ class CalibrationNode(Node):
                 raise ValueError(f'parameter {spec.name} is {values[spec.name]!r}; '
                                  f'expected one of {", ".join(spec.choices)}')
 
-    def _overrides(self) -> dict[str, Parameter]:
-        """The parameter values given at start-up (params files, -p, parameter_overrides):
-        rclpy keeps them in ``Node._parameter_overrides`` and has no public accessor."""
-        return dict(getattr(self, '_parameter_overrides', {}))
+    def _given_names(self) -> set[str]:
+        """The names given at start-up (params files, -p, parameter_overrides). rclpy (7.1)
+        has no public accessor for them; the node is made with
+        ``automatically_declare_parameters_from_overrides``, so they are the declared names
+        (less rclpy's own), and are undeclared here to be declared with their descriptors
+        (declare_parameter still takes the given value)."""
+        given = set(self.list_parameters([], 0).names) - STANDARD_PARAMETERS
+        for name in given:
+            self.undeclare_parameter(name)
+        return given
 
-    def _check_unknown_overrides(self) -> None:
+    def _check_unknown_names(self, given: set[str]) -> None:
         """A misspelt name must not start the node on a default: raise ValueError naming the
         closest valid ones."""
-        declared = set(self.list_parameters([], 0).names) | STANDARD_PARAMETERS
-        unknown = [n for n in self._overrides() if n not in declared]
-        message = unknown_parameters_message(unknown, declared - STANDARD_PARAMETERS,
+        known = {s.name for s in PARAMETERS} | set(RESULT_NAMES)
+        message = unknown_parameters_message(given - known, known,
                                              node=self.get_fully_qualified_name())
         if message:
             raise ValueError(message)
@@ -227,13 +254,33 @@ class CalibrationNode(Node):
         return text or str(node_output_directory(self.get_fully_qualified_name(), os.environ))
 
     def _check_output_directory(self, value: str) -> None:
+        """ValueError saying why ~/save could not write into ``value``."""
         try:
             check_output_directory(self.output_directory(value))
-        except OutputPathError as exc:
-            raise ValueError(f'output.directory {value!r}: {exc}') from exc
+        except CalibrationError as exc:  # OutputPathError: the reason, with the path
+            raise ValueError(f'output.directory {_shown(value)}: {exc}') from exc
+        except OSError as exc:
+            raise ValueError(f'output.directory {_shown(value)}: cannot write there: '
+                             f'{exc.strerror or exc}') from exc
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Refuse an output.directory that ~/save could not use, with the reason."""
+        """Refuse a set of a result from outside, and an output.directory that ~/save could
+        not use, with the reason. Never raises: an exception here would end the node."""
+        try:
+            return self._check_set(params)
+        except Exception as exc:  # noqa: BLE001 - a refusal, never a dead node
+            self.get_logger().error(f'checking {", ".join(p.name for p in params)} failed: '
+                                    f'{exc!r}\n{traceback.format_exc()}')
+            return SetParametersResult(successful=False, reason=(
+                f'not set: checking it failed ({type(exc).__name__}: {exc}); the log has '
+                'the details'))
+
+    def _check_set(self, params: list[Parameter]) -> SetParametersResult:
+        results = [p.name for p in params if p.name in RESULT_NAMES]
+        if results and not getattr(self._own_update, 'active', False):
+            return SetParametersResult(successful=False, reason=(
+                f'{", ".join(results)}: read-only, a result the node sets with every '
+                'estimate (its inputs are the other parameters)'))
         for param in params:
             if param.name == 'output.directory':
                 try:
@@ -369,18 +416,25 @@ class CalibrationNode(Node):
         self._set_result_parameters(params)
 
     def _set_result_parameters(self, params: list[Parameter]) -> None:
-        """The node's own update of its read-only result parameters: set with their
-        descriptors given, which is how rclpy (7.1) applies values without the read-only
-        check that keeps everyone else from setting them."""
-        result = self._set_parameters_atomically_common(
-            params, {q.name: self.describe_parameter(q.name) for q in params})
+        """The node's own update of its result parameters: the public set_parameters, with
+        this thread marked as the node's own (everyone else is refused)."""
+        self._own_update.active = True
+        try:
+            result = self.set_parameters_atomically(params)
+        finally:
+            self._own_update.active = False
         if not result.successful:
             self.get_logger().error(f'cannot update the calibration.* parameters: '
                                     f'{result.reason}', throttle_duration_sec=LOG_THROTTLE_S)
 
     def _clear_results(self) -> None:
         """After ~/reset: NaN on the latched topics (late subscribers must not get the old
-        estimate), empty paths, the result parameters at their defaults."""
+        estimate), empty paths, the result parameters at their defaults, and a new /tf_static
+        publisher: the old one's transient-local history (the old transform) goes with it,
+        so that a late subscriber gets nothing from this node until the next estimate."""
+        if self._tf is not None:
+            old, self._tf = self._tf[1], tf_static_publisher(self, LATCHED)
+            self.destroy_publisher(old)
         self._calibration_pub.publish(calibration_array(None))
         self._pose_pub.publish(laser_pose_message(None, frame_id=self._node_cfg.base_frame,
                                                   stamp_ns=self.get_clock().now().nanoseconds))
@@ -518,11 +572,9 @@ class CalibrationNode(Node):
         response = self._on_save(Trigger.Request(), Trigger.Response())
         if response.success:
             self.get_logger().info(f'converged: saved {response.message} (convergence.auto_save)')
-        else:
-            with self._lock:
-                self._calibrator.freeze(False)
+        else:  # the failed save collects again, as it found the node
             self.get_logger().warning(f'converged, but the automatic ~/save failed: '
-                                      f'{response.message}; collecting again')
+                                      f'{response.message}')
 
     def _diagnostics(self, status: WorkerStatus, convergence: Convergence | None,
                      inputs: dict[str, str], problems: list[str],
@@ -530,13 +582,18 @@ class CalibrationNode(Node):
         with self._lock:
             c = self._calibrator
             counts = c.all_counts()
+            # "saved <file>" only for the freeze of that save, not for a later ~/freeze.
+            last_save = self._last_save if self._save_froze or not c.frozen else ''
             report = calibration_status(
                 status, frozen=c.frozen, counts=counts, received=dict(c.received),
                 missing=c.frontend.missing, ignored=dict(c.ignored),
                 worker_alive=self._worker.alive, inputs=inputs, input_problems=problems,
                 convergence=convergence, mounting=mounting,
-                output_directory=self.output_directory(), last_save=self._last_save,
+                output_directory=self.output_directory(), last_save=last_save,
                 losses=explain_losses(counts, scans_received=c.received['scan']).sentences)
+        if self._last_save and not last_save:
+            report = dataclasses.replace(report, values=report.values + (
+                ('last_save', self._last_save),))
         fqn = self.get_fully_qualified_name()
         return diagnostics_message(name=f'{fqn}: calibration', hardware_id=fqn,
                                    stamp=self.get_clock().now().to_msg(), report=report)
@@ -545,6 +602,8 @@ class CalibrationNode(Node):
     def _on_freeze(self, request: SetBool.Request, response: SetBool.Response
                    ) -> SetBool.Response:
         with self._lock:
+            if not (request.data and self._calibrator.frozen):
+                self._save_froze = False
             self._calibrator.freeze(bool(request.data))
         response.success = True
         response.message = 'frozen: collecting stopped' if request.data else 'collecting'
@@ -557,6 +616,7 @@ class CalibrationNode(Node):
             self._calibrator.reset()  # waits for a keyframe in progress, then drops all
             self._epoch += 1
             self._mounting = (-1, '')
+            self._save_froze = False
         self._clear_results()
         self._published_sequence = -1
         self._paths_key, self._paths_published_s = None, -math.inf
@@ -566,65 +626,77 @@ class CalibrationNode(Node):
 
     def _on_save(self, request: Trigger.Request, response: Trigger.Response
                  ) -> Trigger.Response:
-        """Freeze, final estimate, files. Never raises: an unexpected failure is answered
-        with success false, and the samples stay for the next call."""
+        """Freeze, final estimate, files. Never raises: a failure, expected or not, is
+        answered with success false and what to do; the samples stay for the next call, and
+        the node is frozen or collects as it was before the call."""
         del request
+        with self._lock:
+            before = (self._calibrator.frozen, self._save_froze)
+            self._calibrator.freeze(True)
         try:
-            return self._save(response)
+            self._save(response)
         except Exception as exc:  # noqa: BLE001 - a service must answer, and keep the samples
             self.get_logger().error(f'~/save failed: {exc!r}\n{traceback.format_exc()}')
             response.success = False
             response.message = (f'not saved: internal error {type(exc).__name__}: {exc}. The '
-                                f'samples are kept ({self._worker.status().n_samples}); the '
-                                'log has the details.')
-            return response
+                                f'{self._worker.status().n_samples} samples are kept; the '
+                                'log has the details; call ~/save again.')
+        if not response.success:
+            with self._lock:
+                self._calibrator.freeze(before[0])
+                self._save_froze = before[1]
+            response.message += (' The node stays frozen, as before this call (~/freeze '
+                                 'false collects again).' if before[0] else
+                                 ' The node collects again, as before this call.')
+        return response
 
-    def _save(self, response: Trigger.Response) -> Trigger.Response:
-        with self._lock:
-            self._calibrator.freeze(True)
+    def _save(self, response: Trigger.Response) -> None:
+        """The save proper, the node frozen: fills ``response``."""
+        response.success = False
         if not self._worker.wait_idle(SAVE_DRAIN_TIMEOUT_S):
-            response.success = False
             response.message = (f'not saved: the ICP worker still has '
                                 f'{self._worker.status().queued} keyframes queued after '
                                 f'{SAVE_DRAIN_TIMEOUT_S:.0f} s; call ~/save again.')
-            return response
+            return
         samples = self._worker.samples()
         try:
             result = self._calibrator.final_estimate(samples,
                                                      refine=self._node_cfg.refine_on_save)
         except CalibrationError as exc:
-            response.success = False
-            response.message = (f'not saved: {exc} The {len(samples)} samples are kept: call '
-                                '~/freeze false, keep driving, then ~/save again.')
-            return response
+            response.message = (f'not saved: {exc} The {len(samples)} samples are kept: keep '
+                                'driving, then call ~/save again.')
+            return
         plausibility = self._calibrator.plausibility(result)
         if not plausibility.ok and not self.get_parameter('output.save_implausible').value:
-            response.success = False
             response.message = (f'not saved: the result is {plausibility.summary()}. The '
                                 f'{len(samples)} samples are kept. To save it anyway: ros2 '
                                 f'param set {self.get_fully_qualified_name()} '
                                 'output.save_implausible true, then ~/save again.')
-            return response
+            return
         directory = self.output_directory()
         status = self._worker.status()
         with self._lock:
             context = self._calibrator.context(source=f'{self.get_fully_qualified_name()} ~/save')
         try:
             paths = save_outputs(directory, result, samples, context)
-        except OutputPathError as exc:
-            response.success = False
-            response.message = (f'not saved: {exc}. Set a writable output.directory '
+        except (CalibrationError, OSError) as exc:  # OutputPathError; a disk that filled up
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+            response.message = (f'not saved: {reason}. Set a writable output.directory '
                                 f'(ros2 param set {self.get_fully_qualified_name()} '
                                 'output.directory /some/dir) and call ~/save again; the '
                                 f'{len(samples)} samples are kept.')
-            return response
-        self._publish_result(result, status.last_stamp_ns)
+            return
         self._last_save = str(paths['calibration'])
+        self._save_froze = True
         response.success = True
         response.message = str(paths['calibration'])
         self.get_logger().info(f'saved {paths["calibration"]} and {paths["samples"]} '
                                f'({result.n_inliers} of {result.n_samples} samples used)')
-        return response
+        try:
+            self._publish_result(result, status.last_stamp_ns)
+        except Exception as exc:  # noqa: BLE001 - saved all the same: say so, and why not
+            self.get_logger().error(f'saved, but publishing the saved estimate failed: '
+                                    f'{exc!r}\n{traceback.format_exc()}')
 
 
 def main(args: list[str] | None = None) -> int:

@@ -131,7 +131,12 @@ def run_node(make_node: Callable[[], Node], *, name: str, args: list[str] | None
         executor = make_executor(executor_kind(node))
         executor.add_node(node)
         while rclpy.ok() and (done is None or not done(node)):
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:  # rclpy's RCLError, which it does not export
+                if rclpy.ok():
+                    raise
+                break  # SIGTERM shut the context down under a running callback: a clean stop
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

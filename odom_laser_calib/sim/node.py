@@ -64,6 +64,8 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, float | None, float | None]] = {
     'publish_clock': (False, 'Publish the simulated time on /clock', None, None),
     'scan_reliable': (False, 'Publish scans with reliable QoS (default: sensor-data, best effort)',
                       None, None),
+    'odom_best_effort': (False, 'Publish odometry and joint states best effort (as some drivers '
+                         'do; default: reliable)', None, None),
     'start_delay_s': (1.0, 'Wall time to wait before the first message, for subscribers to connect [s]',
                       0.0, 600.0),
     'wait_for_subscribers': (False, 'After start_delay_s, start the drive only once every topic '
@@ -211,8 +213,10 @@ class SimulatedRobotNode(Node):
         self.wait_for_subscribers = bool(p['wait_for_subscribers'])
         self.start_ns = int(p['start_ns'])
         scan_qos = QoSProfile(depth=10) if p['scan_reliable'] else qos_profile_sensor_data
+        odom_qos = qos_profile_sensor_data if p['odom_best_effort'] else ODOM_QOS_DEPTH
         self.publisher = StreamPublisher(self, odometry_source=p['odometry_source'], scan_qos=scan_qos,
-                                         publish_clock=bool(p['publish_clock']), names=self.config)
+                                         odom_qos=odom_qos, publish_clock=bool(p['publish_clock']),
+                                         names=self.config)
         self._events: Iterator[Event] = iter_events(self.duration_s, self.config, start_ns=self.start_ns)
         self._pending: Event | None = None
         self._wall_start_s = time.monotonic() + float(p['start_delay_s'])

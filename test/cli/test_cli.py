@@ -4,11 +4,10 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-from repo import ROOT
+from repo import ROOT, installed_executable
 from sim_samples import TRUE_PARAMS, draw
 
 from odom_laser_calib.cli.main import EXIT_BAD_INPUT, EXIT_OK, EXIT_UNSOLVABLE, main
@@ -72,9 +71,10 @@ def test_bad_option_value_is_rejected(sample_file):
 
 def test_console_script_runs_the_shipped_demo_file():
     """The console script sits where `ros2 run` finds it: <prefix>/lib/odom_laser_calib/."""
-    exe = Path(sys.prefix) / 'lib' / 'odom_laser_calib' / 'odom-laser-calib'
-    if not exe.exists():
-        pytest.skip(f'package not installed into {sys.prefix} (scripts/test installs it)')
+    exe = installed_executable('odom-laser-calib')
+    if exe is None:
+        pytest.skip(f'package installed neither into {sys.prefix} (scripts/test installs it) '
+                    'nor on AMENT_PREFIX_PATH (colcon build)')
     proc = subprocess.run([str(exe), 'solve', str(ROOT / 'data' / 'demo_samples.jsonl'),
                            '--json'], capture_output=True, text=True, timeout=120, check=True)
     out = json.loads(proc.stdout)
@@ -108,6 +108,23 @@ def test_unusable_input_exits_2_naming_file_and_position(tmp_path, capsys, conte
     err = capsys.readouterr().err
     assert f'odom-laser-calib: {path}, ' in err or f'odom-laser-calib: {path}: ' in err
     assert message in err
+
+
+#: An integer longer than Python converts (4300 digits by default).
+HUGE_INTEGER = '9' * 5000
+
+
+@pytest.mark.parametrize('verb', ['solve', 'report'])
+def test_a_huge_integer_exits_2_naming_file_line_and_field(tmp_path, capsys, verb):
+    path = tmp_path / 'huge.jsonl'
+    path.write_text(HEADER + GOOD + f'{{"start_ns": {HUGE_INTEGER}, "steps": [[1, 1, 0.1]], '
+                    '"sm": [0, 0, 0]}\n' + GOOD)
+    assert main([verb, str(path), '--nominal-wheel-radius', '0.05',
+                 '--nominal-wheel-base', '0.3']) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.startswith(f'odom-laser-calib: {path}, line 3: "start_ns" must be an integer')
+    assert '5000 digits' in err and 'Exceeds the limit' not in err
+    assert not (tmp_path / 'calibration.png').exists()
 
 
 @pytest.mark.parametrize('truth, reason', [

@@ -1,6 +1,7 @@
 """Sample files: the reference format, the package's own, and their errors."""
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -13,6 +14,7 @@ from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.errors import SampleFormatError
 from odom_laser_calib.io.atomic import OutputPathError
 from odom_laser_calib.io.samples_file import (
+    header_save_id,
     read_sample_file,
     read_samples,
     truth_from_meta,
@@ -46,6 +48,24 @@ def test_own_format_round_trips_sub_steps_covariance_and_stamps(tmp_path):
     assert np.array_equal(samples.start_ns, d.samples.start_ns)
     assert oct(path.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
     assert not [p for p in path.parent.iterdir() if p.name.endswith('.tmp')]
+
+
+def test_the_save_id_is_in_the_header_and_does_not_change_what_is_read(tmp_path):
+    d = draw(np.random.default_rng(1), 5)
+    with_id = write_samples(tmp_path / 'a.jsonl', d.samples.to_list(), meta={'source': 'x'},
+                            save_id='20261218T150102Z-abc123')
+    without = write_samples(tmp_path / 'b.jsonl', d.samples.to_list(), meta={'source': 'x'})
+    assert json.loads(with_id.read_text().splitlines()[0])['save_id'] == \
+        '20261218T150102Z-abc123'
+    assert header_save_id(with_id) == '20261218T150102Z-abc123'
+    assert header_save_id(without) is None
+    a, b = read_sample_file(with_id), read_sample_file(without)
+    assert a.meta == b.meta == {'source': 'x'} and not a.notes
+    assert np.array_equal(a.samples.laser_motion, b.samples.laser_motion)
+    reference = tmp_path / 'ref.json'
+    reference.write_text('{"T": 0.79, "phi_l": 0.495, "phi_r": 0.484, "sm": [0, 0, 0], '
+                         '"save_id": "not a header"}\n')
+    assert header_save_id(reference) is None
 
 
 def _umask() -> int:
@@ -117,6 +137,16 @@ def test_unwritable_directory_raises_output_path_error(tmp_path):
     d = draw(np.random.default_rng(0), 3)
     with pytest.raises(OutputPathError, match='cannot write into'):
         write_samples(blocker / 'sub' / 'samples.jsonl', d.samples.to_list())
+
+
+def test_a_name_too_long_raises_output_path_error(tmp_path):
+    d = draw(np.random.default_rng(0), 3)
+    for path in (tmp_path / ('a' * 300), tmp_path / ('a' * 300) / 'samples.jsonl'):
+        with pytest.raises(OutputPathError, match=r'File name too long .*\[ENAMETOOLONG\]: a '
+                           'name in the path is longer than the file system allows') as info:
+            write_samples(path, d.samples.to_list())
+        assert info.value.__cause__.errno == errno.ENAMETOOLONG
+    assert list(tmp_path.iterdir()) == []
 
 
 def _reference_records(n: int, seed: int = 0) -> tuple[list[str], np.ndarray]:

@@ -18,7 +18,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from repo import ROOT
-from ros_harness import Harness
+from ros_harness import Harness, node_overrides
 
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.io.picture import IMAGE_SIZE
@@ -34,14 +34,6 @@ RESULT_NAMES = [f'calibration.{n}' for n in PARAM_NAMES]
 @pytest.fixture(scope='module')
 def stream():
     return generate(DRIVE_S, SimConfig(seed=5))
-
-
-def _overrides(stream, directory, **extra):
-    values = {'odometry.nominal_wheel_radius': stream.nominal['wheel_radius'],
-              'odometry.nominal_wheel_base': stream.nominal['wheel_base'],
-              'output.directory': str(directory), 'estimator.update_period': 2.0}
-    values.update(extra)
-    return values
 
 
 def _check_against_truth(path, stream) -> dict:
@@ -60,7 +52,7 @@ def _status_values(diagnostics_msg) -> dict[str, str]:
 
 
 def test_live_calibration_over_dds_then_save(tmp_path, stream):
-    with Harness(_overrides(stream, tmp_path / 'out')) as h:
+    with Harness(node_overrides(stream, tmp_path / 'out')) as h:
         h.play(stream, rate=5.0)
         response = h.save()
         assert response.success, response.message
@@ -115,7 +107,7 @@ def test_live_calibration_over_dds_then_save(tmp_path, stream):
 
 def test_joint_states_with_reliable_scans(tmp_path, stream):
     reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    overrides = _overrides(stream, tmp_path, **{'odometry.source': 'joint_states'})
+    overrides = node_overrides(stream, tmp_path, **{'odometry.source': 'joint_states'})
     with Harness(overrides, odometry_source='joint_states', scan_qos=reliable) as h:
         h.play(stream, rate=10.0)
         response = h.save()
@@ -129,7 +121,7 @@ def test_an_implausible_estimate_is_reported_not_published_and_saved_only_when_f
     angles): the diagnostics say ERROR and what to check, ~/calibration stays silent, ~/save
     refuses until output.save_implausible is set."""
     reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    overrides = _overrides(stream, tmp_path, **{'odometry.source': 'joint_states',
+    overrides = node_overrides(stream, tmp_path, **{'odometry.source': 'joint_states',
                                                 'odometry.nominal_wheel_radius': 0.1})
     with Harness(overrides, odometry_source='joint_states', scan_qos=reliable) as h:
         h.play(stream, rate=10.0)
@@ -151,7 +143,7 @@ def test_an_implausible_estimate_is_reported_not_published_and_saved_only_when_f
 
 def test_use_sim_time_with_clock(tmp_path, stream):
     """Recorded-data style: /clock drives the node's clock; the calibration only uses stamps."""
-    overrides = _overrides(stream, tmp_path, use_sim_time=True)
+    overrides = node_overrides(stream, tmp_path, use_sim_time=True)
     with Harness(overrides, publish_clock=True) as h:
         h.play(stream, rate=10.0)
         end_s = stream.events[-1].stamp_ns // 1_000_000_000
@@ -191,8 +183,8 @@ def _with_bad_input(stream) -> list:
 
 def test_bad_input_is_counted_and_a_failed_save_loses_nothing(tmp_path, stream):
     blocker = tmp_path / 'not_a_directory'
-    blocker.write_text('x')
-    with Harness(_overrides(stream, blocker / 'out')) as h:
+    with Harness(node_overrides(stream, blocker / 'out')) as h:
+        blocker.write_text('x')  # after start-up, which refuses a directory under a file
         wrong = h.driver.create_publisher(Odometry, '/odom', 10)
         bad = Odometry()
         bad.child_frame_id = 'wrong_frame'
@@ -229,7 +221,7 @@ def test_bad_input_is_counted_and_a_failed_save_loses_nothing(tmp_path, stream):
 
 def test_freeze_resume_and_reset(tmp_path, stream):
     events = [ev for ev in stream if (ev.stamp_ns - stream.events[0].stamp_ns) < 20e9]
-    with Harness(_overrides(stream, tmp_path)) as h:
+    with Harness(node_overrides(stream, tmp_path)) as h:
         assert h.freeze(True).success
         h.play(events[:len(events) // 2], rate=10.0)
         # Frozen: the scans arrive (and are counted) but nothing is collected.

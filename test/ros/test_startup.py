@@ -3,6 +3,7 @@ it, output.directory checks, --help and bad arguments, the launch file and the R
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import types
@@ -105,12 +106,21 @@ def test_the_calibrated_transform_needs_tf2_msgs(tmp_path):
         _close(node, context)
 
 
+#: What a sourced ROS 2 install (/opt/ros/jazzy/setup.bash, colcon's install/setup.bash) puts
+#: in the environment for rclpy and its libraries to load: passed on to the node process,
+#: which gets nothing else of the caller's environment.
+ROS_INSTALL_VARIABLES = ('PATH', 'PYTHONPATH', 'LD_LIBRARY_PATH', 'AMENT_PREFIX_PATH',
+                         'COLCON_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'RMW_IMPLEMENTATION',
+                         'ROS_DISTRO', 'ROS_VERSION', 'ROS_PYTHON_VERSION')
+
+
 def _run(home, *args: str) -> subprocess.CompletedProcess:
+    env = {k: os.environ[k] for k in ROS_INSTALL_VARIABLES if k in os.environ}
+    env.update({'ROS_DOMAIN_ID': str(DOMAIN_ID), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                'HOME': str(home), 'ROS_HOME': str(home / 'ros')})
     return subprocess.run([sys.executable, '-m', 'odom_laser_calib.ros.node', *args],
                           capture_output=True, text=True, timeout=PROCESS_TIMEOUT_S, cwd=ROOT,
-                          env={'ROS_DOMAIN_ID': str(DOMAIN_ID), 'PATH': '/usr/bin:/bin',
-                               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                               'HOME': str(home), 'ROS_HOME': str(home / 'ros')})
+                          env=env)
 
 
 def test_help_prints_the_usage_and_bad_arguments_exit_2_without_a_traceback(tmp_path):
@@ -152,13 +162,17 @@ def test_launch_arguments_all_described_with_namespace_and_node_name(monkeypatch
         def __eq__(self, other):
             return isinstance(other, Config) and self.args == other.args
 
-    modules = {'launch': types.SimpleNamespace(LaunchDescription=Recorder),
-               'launch.actions': types.SimpleNamespace(DeclareLaunchArgument=Argument),
+    modules = {'launch': types.SimpleNamespace(LaunchDescription=Recorder,
+                                               LaunchContext=Recorder),
+               'launch.actions': types.SimpleNamespace(DeclareLaunchArgument=Argument,
+                                                       OpaqueFunction=Recorder),
                'launch.conditions': types.SimpleNamespace(IfCondition=Recorder),
                'launch.substitutions': types.SimpleNamespace(LaunchConfiguration=Config),
                'launch_ros': types.SimpleNamespace(), 'launch_ros.actions':
                types.SimpleNamespace(Node=Node), 'ament_index_python.packages':
-               types.SimpleNamespace(get_package_share_directory=lambda p: f'/share/{p}')}
+               types.SimpleNamespace(get_package_share_directory=lambda p: f'/share/{p}',
+                                     get_package_prefix=lambda p: f'/prefix/{p}',
+                                     PackageNotFoundError=LookupError)}
     for name, module in modules.items():
         monkeypatch.setitem(sys.modules, name, module)
     code = compile((ROOT / 'launch' / 'calibration.launch.py').read_text(), 'launch', 'exec')

@@ -12,7 +12,7 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Path
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_harness import Harness
+from ros_harness import Harness, node_overrides
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 
@@ -39,14 +39,6 @@ def stream():
     return generate(DRIVE_S, SimConfig(seed=5))
 
 
-def _overrides(stream, **extra):
-    values = {'odometry.nominal_wheel_radius': stream.nominal['wheel_radius'],
-              'odometry.nominal_wheel_base': stream.nominal['wheel_base'],
-              'estimator.update_period': 2.0}
-    values.update(extra)
-    return values
-
-
 def _first_seconds(stream, seconds: float) -> list:
     t0 = stream.events[0].stamp_ns
     return [ev for ev in stream if ev.stamp_ns - t0 < seconds * 1e9]
@@ -71,7 +63,7 @@ def _errors_in_sigma(doc, stream) -> dict[str, float]:
 # -- 1. missing inputs and QoS -------------------------------------------------------------
 def test_odometry_on_another_topic_is_named_with_the_remapping(tmp_path, stream, capfd):
     """Scans arrive, odometry goes to /wheel_odom while the node listens on /odom."""
-    overrides = _overrides(stream, **{'input.timeout': 1.0, 'output.directory': str(tmp_path)})
+    overrides = node_overrides(stream, **{'input.timeout': 1.0, 'output.directory': str(tmp_path)})
     with Harness(overrides, odom_topic='/wheel_odom', wait_for=['/scan']) as h:
         h.play(_first_seconds(stream, 3.0), rate=1.0)
         assert h.wait_for(lambda: h.values().get('state') == 'waiting_for_input'
@@ -90,7 +82,7 @@ def test_odometry_on_another_topic_is_named_with_the_remapping(tmp_path, stream,
 
 def test_a_best_effort_publisher_to_a_reliable_subscription_says_what_to_set(tmp_path,
                                                                              stream):
-    overrides = _overrides(stream, **{'input.timeout': 1.0, 'output.directory': str(tmp_path),
+    overrides = node_overrides(stream, **{'input.timeout': 1.0, 'output.directory': str(tmp_path),
                                       'odometry.reliability': 'reliable'})
     odometry = [ev for ev in _first_seconds(stream, 2.0) if isinstance(ev, OdomEvent)]
     with Harness(overrides, odom_qos=BEST_EFFORT, wait_for=['/scan']) as h:
@@ -109,7 +101,7 @@ def test_best_effort_odometry_renamed_node_own_directory_auto_save(tmp_path, str
     """A best-effort /robot1/odom (odometry.reliability auto), the node as /robot1/calib with
     the default output directory under $ROS_HOME, convergence.auto_save."""
     monkeypatch.setenv('ROS_HOME', str(tmp_path / 'ros_home'))
-    overrides = _overrides(stream, **{'convergence.auto_save': True,
+    overrides = node_overrides(stream, **{'convergence.auto_save': True,
                                       'convergence.min_samples': MIN_SAMPLES})
     ros_args = ['-r', '__ns:=/robot1', '-r', '__node:=calib']
     with Harness(overrides, ros_args=ros_args, odom_qos=BEST_EFFORT,
@@ -177,7 +169,7 @@ def _check_paths(paths: dict[str, Path], samples, stream, doc, inliers) -> None:
 # -- 2. and 5. stale results after ~/reset; the diagnostics faults ---------------------------
 def test_reset_leaves_no_stale_estimate_and_frozen_scans_are_ignored(tmp_path, stream):
     events = list(stream)
-    with Harness(_overrides(stream, **{'output.directory': str(tmp_path)})) as h:
+    with Harness(node_overrides(stream, **{'output.directory': str(tmp_path)})) as h:
         assert h.freeze(True).success
         h.play(events[:len(events) // 8], rate=10.0)
         assert h.wait_for(lambda: int(h.values().get('ignored.scans_while_frozen', 0)) >= 10,
@@ -206,7 +198,7 @@ def test_reset_leaves_no_stale_estimate_and_frozen_scans_are_ignored(tmp_path, s
 
 # -- 7. the upside-down laser, and convergence -----------------------------------------------
 def test_an_upside_down_laser_is_diagnosed(tmp_path, stream):
-    with Harness(_overrides(stream, **{'output.directory': str(tmp_path)})) as h:
+    with Harness(node_overrides(stream, **{'output.directory': str(tmp_path)})) as h:
         h.play(_mirrored(stream), rate=8.0)
         assert h.wait_for(lambda: 'set scan.upside_down true' in h.values().get('mounting', ''),
                           WAIT_S), h.values()
@@ -221,7 +213,7 @@ def test_an_upside_down_laser_calibrates_with_scan_upside_down(tmp_path, stream)
     in the outputs, 'converged' with the default targets before ~/save; the paths and the
     scan at the calibrated pose while it runs (reliable odometry: nothing lost, so the
     'before' path is the robot's odometry)."""
-    overrides = _overrides(stream, **{'output.directory': str(tmp_path),
+    overrides = node_overrides(stream, **{'output.directory': str(tmp_path),
                                       'scan.upside_down': True,
                                       'convergence.min_samples': MIN_SAMPLES})
     with Harness(overrides) as h:

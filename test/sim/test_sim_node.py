@@ -11,7 +11,6 @@ import subprocess
 import sys
 import time
 from collections import defaultdict
-from pathlib import Path
 
 os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100)
 
@@ -24,7 +23,7 @@ from rclpy.exceptions import InvalidParameterValueException  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from repo import ROOT
+from repo import ROOT, installed_executable
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState, LaserScan  # noqa: E402
 
@@ -185,8 +184,8 @@ def test_bad_parameters_are_rejected_with_the_parameter_named(context, name, val
 
 
 def _simulated_robot_command() -> list[str]:
-    installed = Path(sys.prefix) / 'lib' / 'odom_laser_calib' / 'simulated_robot'
-    if installed.is_file() and os.access(installed, os.X_OK):
+    installed = installed_executable('simulated_robot')
+    if installed is not None:
         return [str(installed)]
     return [sys.executable, '-m', 'odom_laser_calib.sim.node']
 

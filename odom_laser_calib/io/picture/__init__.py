@@ -33,10 +33,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.likelihood import PARAM_NAMES, residuals
-from odom_laser_calib.core.samples import CHAIN_TOLERANCE_NS, MotionSamples  # noqa: F401
+from odom_laser_calib.core.samples import (  # noqa: F401
+    CHAIN_TOLERANCE_NS,
+    MotionSamples,
+)
 from odom_laser_calib.io.atomic import OutputPathError, expand_path, write_bytes_atomic
 from odom_laser_calib.io.picture.draw import Box, put_text
-from odom_laser_calib.io.picture.histograms import RESIDUALS, draw_histogram, draw_histogram_legend
+from odom_laser_calib.io.picture.histograms import (
+    RESIDUALS,
+    draw_histogram,
+    draw_histogram_legend,
+)
 from odom_laser_calib.io.picture.style import *  # noqa: F401,F403 - the layout and colours, for tests
 from odom_laser_calib.io.picture.style import (
     BACKGROUND,
@@ -57,6 +64,7 @@ from odom_laser_calib.io.picture.trajectories import (
     draw_trajectory_panel,
     trajectories,
 )
+from odom_laser_calib.io.png_text import png_with_text
 
 __all__ = ['IMAGE_SIZE', 'Trajectories', 'chain_poses', 'chain_segment_starts', 'render_report',
            'trajectories', 'write_report']
@@ -100,11 +108,12 @@ def render_report(samples: MotionSamples, result: CalibrationResult, *,
     width, height = IMAGE_SIZE
     img = np.full((height, width, 3), BACKGROUND, dtype=np.uint8)
 
-    put_text(img, title or 'Odometry and laser calibration', (30, 42), scale=0.95, thickness=1,
-          font=TITLE_FONT)
     summary = (f'{result.n_samples} samples, {traj.n_breaks + 1} chain segment'
                f'{"s" if traj.n_breaks else ""}')
-    put_text(img, summary, (width - 30, 42), scale=0.55, color=MUTED_TEXT_COLOR, align='right')
+    summary_w, _ = put_text(img, summary, (width - 30, 42), scale=0.55, color=MUTED_TEXT_COLOR,
+                            align='right')
+    put_text(img, title or 'Odometry and laser calibration', (30, 42), scale=0.95, thickness=1,
+             font=TITLE_FONT, max_width=width - 60 - summary_w - 30)
     cv2.line(img, (30, 58), (width - 30, 58), FRAME_COLOR, 1)
 
     draw_trajectory_panel(img, Box(*TRAJECTORY_PANEL), traj, result,
@@ -113,8 +122,8 @@ def render_report(samples: MotionSamples, result: CalibrationResult, *,
                            bridged=bridge_outliers)
 
     e = residuals(result.estimate.params, samples)
-    put_text(img, 'Residuals at the estimate: scan matching - odometry',
-          (RIGHT_X, 86), scale=0.65, font=TITLE_FONT)
+    put_text(img, 'Residuals at the estimate: scan matching − odometry',
+             (RIGHT_X, 86), scale=0.65, font=TITLE_FONT, max_width=width - 30 - RIGHT_X)
     draw_histogram_legend(img, RIGHT_X, 112)
     for i, (label, unit, k, decimals) in enumerate(RESIDUALS):
         draw_histogram(img, Box(*HISTOGRAM_PANELS[i]), e[:, i] * k, result.inlier_mask,
@@ -124,10 +133,11 @@ def render_report(samples: MotionSamples, result: CalibrationResult, *,
     return img
 
 
-def write_report(path: str | os.PathLike[str], image: NDArray[np.uint8]) -> Path:
+def write_report(path: str | os.PathLike[str], image: NDArray[np.uint8], *,
+                 text: Mapping[str, str] | None = None) -> Path:
     """Encode ``image`` (by the file's extension, PNG when it has none) and write it
-    atomically: a temporary file in the same directory, then a rename. Raises
-    OutputPathError."""
+    atomically: a temporary file in the same directory, then a rename. ``text``: ``tEXt``
+    chunks (keyword: text) for a PNG, such as the save id. Raises OutputPathError."""
     p = expand_path(path)
     ext = p.suffix.lower() or '.png'
     try:
@@ -137,4 +147,8 @@ def write_report(path: str | os.PathLike[str], image: NDArray[np.uint8]) -> Path
                               'use a .png file name') from exc
     if not ok:
         raise OutputPathError(f'cannot encode the picture as {ext} for {p}')
-    return write_bytes_atomic(p, buf.tobytes())
+    data = buf.tobytes()
+    if ext == '.png':
+        for keyword, value in (text or {}).items():
+            data = png_with_text(data, keyword, value)
+    return write_bytes_atomic(p, data)

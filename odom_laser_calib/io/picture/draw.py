@@ -1,5 +1,6 @@
-"""Drawing primitives of the report picture: text, antialiased sub-pixel lines and circles,
-round tick steps and lengths."""
+"""Drawing primitives of the report picture: text (OpenCV's Hershey fonts, with the characters
+beyond ASCII drawn by :mod:`.glyphs`), fitted to a width or wrapped, antialiased sub-pixel
+lines and circles, round tick steps and lengths."""
 from __future__ import annotations
 
 import math
@@ -9,7 +10,13 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from odom_laser_calib.io.picture.style import AA, FONT, SHIFT, TEXT_COLOR
+from odom_laser_calib.io.picture import glyphs
+from odom_laser_calib.io.picture.style import AA, FONT, MIN_TEXT_SCALE, SHIFT, TEXT_COLOR
+
+#: What ends a text shortened to fit (drawn by :mod:`.glyphs`).
+ELLIPSIS = '…'
+#: A shortened text ends at a space when one is at most this many characters before the cut.
+_WORD_CUT_CHARS = 12
 
 
 def nice_step(span: float, target_ticks: int) -> float:
@@ -30,12 +37,55 @@ def fmt_tick(v: float, step: float) -> str:
     return '0' if float(text) == 0.0 else text
 
 
+def text_width(text: str, scale: float = 0.5, thickness: int = 1, font: int = FONT) -> int:
+    """Width [px] of ``text`` as :func:`put_text` draws it, glyphs beyond ASCII included."""
+    advance = sum(glyphs.ascii_advance(run, font, scale, thickness) if isinstance(run, str)
+                  else run.advance * scale for run in glyphs.split_runs(text))
+    return int(math.ceil(advance)) + thickness if text else 0
+
+
+def text_height(scale: float = 0.5, thickness: int = 1, font: int = FONT) -> tuple[int, int]:
+    """(height above the baseline, depth below it) [px] of any text in ``font``."""
+    (_, h), baseline = cv2.getTextSize('Ag', font, scale, thickness)
+    return h, baseline
+
+
+def fit_text(text: str, max_width_px: float, scale: float, *, thickness: int = 1,
+             font: int = FONT, min_scale: float = MIN_TEXT_SCALE) -> tuple[str, float]:
+    """``(text, scale)`` that fits ``max_width_px``: the scale lowered, as far as
+    ``min_scale``; when even that is too wide, the text at ``scale``, cut (at a space near the
+    cut if there is one) and ended with '…'."""
+    if text_width(text, scale, thickness, font) <= max_width_px:
+        return text, scale
+    smaller = scale * max_width_px / max(text_width(text, scale, thickness, font), 1)
+    for s in (smaller, smaller * 0.98, smaller * 0.95):  # the advances are rounded per run
+        if s >= min_scale and text_width(text, s, thickness, font) <= max_width_px:
+            return text, s
+    lo, hi = 0, len(text)  # the longest prefix that fits with the ellipsis: lo
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if text_width(text[:mid].rstrip() + ELLIPSIS, scale, thickness, font) <= max_width_px:
+            lo = mid
+        else:
+            hi = mid - 1
+    cut = text[:lo]
+    space = cut.rfind(' ')
+    if space > 0 and lo - space <= _WORD_CUT_CHARS:
+        cut = cut[:space]
+    return cut.rstrip() + ELLIPSIS, scale
+
+
 def put_text(img: NDArray, text: str, org: tuple[float, float], *, scale: float = 0.5,
-          color: tuple[int, int, int] = TEXT_COLOR, thickness: int = 1, font: int = FONT,
-          align: str = 'left', valign: str = 'baseline') -> tuple[int, int]:
+             color: tuple[int, int, int] = TEXT_COLOR, thickness: int = 1, font: int = FONT,
+             align: str = 'left', valign: str = 'baseline',
+             max_width: float | None = None) -> tuple[int, int]:
     """Draw ``text`` with its anchor at ``org``: align left/center/right, valign
-    baseline/middle/top. Returns the text's (width, height)."""
-    (w, h), _ = cv2.getTextSize(text, font, scale, thickness)
+    baseline/middle/top; with ``max_width`` [px], fitted to it (:func:`fit_text`). Characters
+    beyond ASCII are drawn by :mod:`.glyphs`. Returns the text's (width, height)."""
+    if max_width is not None:
+        text, scale = fit_text(text, max_width, scale, thickness=thickness, font=font)
+    w = text_width(text, scale, thickness, font)
+    h, _ = text_height(scale, thickness, font)
     x, y = org
     if align == 'right':
         x -= w
@@ -45,19 +95,34 @@ def put_text(img: NDArray, text: str, org: tuple[float, float], *, scale: float 
         y += h / 2
     elif valign == 'top':
         y += h
-    cv2.putText(img, text, (int(round(x)), int(round(y))), font, scale, color, thickness, AA)
+    x, y = float(round(x)), float(round(y))
+    for run in glyphs.split_runs(text):
+        if isinstance(run, str):
+            cv2.putText(img, run, (int(round(x)), int(y)), font, scale, color, thickness, AA)
+            x += glyphs.ascii_advance(run, font, scale, thickness)
+        else:
+            x += glyphs.draw_glyph(img, run, (x, y), font=font, scale=scale, color=color,
+                                   thickness=thickness, line_type=AA, shift=SHIFT)
     return w, h
 
 
-def text_width(text: str, scale: float = 0.5, thickness: int = 1, font: int = FONT) -> int:
-    return cv2.getTextSize(text, font, scale, thickness)[0][0]
-
-
-def wrap(text: str, width_px: int, scale: float) -> list[str]:
+def wrap(text: str, width_px: float, scale: float, *, thickness: int = 1,
+         font: int = FONT) -> list[str]:
+    """``text`` in lines no wider than ``width_px`` [px], broken at spaces; a word wider than
+    that is broken between characters."""
     lines, line = [], ''
     for word in text.split():
+        while text_width(word, scale, thickness, font) > width_px and len(word) > 1:
+            if line:
+                lines.append(line)
+                line = ''
+            cut = len(word) - 1
+            while cut > 1 and text_width(word[:cut], scale, thickness, font) > width_px:
+                cut -= 1
+            lines.append(word[:cut])
+            word = word[cut:]
         trial = f'{line} {word}'.strip()
-        if line and text_width(trial, scale) > width_px:
+        if line and text_width(trial, scale, thickness, font) > width_px:
             lines.append(line)
             line = word
         else:

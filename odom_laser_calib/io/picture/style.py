@@ -12,8 +12,10 @@ TRAJECTORY_PANEL = (30, 100, 885, 970)
 #: The plot areas of the x, y and θ residual histograms (axes included, labels outside).
 HISTOGRAM_PANELS = ((975, 160, 1575, 268), (975, 326, 1575, 434), (975, 492, 1575, 600))
 RIGHT_X = 925
-#: The parameter table and the lines below it.
-TABLE_PANEL = (RIGHT_X, 656, 1575, 976)
+#: The parameter table and the lines below it (samples, noise, time offset, observability).
+TABLE_PANEL = (RIGHT_X, 646, 1575, 990)
+#: Margin [px] that text keeps from the picture's edges.
+TEXT_MARGIN = 4
 
 # Colours, BGR. Every plot element has its own, so that a test can find its pixels.
 BACKGROUND = (255, 255, 255)
@@ -41,5 +43,12 @@ BREAK_COLOR = (150, 60, 150)
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 TITLE_FONT = cv2.FONT_HERSHEY_DUPLEX
 AA = cv2.LINE_AA
+#: Text is shrunk to fit its room down to this font scale, then shortened with '…'.
+MIN_TEXT_SCALE = 0.34
+#: Font scales tried, largest first, for the lines below the table: the first at which all of
+#: them fit the panel is used (they are never cut).
+PARAGRAPH_SCALES = (0.45, 0.42, 0.39, 0.36, MIN_TEXT_SCALE)
+#: Line pitch of those lines, in font units (Hershey: capitals 21, descenders 7 units).
+PARAGRAPH_LINE_UNITS = 40
 #: Drawn with this many fractional bits, so that lines are placed to 1/16 px.
 SHIFT = 4

@@ -21,6 +21,8 @@ from odom_laser_calib.io.picture.draw import (
     nice_step,
     polylines,
     put_text,
+    text_height,
+    text_width,
 )
 from odom_laser_calib.io.picture.style import (
     AA,
@@ -34,6 +36,7 @@ from odom_laser_calib.io.picture.style import (
     LASER_COLOR,
     MUTED_TEXT_COLOR,
     TEXT_COLOR,
+    TEXT_MARGIN,
     TITLE_FONT,
 )
 
@@ -144,7 +147,7 @@ def draw_trajectory_panel(img: NDArray, box: Box, traj: Trajectories, result: Ca
                            *, nominal_wheel_radius_m: float, nominal_wheel_base_m: float,
                            bridged: bool) -> None:
     put_text(img, 'Laser trajectory: scan matching vs. odometry', (box.x0, box.y0 - 14),
-          scale=0.7, font=TITLE_FONT)
+             scale=0.7, font=TITLE_FONT, max_width=box.w)
     cv2.rectangle(img, (box.x0, box.y0), (box.x1, box.y1), FRAME_COLOR, 1, AA)
 
     core = np.concatenate([_bounds(traj.laser), _bounds(traj.after)])
@@ -205,7 +208,13 @@ def draw_trajectory_panel(img: NDArray, box: Box, traj: Trajectories, result: Ca
     # Start and end points.
     start = to_px(np.zeros((1, 2)))[0] - shift
     circle(panel, start, 7, TEXT_COLOR, 2)
-    label_at = (start[0] + 11, start[1] - 11)
+    label_w = text_width('start', 0.5)
+    label_h, _ = text_height(0.5)
+    # Beside the start point, on the side where the panel has room for it.
+    label_at = (start[0] + 11 if start[0] + 11 + label_w + TEXT_MARGIN <= panel.shape[1]
+                else start[0] - 11 - label_w,
+                start[1] - 11 if start[1] - 11 - label_h - TEXT_MARGIN >= 0
+                else start[1] + 11 + label_h)
     put_text(panel, 'start', label_at, scale=0.5, color=BACKGROUND, thickness=4)  # halo
     put_text(panel, 'start', label_at, scale=0.5)
     for segments, color in ((traj.before, BEFORE_COLOR), (traj.laser, LASER_COLOR),
@@ -228,7 +237,8 @@ def draw_trajectory_panel(img: NDArray, box: Box, traj: Trajectories, result: Ca
     for i, (color, width, label) in enumerate(entries):
         y = ly + 14 + 26 * i
         cv2.line(img, (lx, y), (lx + 40, y), color, width, AA)
-        put_text(img, label, (lx + 52, y), scale=0.55, valign='middle')
+        put_text(img, label, (lx + 52, y), scale=0.55, valign='middle',
+                 max_width=box.x1 - 8 - TEXT_MARGIN - (lx + 52))
     y = ly + 14 + 26 * len(entries)
     x = lx
     circle(img, np.array([x + 20, y]), 4.5, HIST_OUTLIER_COLOR, 2)
@@ -243,7 +253,8 @@ def draw_trajectory_panel(img: NDArray, box: Box, traj: Trajectories, result: Ca
     w, _ = put_text(img, 'end', (x + 18, y), scale=0.5, color=MUTED_TEXT_COLOR, valign='middle')
     if not before_fits:
         put_text(img, '(before leaves the plot)', (x + 18 + w + 24, y), scale=0.5,
-              color=BEFORE_COLOR, valign='middle')
+                 color=BEFORE_COLOR, valign='middle',
+                 max_width=box.x1 - 8 - TEXT_MARGIN - (x + 18 + w + 24))
 
     # Scale bar, bottom left.
     bar_px = bar_m * px_per_m
@@ -258,4 +269,4 @@ def draw_trajectory_panel(img: NDArray, box: Box, traj: Trajectories, result: Ca
         note = 'odometry takes the scan-matching motion over outlier intervals; ' \
                'grid = scale bar'
     put_text(img, note, (box.x1 - 12, box.y1 - 14), scale=0.42, color=MUTED_TEXT_COLOR,
-          align='right')
+             align='right', max_width=box.x1 - 12 - (sx + bar_px + 16))
