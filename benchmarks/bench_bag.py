@@ -32,11 +32,12 @@ import yaml
 import odom_laser_calib.pipeline.worker as worker_module
 from odom_laser_calib.config import BAG_UPDATE_MIN_GROWTH
 from odom_laser_calib.core.likelihood import PARAM_NAMES
-from odom_laser_calib.io.bag import calibrate_bag
+from odom_laser_calib.io.bag_truth import truth_sidecar_path
 from odom_laser_calib.io.params_file import parse_params
 from odom_laser_calib.parameters import build_configs
+from odom_laser_calib.session.bag import calibrate_bag
 from odom_laser_calib.sim import SimConfig, iter_events
-from odom_laser_calib.sim.bag import truth_sidecar_path, write_sim_bag
+from odom_laser_calib.sim.bag import write_sim_bag
 from odom_laser_calib.sim.config import LIDAR_270_40HZ
 
 TARGET_S = 30.0

@@ -41,7 +41,7 @@ _EXPORTS = {
     'read_sample_file': 'odom_laser_calib.io.samples_file',
     'write_samples': 'odom_laser_calib.io.samples_file',
     'format_result': 'odom_laser_calib.io.report',
-    'calibrate_bag': 'odom_laser_calib.io.bag',
+    'calibrate_bag': 'odom_laser_calib.session.bag',
     'build_configs': 'odom_laser_calib.parameters',
     'EstimatorConfig': 'odom_laser_calib.config',
     'CalibrationError': 'odom_laser_calib.errors',
@@ -57,7 +57,7 @@ if TYPE_CHECKING:  # the names for type checkers and editors
     from odom_laser_calib.core.plausibility import assess_plausibility  # noqa: F401
     from odom_laser_calib.core.samples import MotionSample, MotionSamples  # noqa: F401
     from odom_laser_calib.errors import CalibrationError, DegenerateDataError  # noqa: F401
-    from odom_laser_calib.io.bag import calibrate_bag  # noqa: F401
+    from odom_laser_calib.session.bag import calibrate_bag  # noqa: F401
     from odom_laser_calib.io.report import format_result  # noqa: F401
     from odom_laser_calib.io.samples_file import (  # noqa: F401
         read_sample_file,

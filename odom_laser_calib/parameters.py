@@ -2,14 +2,18 @@
 
 Pure data (no rclpy): the node declares every entry with a descriptor built from it, the
 README documents every entry, and a test checks that the two agree. Defaults come from the
-dataclasses in :mod:`config`, the one place they live.
+dataclasses in :mod:`config`, the one place they live. :class:`ParamSpec` is also the type
+of the simulator's parameters; :func:`check_values` is the one check of given values (names,
+types, choices, ranges) that ``build_configs``, the params-file reader and the simulator use.
 """
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
+import numbers
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 from odom_laser_calib.config import (
     BAG_UPDATE_MIN_GROWTH,
@@ -28,6 +32,9 @@ from odom_laser_calib.config import (
 #: The calibration node's default name (``ros2 run … --ros-args -r __node:=other`` renames it).
 NODE_NAME = 'odom_laser_calib'
 
+#: Where the unknown-name message sends a user for the valid names.
+HELP_HINT = 'calibration_node --help lists them all'
+
 #: Section name → the dataclass holding that section's defaults.
 SECTIONS: dict[str, type] = {'odometry': OdometryConfig, 'keyframes': KeyframeConfig,
                              'estimator': EstimatorConfig, 'icp': IcpConfig,
@@ -39,26 +46,91 @@ SECTIONS: dict[str, type] = {'odometry': OdometryConfig, 'keyframes': KeyframeCo
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One ROS parameter. ``section``/``field`` name the config dataclass attribute it sets."""
+    """One parameter: the one description of it that the node's declarations, the params-file
+    reader, :func:`build_configs`, the simulator and the README all use.
+
+    The default's type is the parameter's (bool, int, float or str); ``min_value`` and
+    ``max_value`` bound a number (inclusive, in ``unit``), ``choices`` a string; ``mutable``
+    parameters may change while the node runs. ``section``/``field`` name the config
+    dataclass attribute it sets (the simulator's: '' and the SimConfig field).
+    """
 
     name: str
-    section: str
-    field: str
+    default: Any
     description: str
     unit: str = ''
     min_value: float | None = None
     max_value: float | None = None
     choices: tuple[str, ...] = ()
+    mutable: bool = False
+    section: str = ''
+    field: str = ''
 
-    @property
-    def default(self) -> Any:
-        return getattr(SECTIONS[self.section](), self.field)
+    def check(self, value: Any) -> Any:
+        """``value`` as this parameter's type (an int for a float becomes that float); raises
+        ValueError naming the parameter when its type, choice or range is wrong."""
+        return check_value(self, value)
+
+
+def check_value(spec: ParamSpec, value: Any, *, ranges: bool = True) -> Any:
+    """See :meth:`ParamSpec.check` (``ranges`` False: the type and choices only, for rclpy
+    to check the range with the descriptor). bool is not an int; NaN is no number."""
+    where = f'parameter {spec.name}'
+    if isinstance(spec.default, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f'{where} must be true or false, got {value!r}')
+        return value
+    if isinstance(spec.default, str):
+        if not isinstance(value, str):
+            raise ValueError(f'{where} must be a string, got {value!r}')
+        if spec.choices and value not in spec.choices:
+            raise ValueError(f'{where} is {value!r}; expected one of {", ".join(spec.choices)}')
+        return value
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        kind = 'an integer' if isinstance(spec.default, int) else 'a number'
+        raise ValueError(f'{where} must be {kind}, got {value!r}')
+    if isinstance(spec.default, int):
+        if not isinstance(value, numbers.Integral):
+            raise ValueError(f'{where} must be an integer, got {value!r}')
+        value = int(value)
+    else:
+        value = float(value)
+        if math.isnan(value):
+            raise ValueError(f'{where} must not be NaN')
+    lo, hi = spec.min_value, spec.max_value
+    if ranges and ((lo is not None and value < lo) or (hi is not None and value > hi)):
+        unit = f' {spec.unit}' if spec.unit else ''
+        raise ValueError(f'{where} = {value!r} is outside [{lo:g}, {hi:g}]{unit}')
+    return value
+
+
+def check_values(values: Mapping[str, Any], specs: Iterable[ParamSpec], *,
+                 node: str = NODE_NAME, hint: str = HELP_HINT,
+                 ranges: bool = True) -> dict[str, Any]:
+    """``values`` by name, each checked by its spec (:func:`check_value`). Raises ValueError
+    with :func:`unknown_parameters_message` for names no spec has, then for the first bad
+    value."""
+    by_name = {s.name: s for s in specs}
+    message = unknown_parameters_message(set(values) - set(by_name), by_name, node=node,
+                                         hint=hint)
+    if message:
+        raise ValueError(message)
+    return {name: check_value(by_name[name], value, ranges=ranges)
+            for name, value in values.items()}
+
+
+#: The parameters that may change while the node runs, with every convergence.* (all others
+#: are read-only).
+_MUTABLE = frozenset({'output.directory', 'output.save_implausible'})
 
 
 def _p(name: str, section: str, field: str, description: str, unit: str = '',
        lo: float | None = None, hi: float | None = None,
        choices: tuple[str, ...] = ()) -> ParamSpec:
-    return ParamSpec(name, section, field, description, unit, lo, hi, choices)
+    """A node parameter whose default is that of ``SECTIONS[section]().field`` (config.py)."""
+    return ParamSpec(name, getattr(SECTIONS[section](), field), description, unit, lo, hi,
+                     choices, mutable=name in _MUTABLE or section == 'convergence',
+                     section=section, field=field)
 
 
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -241,7 +313,8 @@ def closest_names(name: str, known: Iterable[str], *, n: int = 2) -> list[str]:
 
 
 def unknown_parameters_message(unknown: Iterable[str], known: Iterable[str], *,
-                               node: str = NODE_NAME) -> str:
+                               node: str = NODE_NAME,
+                               hint: str = HELP_HINT) -> str:
     """One sentence naming each unknown parameter with the closest valid names ('' if none)."""
     known = sorted(set(known))
     parts = []
@@ -251,13 +324,17 @@ def unknown_parameters_message(unknown: Iterable[str], known: Iterable[str], *,
     if not parts:
         return ''
     return (f'unknown parameter{"s" if len(parts) > 1 else ""} of {node}: {"; ".join(parts)}. '
-            f'calibration_node --help lists them all')
+            f'{hint}')
 
 
-def build_configs(values: dict[str, Any]) -> dict[str, Any]:
-    """The config dataclasses with the given parameter values (by ROS name) applied."""
+def build_configs(values: Mapping[str, Any]) -> dict[str, Any]:
+    """The config dataclasses with the given parameter values (by ROS name) applied.
+
+    Raises ValueError as the node refuses them: an unknown name (naming the closest valid
+    ones), a wrong type (an int is taken for a float), a choice or range violated."""
+    checked = check_values(values, PARAMETERS)
     changes: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
     for spec in PARAMETERS:
-        if spec.name in values:
-            changes[spec.section][spec.field] = values[spec.name]
+        if spec.name in checked:
+            changes[spec.section][spec.field] = checked[spec.name]
     return {s: dataclasses.replace(cls(), **changes[s]) for s, cls in SECTIONS.items()}

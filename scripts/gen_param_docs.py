@@ -1,10 +1,14 @@
-"""Print the node's parameters as the README table or as config/calibration.yaml.
+"""Print the node's parameters as the README table or as config/calibration.yaml, and the
+simulated robot's as the README's table of them.
 
-Run: .venv/bin/python scripts/gen_param_docs.py table   # print the README's table
-     .venv/bin/python scripts/gen_param_docs.py readme  # replace it in README.md
+Run: .venv/bin/python scripts/gen_param_docs.py table     # print the README's table
+     .venv/bin/python scripts/gen_param_docs.py sim       # print the simulated robot's table
+     .venv/bin/python scripts/gen_param_docs.py readme    # replace both in README.md
      .venv/bin/python scripts/gen_param_docs.py yaml > config/calibration.yaml
-Both come from odom_laser_calib.parameters (defaults from odom_laser_calib.config); a test
-checks that README.md and config/calibration.yaml agree with it.
+All come from the one description of every parameter, ParamSpec: the node's in
+odom_laser_calib.parameters (defaults from odom_laser_calib.config), the simulator's in
+odom_laser_calib.sim.config (SimConfig) and odom_laser_calib.sim.node (its own; this needs
+rclpy). Tests check that README.md and config/calibration.yaml agree with them.
 """
 from __future__ import annotations
 
@@ -12,7 +16,12 @@ import math
 import sys
 from pathlib import Path
 
-from odom_laser_calib.parameters import NODE_NAME, PARAMETERS, RESULT_PARAMETERS
+from odom_laser_calib.parameters import NODE_NAME, PARAMETERS, RESULT_PARAMETERS, ParamSpec
+
+#: First line of the README's table of the node's parameters ...
+TABLE_HEADER = '| parameter | default | unit | range | description |'
+#: ... and of the simulated robot's.
+SIM_TABLE_HEADER = '| simulator parameter | default | unit | range | description |'
 
 
 def _yaml_value(v: object) -> str:
@@ -25,16 +34,28 @@ def _yaml_value(v: object) -> str:
     return str(v)
 
 
-def table() -> str:
-    rows = ['| parameter | default | unit | range | description |', '|---|---|---|---|---|']
-    for p in PARAMETERS:
+def _rows(header: str, specs: tuple[ParamSpec, ...]) -> list[str]:
+    rows = [header, '|---|---|---|---|---|']
+    for p in specs:
         rng = f'{p.min_value:g} – {p.max_value:g}' if p.min_value is not None else \
             (' / '.join(p.choices) if p.choices else '')
         rows.append(f'| `{p.name}` | `{_yaml_value(p.default)}` | {p.unit} | {rng} | '
                     f'{p.description} |')
+    return rows
+
+
+def table() -> str:
+    rows = _rows(TABLE_HEADER, PARAMETERS)
     rows += ['', 'Read-only results, set by the node with every estimate:', '']
     rows += [f'- `{name}`: {text}' for name, text in RESULT_PARAMETERS]
     return '\n'.join(rows)
+
+
+def sim_table() -> str:
+    """The simulated robot's parameters: its node's own, then every SimConfig field."""
+    from odom_laser_calib.sim.config import SIM_PARAMETERS
+    from odom_laser_calib.sim.node import NODE_PARAMETERS
+    return '\n'.join(_rows(SIM_TABLE_HEADER, NODE_PARAMETERS + SIM_PARAMETERS))
 
 
 def params_yaml() -> str:
@@ -50,12 +71,18 @@ def params_yaml() -> str:
     return '\n'.join(lines) + '\n'
 
 
+def _replace_table(text: str, header: str, new: str) -> str:
+    """``text`` with the table from ``header`` to the next heading replaced by ``new``."""
+    start = text.index(header)
+    end = text.index('\n#', start)
+    return text[:start] + new + '\n\n' + text[end:].lstrip('\n')
+
+
 def update_readme(path: Path) -> None:
-    """Replace the parameter table and the read-only list in the README with :func:`table`."""
-    text = path.read_text()
-    start = text.index('| parameter | default | unit | range | description |')
-    end = text.index('\n#', start)  # the next heading
-    path.write_text(text[:start] + table() + '\n\n' + text[end:].lstrip('\n'))
+    """Replace the parameter table and the read-only list in the README with :func:`table`,
+    and the simulated robot's table with :func:`sim_table`."""
+    text = _replace_table(path.read_text(), TABLE_HEADER, table())
+    path.write_text(_replace_table(text, SIM_TABLE_HEADER, sim_table()))
 
 
 if __name__ == '__main__':
@@ -63,4 +90,5 @@ if __name__ == '__main__':
     if what == 'readme':
         update_readme(Path(__file__).resolve().parents[1] / 'README.md')
     else:
-        print(table() if what == 'table' else params_yaml(), end='' if what == 'yaml' else '\n')
+        text = {'table': table, 'sim': sim_table, 'yaml': params_yaml}[what]()
+        print(text, end='' if what == 'yaml' else '\n')

@@ -1,7 +1,10 @@
 """Shared test set-up: make test/ importable (the tests own their data generators), and the
 ROS-free run: with ODOM_LASER_CALIB_ROS_FREE=1 (set by scripts/noble-check, whose Python has no
 rclpy wheels) each test module that needs rclpy or ROS message packages is skipped, with the
-imports that need them as the reason, instead of failing to import. Works with pytest 7.4 and 9."""
+imports that need them as the reason, instead of failing to import; and the long runs: tests
+marked ``long`` (the 20-minute accuracy matrix, the halves of the real logs) are deselected
+unless ``--long`` is given (``scripts/test --long``; ``--long -m long`` runs only them). Works
+with pytest 7.4 and 9."""
 from __future__ import annotations
 
 import ast
@@ -15,6 +18,8 @@ import pytest
 TEST_DIR = Path(__file__).resolve().parent
 sys.path.insert(0, str(TEST_DIR))
 
+#: The option that also runs the tests marked LONG_MARKER (registered in setup.cfg).
+LONG_OPTION, LONG_MARKER = '--long', 'long'
 #: Set to 1 to skip the test modules that need ROS 2 instead of failing on them.
 ROS_FREE_ENV = 'ODOM_LASER_CALIB_ROS_FREE'
 #: Top-level names of ROS Python packages (rclpy, the message, launch and ament packages).
@@ -98,8 +103,28 @@ def pytest_pycollect_makemodule(module_path: Path,
     return module
 
 
-def pytest_report_header(config: pytest.Config) -> str | None:
-    """Say at the top of the run when the ROS tests are skipped."""
+def pytest_addoption(parser: pytest.Parser) -> None:
+    """``--long``: run the tests marked ``long`` too (deselected by default)."""
+    parser.addoption(LONG_OPTION, action='store_true', default=False,
+                     help=f'also run the tests marked {LONG_MARKER!r} (minutes each: the '
+                          'accuracy matrix, the halves of the real logs)')
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Without ``--long``, deselect the tests marked ``long`` (reported as deselected)."""
+    if config.getoption(LONG_OPTION):
+        return
+    long_items = [item for item in items if item.get_closest_marker(LONG_MARKER) is not None]
+    if long_items:
+        config.hook.pytest_deselected(items=long_items)
+        items[:] = [item for item in items if item.get_closest_marker(LONG_MARKER) is None]
+
+
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    """Say at the top of the run when the ROS tests are skipped and whether the long ones run."""
+    lines = []
     if ros_free_run():
-        return f'{ROS_FREE_ENV}=1: test modules that need rclpy or ROS messages are skipped'
-    return None
+        lines.append(f'{ROS_FREE_ENV}=1: test modules that need rclpy or ROS messages are skipped')
+    if not config.getoption(LONG_OPTION):
+        lines.append(f'tests marked {LONG_MARKER!r} are deselected ({LONG_OPTION} runs them too)')
+    return lines

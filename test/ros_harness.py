@@ -172,19 +172,19 @@ class Harness:
     def _progress(self) -> tuple[int, int]:
         """(messages the driver published, messages through the node's input callbacks)."""
         published = sum(v for k, v in self.publisher.counts.items() if k != 'clock')
-        return published, sum(self.node._calibrator.received.values())
+        return published, self.node.session.received()
 
     def _wait_for_the_node(self, start: tuple[int, int], stall_s: float = 0.5) -> float:
         """Wait while the node is behind (see :meth:`play`), counting from ``start``, and
         while it makes progress (none for ``stall_s``: messages lost, or sent where the node
         does not listen); returns the seconds waited. Messages that a stall shows lost are
         counted as such (``self._lost``), so that later scans do not wait for them again."""
-        worker = self.node._calibrator.worker
-        half = max(1, worker._queue.maxsize // 2)
+        session = self.node.session
+        half = max(1, session.queue_capacity // 2)
         began = last_change = time.monotonic()
         last = None
         while True:
-            now = (*self._progress(), worker.status().queued)
+            now = (*self._progress(), session.worker_status().queued)
             lag = (now[0] - start[0]) - (now[1] - start[1]) - self._lost
             if now[2] <= half and lag <= LAG_MESSAGES:
                 break

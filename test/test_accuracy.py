@@ -11,15 +11,14 @@ order, as ``odom-laser-calib bag`` does). Two things are checked:
 - the calibration is right: each of the six parameters within SIGMA_TOL reported σ of the
   truth.
 
-Two drives run in the suite (about 1.5 minutes each, the simulation taking most of it):
-a 270° 1081-beam scanner with its sweep in the default room, and a 360° scanner without sweep
-in a room full of corners. ``ODOM_LASER_CALIB_LONG_DRIVES=1`` adds the rest of the matrix
-(270° at 20 Hz as in issue 9, 270° without sweep among corners, 360° with sweep).
+The matrix (about 40 s each on an idle machine, the simulation taking most of it) runs only
+with ``scripts/test --long`` (marker ``long``): a 270° 1081-beam scanner with its sweep in the
+default room and at 20 Hz as in issue 9, 270° without sweep among corners, a 360° scanner
+without sweep among corners and with its sweep in the default room.
 """
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
@@ -46,15 +45,13 @@ SCANNER_270 = dict(LIDAR_270_40HZ)
 DRIVES = {
     '270-sweep-default-room': (dict(SCANNER_270, scan_rate_hz=10.0), 'default'),
     '360-no-sweep-corner-room': (dict(sweep_time_fraction=0.0), 'corner'),
-}
-LONG_DRIVES = {
     '270-20Hz-sweep-default-room': (dict(SCANNER_270, scan_rate_hz=20.0), 'default'),
     '270-no-sweep-corner-room': (dict(SCANNER_270, scan_rate_hz=10.0, sweep_time_fraction=0.0),
                                  'corner'),
     '360-sweep-default-room': (dict(), 'default'),
 }
-if os.environ.get('ODOM_LASER_CALIB_LONG_DRIVES') == '1':
-    DRIVES.update(LONG_DRIVES)
+#: Every test here is a 20-minute drive: run only with ``--long`` (test/conftest.py).
+pytestmark = pytest.mark.long
 
 
 def _drive(config: SimConfig, world: np.ndarray):

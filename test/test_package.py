@@ -11,9 +11,26 @@ from repo import ROOT
 
 PACKAGE = ROOT / 'odom_laser_calib'
 #: Layers, lowest first: a module may import its own layer and the ones before it, never one
-#: after it (core ← matching ← pipeline ← io ← ros ← sim ← cli). ``base`` is the top-level
-#: config, errors and parameter table; ``api`` the package's ``__init__``.
-LAYERS = ('base', 'core', 'matching', 'pipeline', 'io', 'ros', 'sim', 'cli', 'api')
+#: after it (core ← matching ← pipeline ← io ← session ← ros ← sim ← cli). ``base`` is the
+#: top-level config, errors and parameter table; ``api`` the package's ``__init__``.
+LAYERS = ('base', 'core', 'matching', 'pipeline', 'io', 'session', 'ros', 'sim', 'cli', 'api')
+#: io/ is file formats only: it imports neither of these (though they are below it in name).
+NOT_FOR_IO = ('odom_laser_calib.pipeline', 'odom_laser_calib.session')
+#: What sim/ may import besides itself: what a user's own code could use, the API of the
+#: README "Python API" (``olc.__all__`` and the modules named there); None: the whole module.
+PUBLIC_FOR_SIM: dict[str, frozenset[str] | None] = {
+    'odom_laser_calib': None,
+    'odom_laser_calib.errors': None,
+    'odom_laser_calib.parameters': None,
+    'odom_laser_calib.matching.scan': frozenset({'LaserScanData'}),
+    'odom_laser_calib.io.cdr': frozenset({'ODOMETRY_TYPE', 'JOINT_STATE_TYPE',
+                                          'LASER_SCAN_TYPE'}),
+    'odom_laser_calib.io.bag_truth': frozenset({'TRUTH_KEY', 'truth_sidecar_path',
+                                                'read_truth'}),
+    'odom_laser_calib.ros.util': frozenset({'descriptor', 'run_node'}),
+}
+#: The node is a thin adapter: at most this many lines (its helpers live in other ros/ modules).
+NODE_MAX_LINES = 300
 #: Top-level modules of the base layer.
 BASE_MODULES = ('config', 'errors', 'parameters')
 #: The only modules that may import rclpy or ROS message packages.
@@ -80,6 +97,43 @@ def test_layers_are_folders_and_imports_only_go_down():
                 wrong.append(f'{module}:{line} imports {target} ({_layer(target)} is above '
                              f'{_layer(module)})')
     assert wrong == []
+
+
+def test_io_imports_neither_the_pipeline_nor_the_session():
+    wrong = [f'{module}:{line} imports {name}' for module, tree in _modules().items()
+             if _layer(module) == 'io' for line, name in _imports(module, tree)
+             if name.startswith(NOT_FOR_IO)]
+    assert wrong == []
+
+
+def test_sim_uses_only_the_public_api():
+    import odom_laser_calib
+
+    public = dict(PUBLIC_FOR_SIM)
+    public['odom_laser_calib'] = frozenset(odom_laser_calib.__all__)
+    wrong = []
+    for module, tree in _modules().items():
+        if _layer(module) != 'sim':
+            continue
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.ImportFrom) or node.level or \
+                    not (node.module or '').startswith('odom_laser_calib') or \
+                    (node.module or '').startswith('odom_laser_calib.sim'):
+                continue
+            allowed = public.get(node.module, frozenset())
+            names = {a.name for a in node.names}
+            if node.module not in public or (allowed is not None and not names <= allowed):
+                wrong.append(f'{module}:{node.lineno} imports {node.module} '
+                             f'{sorted(names - (allowed or frozenset()))}')
+        assert not any(isinstance(n, ast.Import) and any(
+            a.name.startswith('odom_laser_calib.') and not a.name.startswith(
+                'odom_laser_calib.sim') for a in n.names) for n in ast.walk(tree)), module
+    assert wrong == []
+
+
+def test_the_node_is_a_thin_adapter():
+    lines = (PACKAGE / 'ros' / 'node.py').read_text().count('\n')
+    assert lines <= NODE_MAX_LINES, lines
 
 
 def test_only_the_adapters_import_rclpy_or_message_packages():

@@ -3,6 +3,7 @@ README), written into bags as a user would have recorded them (``real_logs``), c
 default settings and only the robots' nominal values. Without a ground truth, a result is
 judged by repeatability (two drives, two halves of a long log), by the folds check and by
 plausibility against the nominal values. Skipped, with the reason, without ../shared/data.
+The halves of the long logs run only with ``scripts/test --long`` (marker ``long``).
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.core.samples import MotionSamples
 from odom_laser_calib.errors import TooFewSamplesError
-from odom_laser_calib.io.bag import BagCalibration, calibrate_bag, save_bag_outputs
+from odom_laser_calib.session.bag import BagCalibration, calibrate_bag, save_bag_outputs
 from odom_laser_calib.parameters import build_configs
 
 #: Two drives, or two halves of one, agree within this many combined σ, per parameter and δ.
@@ -102,6 +103,7 @@ def test_the_two_rover_drives_agree(runs):
     assert np.all(np.abs(z) < REPEAT_SIGMA), dict(zip(PARAM_NAMES + ('delta',), z.round(2)))
 
 
+@pytest.mark.long  # each half is converted and calibrated on its own: 17-21 s per log
 @pytest.mark.parametrize('name', ['aces', 'intel-flaser'])
 def test_the_halves_of_a_long_log_agree(runs, name):
     first, second = runs.get(name, half=0), runs.get(name, half=1)

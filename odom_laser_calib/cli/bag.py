@@ -127,8 +127,10 @@ def _format_timings(timings: Any) -> str:
 
 
 def run_bag(args: argparse.Namespace) -> int:
-    from odom_laser_calib.io.bag import calibrate_bag, default_output_directory, save_bag_outputs
-    from odom_laser_calib.sim.bag import read_truth
+    from odom_laser_calib.io.bag import default_output_directory
+    from odom_laser_calib.io.bag_truth import read_truth
+    from odom_laser_calib.session.bag import calibrate_bag
+    from odom_laser_calib.session.save import IMPLAUSIBLE, gate_and_save
 
     configs = _configs(args)
     source = configs['odometry'].source
@@ -151,13 +153,18 @@ def run_bag(args: argparse.Namespace) -> int:
     if truth_list is not None:
         run = dataclasses.replace(run, context=dataclasses.replace(
             run.context, truth={n: truth[n] for n in PARAM_NAMES}))
-    if not run.plausibility.ok:
+    # The save policy of ~/save: the gate, then the files (--force: output.save_implausible).
+    outcome = gate_and_save(output, run.result, run.samples, run.context,
+                            plausibility=run.plausibility, save_implausible=args.force)
+    message = f'the result is {run.plausibility.summary()}'
+    if outcome.kind == IMPLAUSIBLE:
         print(format_result(run.result, truth=truth_list), file=sys.stderr)
-        message = f'the result is {run.plausibility.summary()}'
-        if not args.force:
-            raise ImplausibleResultError(f'{message}. Nothing written (--force writes it).')
+        raise ImplausibleResultError(f'{message}. Nothing written (--force writes it).')
+    if outcome.error is not None:
+        raise outcome.error
+    if not run.plausibility.ok:
         print(f'odom-laser-calib bag: {message}; written anyway (--force)', file=sys.stderr)
-    paths = save_bag_outputs(output, run)
+    paths = outcome.paths
     read = ', '.join(f'{topic} {n}' for topic, n in run.messages.items())
     rejected = {k: v for k, v in sorted(run.counts.items())
                 if v and k != 'samples_collected' and not k.startswith('beams_')}

@@ -3,7 +3,8 @@
 ``calibrate(samples)`` runs Censi et al. (2013): the two-step closed form (Sec. IV, see
 :mod:`closed_form`); rounds of outlier rejection that rank samples by their χ² residual and
 drop a fixed fraction (Sec. V-C), followed by one reweighting step that re-admits the trimmed
-samples that are not outliers; an optional maximum-likelihood refinement; and the covariance as
+samples that are not outliers; an optional maximum-likelihood refinement (kept only when it
+converges; else the closed form stands, and the result says why); and the covariance as
 the inverse Fisher information over the inliers — the Cramér–Rao bound (Sec. VI). When the
 samples carry no covariance, the scan-matching noise (σ_x, σ_y, σ_θ) is estimated from the
 inlier residuals, corrected for the trimming.
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +24,7 @@ from odom_laser_calib.core.closed_form import solve_closed_form
 from odom_laser_calib.core.fit_quality import FitQuality, assess_fit
 from odom_laser_calib.core.likelihood import (
     PARAM_NAMES,
+    REFINEMENT_CONVERGED,
     chain_covariance,
     jacobian,
     refine_maximum_likelihood,
@@ -39,8 +41,14 @@ from odom_laser_calib.errors import (
     TooFewSamplesError,
 )
 
+if TYPE_CHECKING:  # filled by core.time_offset, which imports this module
+    from odom_laser_calib.core.time_offset import TimeOffsetEstimate
+
 #: Residual degrees of freedom used per noise component: 6 parameters over 3 components.
 _DOF_PER_COMPONENT = 2
+#: ``CalibrationResult.refinement`` when the refinement was off; else ``REFINEMENT_CONVERGED``
+#: or ``'not converged: <why>'`` (``likelihood.Refinement.status``).
+REFINEMENT_NOT_RUN = 'not run'
 
 
 @dataclass(frozen=True)
@@ -78,44 +86,16 @@ class Estimate:
 
 
 @dataclass(frozen=True)
-class TimeOffsetEstimate:
-    """The laser-odometry time offset δ [s] and its 1σ [s] (``core.time_offset``).
-    ``estimated``: found from the data (else the configured initial value, e.g. estimation
-    off); ``determined``: its uncertainty no longer matters (estimating δ inflates no
-    parameter's σ by more than ``time_offset.max_std_inflation`` over a known δ);
-    ``std_inflation``: that largest inflation [-] (0 when not estimated); ``std_s`` is widened
-    when δ's blocks along the drive scatter beyond their σ; ``at_limit``: δ came
-    out at the end of its search range, so the true offset is probably beyond it; ``note``:
-    what to drive or do, '' when nothing."""
-
-    value_s: float
-    std_s: float
-    estimated: bool
-    determined: bool
-    note: str = ''
-    std_inflation: float = 0.0
-    at_limit: bool = False
-    #: δ of consecutive blocks of the drive [s] (``core.time_offset.offset_drift``), and
-    #: whether they differ beyond their σ (a drifting clock).
-    blocks_s: tuple[float, ...] = ()
-    drifting: bool = False
-
-    def to_dict(self) -> dict[str, Any]:
-        return {'value': self.value_s, 'std': self.std_s, 'estimated': self.estimated,
-                'determined': self.determined, 'note': self.note,
-                'std_inflation': self.std_inflation, 'at_limit': self.at_limit,
-                'blocks': list(self.blocks_s), 'drifting': self.drifting}
-
-
-@dataclass(frozen=True)
 class CalibrationResult:
-    """The outcome of :func:`calibrate`. ``estimate`` is the refined one when refinement ran.
+    """The outcome of :func:`calibrate`. ``estimate`` is the refined one when the refinement
+    ran and converged, else ``closed_form`` (the same parameters and covariance).
+    ``refinement``: ``'converged'``, ``'not converged: <scipy's message>'`` or ``'not run'``.
     ``time_offset`` is set by ``core.time_offset.calibrate_with_time_offset`` (then
     ``estimate.covariance`` includes what δ's uncertainty costs)."""
 
     estimate: Estimate
     closed_form: Estimate
-    refined: bool
+    refinement: str
     inlier_mask: NDArray[np.bool_]
     chi2: NDArray[np.float64]
     noise: NoiseEstimate
@@ -126,6 +106,11 @@ class CalibrationResult:
     excluded_mask: NDArray[np.bool_] | None = None
     #: How well the wheel motions explain the laser motions (``core.fit_quality``).
     fit: FitQuality | None = None
+
+    @property
+    def refined(self) -> bool:
+        """Whether ``estimate`` is the maximum-likelihood refinement (it converged)."""
+        return self.refinement == REFINEMENT_CONVERGED
 
     @property
     def n_samples(self) -> int:
@@ -154,6 +139,7 @@ class CalibrationResult:
         out['noise'] = self.noise.to_dict()
         out['observability'] = self.observability.to_dict()
         out['refined'] = self.refined
+        out['refinement'] = self.refinement
         if self.fit is not None:
             out['fit'] = self.fit.to_dict()
         if self.time_offset is not None:
@@ -199,17 +185,20 @@ def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(
     _check_plausible(sol.params)
     closed, noise, summary, e = _with_uncertainty(sol.params, samples, inliers, given, kept,
                                                   config, sol.robot_motion)
-    final = closed
+    final, refinement = closed, REFINEMENT_NOT_RUN
     if config.refine:
         sub = samples.subset(inliers)
-        params = refine_maximum_likelihood(sol.params, sub, noise.subset(inliers))
-        _check_plausible(params)
-        final, noise, summary, e = _with_uncertainty(params, samples, inliers, given, kept, config)
+        refined = refine_maximum_likelihood(sol.params, sub, noise.subset(inliers))
+        refinement = refined.status
+        if refined.converged:
+            _check_plausible(refined.params)
+            final, noise, summary, e = _with_uncertainty(refined.params, samples, inliers,
+                                                         given, kept, config)
     report = assess_observability(samples, inliers, final.params, final.covariance,
                                   linear_condition=sol.linear_condition,
                                   noise_std=np.array(summary.std))
     return CalibrationResult(
-        estimate=final, closed_form=closed, refined=config.refine, inlier_mask=inliers,
+        estimate=final, closed_form=closed, refinement=refinement, inlier_mask=inliers,
         chi2=noise.chi2(e), noise=summary, observability=report,
         diagnostics={'j21': sol.j21, 'j22': sol.j22, 'step2_cost': sol.step2_cost},
         excluded_mask=None if exclude is None else ~allowed,

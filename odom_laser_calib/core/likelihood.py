@@ -10,6 +10,8 @@ inverse is the Cramér–Rao bound (Sec. VI), and the maximum-likelihood refinem
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
@@ -162,11 +164,38 @@ def chain_covariance(jw: NDArray[np.float64], ew: NDArray[np.float64],
     return f_inv
 
 
-def refine_maximum_likelihood(params0: NDArray, samples: MotionSamples,
-                              noise: SampleNoise) -> NDArray[np.float64]:
+#: ``Refinement.status`` (and ``CalibrationResult.refinement``) when it converged.
+REFINEMENT_CONVERGED = 'converged'
+#: Most residual evaluations the refinement may take; from the closed form it converges in 3–5.
+REFINE_MAX_EVALUATIONS = 50
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """The outcome of :func:`refine_maximum_likelihood`: the parameters where it stopped
+    (6,), whether it converged (scipy's ``success``, a status > 0 — status 0 is ``max_nfev``
+    reached — and a finite cost), scipy's message, its evaluations and the cost
+    ``½ Σ_k ε_kᵀ Σ_k⁻¹ ε_k`` [-] there."""
+
+    params: NDArray[np.float64]
+    converged: bool
+    message: str
+    evaluations: int
+    cost: float
+
+    @property
+    def status(self) -> str:
+        """``'converged'`` or ``'not converged: <why>'``, as the result and the report say it."""
+        return REFINEMENT_CONVERGED if self.converged else f'not converged: {self.message}'
+
+
+def refine_maximum_likelihood(params0: NDArray, samples: MotionSamples, noise: SampleNoise, *,
+                              max_evaluations: int = REFINE_MAX_EVALUATIONS) -> Refinement:
     """Levenberg–Marquardt on ``Σ_k ε_kᵀ Σ_k⁻¹ ε_k`` from the closed form.
 
-    At the optimum the estimate attains the Cramér–Rao bound asymptotically (Sec. VI).
+    At the optimum the estimate attains the Cramér–Rao bound asymptotically (Sec. VI). The
+    caller decides what a refinement that has not converged is worth (the estimator keeps the
+    closed form then).
     """
     def fun(p: NDArray) -> NDArray:
         return noise.whiten(residuals(p, samples)).ravel()
@@ -177,5 +206,11 @@ def refine_maximum_likelihood(params0: NDArray, samples: MotionSamples,
     p0 = np.asarray(params0, dtype=float)
     scale = np.maximum(np.abs(p0), 1e-3)
     sol = least_squares(fun, p0, jac=jac, method='lm', x_scale=scale, xtol=1e-10, ftol=1e-12,
-                        gtol=1e-12, max_nfev=50)
-    return sol.x
+                        gtol=1e-12, max_nfev=max_evaluations)
+    x = np.asarray(sol.x, dtype=float)
+    cost = float(sol.cost)
+    finite = bool(np.isfinite(cost) and np.all(np.isfinite(x)))
+    message = str(sol.message) if finite else \
+        f'the cost or the parameters are not finite (cost {cost}); scipy: {sol.message}'
+    return Refinement(params=x, converged=bool(sol.success) and sol.status > 0 and finite,
+                      message=message, evaluations=int(sol.nfev), cost=cost)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,12 +32,7 @@ from scipy.stats import chi2 as chi2_dist
 
 from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.closed_form import solve_closed_form
-from odom_laser_calib.core.estimator import (
-    CalibrationResult,
-    Estimate,
-    TimeOffsetEstimate,
-    calibrate,
-)
+from odom_laser_calib.core.estimator import CalibrationResult, Estimate, calibrate
 from odom_laser_calib.core.likelihood import (
     N_PARAMS,
     chain_covariance,
@@ -45,6 +41,7 @@ from odom_laser_calib.core.likelihood import (
     residuals,
 )
 from odom_laser_calib.core.noise import SampleNoise
+from odom_laser_calib.core.provisional_deskew import deskewed_otherwise
 from odom_laser_calib.core.samples import EdgeGrid, MotionSamples
 from odom_laser_calib.errors import CalibrationError
 
@@ -53,12 +50,41 @@ _DIFF_STEP_S = 5.0e-4
 #: The alternation of the δ search and the full estimator stops when δ moves less [s].
 _CONVERGED_S = 2.0e-4
 _MAX_ROUNDS = 4
-#: Samples deskewed with another δ are left out only while they are at most this fraction.
-_MAX_LEFT_OUT = 0.5
 #: δ closer than this to ±``max_s`` is at the end of the search range [s].
 _AT_LIMIT_S = 1.0e-3
 #: A quick step of δ below this many of its σ keeps the estimate at the previous δ.
 _NEGLIGIBLE_STEP = 0.25
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeOffsetEstimate:
+    """The laser-odometry time offset δ [s] and its 1σ [s] (filled here, kept in
+    ``CalibrationResult.time_offset``).
+    ``estimated``: found from the data (else the configured initial value, e.g. estimation
+    off); ``determined``: its uncertainty no longer matters (estimating δ inflates no
+    parameter's σ by more than ``time_offset.max_std_inflation`` over a known δ);
+    ``std_inflation``: that largest inflation [-] (0 when not estimated); ``std_s`` is widened
+    when δ's blocks along the drive scatter beyond their σ; ``at_limit``: δ came
+    out at the end of its search range, so the true offset is probably beyond it; ``note``:
+    what to drive or do, '' when nothing."""
+
+    value_s: float
+    std_s: float
+    estimated: bool
+    determined: bool
+    note: str = ''
+    std_inflation: float = 0.0
+    at_limit: bool = False
+    #: δ of consecutive blocks of the drive [s] (:func:`offset_drift`), and
+    #: whether they differ beyond their σ (a drifting clock).
+    blocks_s: tuple[float, ...] = ()
+    drifting: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        return {'value': self.value_s, 'std': self.std_s, 'estimated': self.estimated,
+                'determined': self.determined, 'note': self.note,
+                'std_inflation': self.std_inflation, 'at_limit': self.at_limit,
+                'blocks': list(self.blocks_s), 'drifting': self.drifting}
 
 
 def shifted(samples: MotionSamples, delta_s: float) -> MotionSamples:
@@ -255,23 +281,10 @@ def calibrate_with_time_offset(samples: MotionSamples, estimator: EstimatorConfi
 def _solve_at(samples: MotionSamples, delta_s: float, estimator: EstimatorConfig,
               config: TimeOffsetConfig) -> CalibrationResult:
     """The estimator on the samples shifted by ``delta_s``, those deskewed with another δ
-    left out (:func:`deskewed_otherwise`)."""
+    left out (:func:`~odom_laser_calib.core.provisional_deskew.deskewed_otherwise`)."""
     return calibrate(shifted(samples, delta_s), estimator,
-                     exclude=deskewed_otherwise(samples, delta_s, config))
-
-
-def deskewed_otherwise(samples: MotionSamples, delta_s: float, config: TimeOffsetConfig
-                       ) -> NDArray[np.bool_] | None:
-    """Samples whose scans were deskewed with a δ more than ``config.deskew_tolerance_s``
-    from ``delta_s`` (collected before δ was known): their laser motion carries the deskew
-    error of the wrong δ, which is largest where δ is seen (the robot accelerating), so they
-    are left out — once they are fewer than half the samples (until then the estimate needs
-    them). None when none is left out."""
-    if samples.deskew_offset_s is None:
-        return None
-    with np.errstate(invalid='ignore'):
-        mask = np.abs(samples.deskew_offset_s - delta_s) > config.deskew_tolerance_s
-    return mask if 0 < mask.sum() <= _MAX_LEFT_OUT * len(samples) else None
+                     exclude=deskewed_otherwise(samples.deskew_offset_s, delta_s,
+                                                config.deskew_tolerance_s))
 
 
 def _parabola_step(samples: MotionSamples, result: CalibrationResult, delta_s: float,

@@ -1,43 +1,23 @@
-"""Calibration from a recorded bag: rosbag2 (sqlite3, mcap) or ROS 1, read with ``rosbags``.
+"""Reading a recorded bag's calibration inputs: rosbag2 (sqlite3, mcap) or ROS 1, with
+``rosbags``.
 
-The messages go, in bag order (log time), into the node's very pipeline, a
-:class:`~odom_laser_calib.pipeline.calibrator.Calibrator` run in the caller's thread
-(``threaded=False``): the same keyframe selection, deskew, PL-ICP and estimator. The pipeline
-times everything by header stamps, so a bag gives what the live node would have given, only
-as fast as the machine allows. No rclpy: rosbag2 messages of the three input types are read
-from their CDR bytes by :mod:`odom_laser_calib.io.cdr` (the node's reader), anything else by
-``rosbags`` (same field names as rclpy's), and converted here the way
-:mod:`odom_laser_calib.ros.conversions` converts rclpy's, with the node's input checks
-(frames, finite values), counted by the same reasons.
-
-Entry points: :func:`calibrate_bag` (read, feed, final estimate) and :func:`save_bag_outputs` (the files
-``~/save`` writes). Every failure is a :class:`BagError` (a CalibrationError) saying what is
-wrong; degenerate data raises the estimator's DegenerateDataError.
+:class:`InputBag` resolves the odometry (or joint states) and scan topics and yields their
+messages in bag order (log time). No rclpy: rosbag2 messages of the three input types are
+read from their CDR bytes by :mod:`odom_laser_calib.io.cdr` (the node's reader), anything
+else by ``rosbags`` (same field names as rclpy's). Running the calibration over them is
+:func:`odom_laser_calib.session.bag.calibrate_bag`'s. Every failure is a :class:`BagError`
+(a CalibrationError) saying what is wrong.
 """
 from __future__ import annotations
 
 import os
-import time
-from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any, Iterator, Mapping
 
-from odom_laser_calib.config import BAG_UPDATE_MIN_GROWTH
-from odom_laser_calib.core.estimator import CalibrationResult
-from odom_laser_calib.core.plausibility import Plausibility
-from odom_laser_calib.core.samples import MotionSample
-from odom_laser_calib.errors import CalibrationError, TooFewSamplesError
+from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io import cdr
 from odom_laser_calib.io.cdr import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
-from odom_laser_calib.io.outputs import save_outputs
-from odom_laser_calib.pipeline.calibrator import CalibrationContext, Calibrator
-from odom_laser_calib.pipeline.frontend import Logger, no_log
-from odom_laser_calib.pipeline.losses import LossReport, explain_losses
 
-#: Progress callback: (messages read, messages in total on the topics read, samples so far).
-Progress = Callable[[int, int, int], None]
-#: Messages between progress callbacks.
-PROGRESS_EVERY = 500
 
 
 class BagError(CalibrationError):
@@ -127,47 +107,6 @@ def _resolve_topic(name: str, topics: Mapping[str, Any], expected: str, role: st
     return found
 
 
-@dataclass
-class BagTimings:
-    """Wall time [s] of a run, split: reading and deserialising (and converting), the
-    pipeline (keyframes, deskew, PL-ICP and the periodic re-estimates), the final estimate."""
-
-    read_s: float = 0.0
-    pipeline_s: float = 0.0
-    final_estimate_s: float = 0.0
-
-    @property
-    def total_s(self) -> float:
-        return self.read_s + self.pipeline_s + self.final_estimate_s
-
-
-@dataclass
-class BagCalibration:
-    """What :func:`calibrate_bag` produced; :func:`save_bag_outputs` writes it."""
-
-    bag_path: Path
-    result: CalibrationResult
-    samples: list[MotionSample]
-    #: Every counter of the pipeline (rejections by reason, beams, samples).
-    counts: dict[str, int]
-    context: CalibrationContext
-    #: Messages read per topic.
-    messages: dict[str, int]
-    timings: BagTimings = field(default_factory=BagTimings)
-    #: The plausibility gate's verdict on ``result`` (see ``core.plausibility``).
-    plausibility: Plausibility = Plausibility(())
-    #: Messages the stamps say never reached the bag, per stream.
-    missing: dict[str, int] = field(default_factory=dict)
-    #: The dominant losses of scans and intervals, with their causes (``pipeline.losses``).
-    losses: LossReport = LossReport(())
-
-
-@dataclass
-class _Feed:
-    messages: dict[str, int]
-    timings: BagTimings
-
-
 #: What rosbags raises for unreadable or corrupt bags, besides its AnyReaderError.
 _READ_ERRORS: tuple[type[BaseException], ...] = (OSError, ValueError, KeyError, EOFError)
 
@@ -208,146 +147,6 @@ def _messages(reader: Any, connections: list[Any], path: Path) -> Iterator[tuple
         yield connection, msg
 
 
-def _feed(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: str,
-          joint_states_topic: str, progress: Progress | None) -> _Feed:
-    try:
-        from rosbags.highlevel import AnyReader, AnyReaderError
-        from rosbags.typesys import Stores, get_typestore
-    except ImportError as exc:
-        raise BagReadError('reading bags needs the rosbags package: '
-                           'pip install rosbags==0.11.9') from exc
-
-    use_joints = calibrator.odometry_config.source == 'joint_states'
-    timings = BagTimings()
-    t_start = time.perf_counter()
-    try:
-        # Bags that embed no message definitions (rosbag2 before Iron) use Jazzy's.
-        reader = AnyReader(_bag_paths(path), default_typestore=get_typestore(Stores.ROS2_JAZZY))
-        reader.open()
-    except BagError:
-        raise
-    except (AnyReaderError,) + _READ_ERRORS as exc:
-        raise _read_error(path, exc) from exc
-    try:
-        topics = reader.topics
-        if reader.message_count == 0:
-            raise EmptyBagError(f'bag {path} has no messages; {_topic_listing(topics)}')
-        if use_joints:
-            wheel_topic = _resolve_topic(joint_states_topic, topics, JOINT_STATE_TYPE,
-                                         'joint_states', path)
-        else:
-            wheel_topic = _resolve_topic(odom_topic, topics, ODOMETRY_TYPE, 'odometry', path)
-        laser_topic = _resolve_topic(scan_topic, topics, LASER_SCAN_TYPE, 'scan', path)
-        connections = topics[wheel_topic].connections + topics[laser_topic].connections
-        total = sum(c.msgcount for c in connections)
-        messages = {wheel_topic: 0, laser_topic: 0}
-        used = {wheel_topic: 0, laser_topic: 0}
-        #: The first rejection's explanation per topic, for UnusableMessagesError.
-        why: dict[str, str] = {}
-        n = 0
-        pipeline_s = 0.0
-        clock = time.perf_counter
-        add_wheels = calibrator.add_joint_state_message if use_joints else \
-            calibrator.add_odometry_message
-        for connection, msg in _messages(reader, connections, path):
-            n += 1
-            topic = connection.topic
-            messages[topic] += 1
-            t0 = clock()
-            problem = (calibrator.add_scan_message if topic == laser_topic else add_wheels)(msg)
-            pipeline_s += clock() - t0
-            if problem:
-                why.setdefault(topic, problem)
-            else:
-                used[topic] += 1
-            if progress is not None and n % PROGRESS_EVERY == 0:
-                progress(n, total, calibrator.worker.status().n_samples)
-        if progress is not None:
-            progress(n, total, calibrator.worker.status().n_samples)
-    finally:
-        reader.close()
-    for topic, n_used in used.items():
-        if n_used == 0:
-            raise UnusableMessagesError(
-                f'none of the {messages[topic]} messages on {topic} in bag {path} is usable: '
-                f'{why.get(topic, "rejected")}')
-    timings.pipeline_s = pipeline_s
-    timings.read_s = time.perf_counter() - t_start - pipeline_s
-    return _Feed(messages, timings)
-
-
-def bag_configs(configs: dict[str, Any], *,
-                update_min_growth: float = BAG_UPDATE_MIN_GROWTH) -> dict[str, Any]:
-    """``configs`` as a bag is calibrated with: re-estimating once the samples grew by
-    ``update_min_growth`` or ``estimator.update_min_growth``, whichever is larger (see
-    :data:`~odom_laser_calib.config.BAG_UPDATE_MIN_GROWTH`)."""
-    node = configs['node']
-    growth = max(node.update_min_growth, update_min_growth)
-    return {**configs, 'node': replace(node, update_min_growth=growth)}
-
-
-def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
-                  odom_topic: str = '/odom', scan_topic: str = '/scan',
-                  joint_states_topic: str = '/joint_states', progress: Progress | None = None,
-                  log: Logger = no_log,
-                  update_min_growth: float = BAG_UPDATE_MIN_GROWTH) -> BagCalibration:
-    """Run the node's pipeline over a bag and take the final estimate.
-
-    ``configs`` is :func:`~odom_laser_calib.parameters.build_configs`'s mapping; its
-    ``odometry.source`` says whether ``odom_topic`` (nav_msgs/Odometry) or
-    ``joint_states_topic`` (sensor_msgs/JointState, with the configured wheel joint names) is
-    read, with ``scan_topic`` (sensor_msgs/LaserScan). The final estimate is refined when
-    ``estimator.refine_on_save`` is true, as ``~/save`` does. The pipeline re-estimates as
-    :func:`bag_configs` says. ``progress`` is called every
-    :data:`PROGRESS_EVERY` messages and at the end. Raises BagError subclasses for unusable
-    bags and the estimator's CalibrationError (e.g. DegenerateDataError) when the data
-    cannot be calibrated.
-    """
-    p = Path(path)
-    calibrator = Calibrator(bag_configs(configs, update_min_growth=update_min_growth),
-                            threaded=False, log=log)
-    feed = _feed(p, calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
-                 joint_states_topic=joint_states_topic, progress=progress)
-    node = calibrator.node_config
-    t0 = time.perf_counter()
-    samples = calibrator.worker.samples()
-    losses = explain_losses(calibrator.all_counts(), scans_received=calibrator.received['scan'])
-    try:
-        result = calibrator.final_estimate(samples, refine=node.refine_on_save)
-    except TooFewSamplesError as exc:
-        if losses.driving_helps:
-            exc.add_note(_summary(feed, calibrator))
-            raise
-        # More driving would not help: say what lost the data instead.
-        error = TooFewSamplesError(
-            f'{len(samples)} motion samples, at least '
-            f'{calibrator.estimator_config.min_samples} needed.',
-            advice=f'Most of the input was lost: {losses.summary()}.')
-        error.add_note(_summary(feed, calibrator))
-        raise error from exc
-    except CalibrationError as exc:
-        exc.add_note(_summary(feed, calibrator))
-        if losses.sentences:
-            exc.add_note(f'most of the input was lost: {losses.summary()}')
-        raise
-    feed.timings.final_estimate_s = time.perf_counter() - t0
-    context = calibrator.context(source=f'odom-laser-calib bag {p}')
-    return BagCalibration(bag_path=p, result=result, samples=samples,
-                          counts=calibrator.all_counts(), context=context,
-                          messages=feed.messages, timings=feed.timings,
-                          plausibility=calibrator.worker.status().plausibility,
-                          missing=calibrator.frontend.missing, losses=losses)
-
-
-def _summary(feed: _Feed, calibrator: Calibrator) -> str:
-    """Messages read, samples collected and rejections by reason (beams apart)."""
-    counts = calibrator.all_counts()
-    read = ', '.join(f'{topic} {n}' for topic, n in feed.messages.items())
-    rejected = ', '.join(f'{k} {v}' for k, v in sorted(counts.items())
-                         if v and k != 'samples_collected' and not k.startswith('beams_'))
-    return (f'messages read: {read}; samples collected: {counts.get("samples_collected", 0)}; '
-            f'rejected: {rejected or "none"}')
-
 
 def default_output_directory(bag_path: str | os.PathLike[str]) -> Path:
     """``<bag>_calibration`` beside the bag: ``runs/drive`` → ``runs/drive_calibration``,
@@ -359,7 +158,71 @@ def default_output_directory(bag_path: str | os.PathLike[str]) -> Path:
     return p.with_name(f'{name}_calibration')
 
 
-def save_bag_outputs(directory: str | os.PathLike[str], run: BagCalibration) -> dict[str, Path]:
-    """Write ``calibration.yaml`` and ``samples.jsonl`` (the files of ``~/save``) into
-    ``directory``; returns their paths by name. Raises OutputPathError."""
-    return save_outputs(directory, run.result, run.samples, run.context)
+
+
+class InputBag:
+    """A bag opened for the calibration's inputs: ``with InputBag(path, ...) as bag:`` then
+    ``bag.messages()``. ``joint_states``: the wheels are read from ``joint_states_topic``
+    (sensor_msgs/JointState), else from ``odom_topic`` (nav_msgs/Odometry); scans from
+    ``scan_topic``. On entry the topics are resolved (``wheel_topic``, ``scan_topic``, a
+    leading '/' optional) and ``total`` is the messages on them. Raises BagError
+    subclasses."""
+
+    def __init__(self, path: str | os.PathLike[str], *, joint_states: bool,
+                 odom_topic: str = '/odom', scan_topic: str = '/scan',
+                 joint_states_topic: str = '/joint_states') -> None:
+        self.path = Path(path)
+        self._joint_states = joint_states
+        self._names = (joint_states_topic if joint_states else odom_topic, scan_topic)
+        self.wheel_topic = self.scan_topic = ''
+        self.total = 0
+        self._reader: Any = None
+        self._connections: list[Any] = []
+
+    def __enter__(self) -> 'InputBag':
+        try:
+            from rosbags.highlevel import AnyReader, AnyReaderError
+            from rosbags.typesys import Stores, get_typestore
+        except ImportError as exc:
+            raise BagReadError('reading bags needs the rosbags package: '
+                               'pip install rosbags==0.11.9') from exc
+        path = self.path
+        try:
+            # Bags that embed no message definitions (rosbag2 before Iron) use Jazzy's.
+            reader = AnyReader(_bag_paths(path),
+                               default_typestore=get_typestore(Stores.ROS2_JAZZY))
+            reader.open()
+        except BagError:
+            raise
+        except (AnyReaderError,) + _READ_ERRORS as exc:
+            raise _read_error(path, exc) from exc
+        try:
+            topics = reader.topics
+            if reader.message_count == 0:
+                raise EmptyBagError(f'bag {path} has no messages; {_topic_listing(topics)}')
+            wheels, scans = self._names
+            if self._joint_states:
+                self.wheel_topic = _resolve_topic(wheels, topics, JOINT_STATE_TYPE,
+                                                  'joint_states', path)
+            else:
+                self.wheel_topic = _resolve_topic(wheels, topics, ODOMETRY_TYPE, 'odometry',
+                                                  path)
+            self.scan_topic = _resolve_topic(scans, topics, LASER_SCAN_TYPE, 'scan', path)
+        except BaseException:
+            reader.close()
+            raise
+        self._reader = reader
+        self._connections = topics[self.wheel_topic].connections + \
+            topics[self.scan_topic].connections
+        self.total = sum(c.msgcount for c in self._connections)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._reader is not None:
+            self._reader.close()
+            self._reader = None
+
+    def messages(self) -> Iterator[tuple[str, Any]]:
+        """(topic, message) of the two topics in log-time order."""
+        for connection, msg in _messages(self._reader, self._connections, self.path):
+            yield connection.topic, msg

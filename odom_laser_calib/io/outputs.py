@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import re
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Protocol, Sequence
 
 import yaml
 
@@ -34,7 +34,6 @@ from odom_laser_calib.io.calibration_file import calibration_document, calibrati
 from odom_laser_calib.io.picture import render_report, write_report
 from odom_laser_calib.io.png_text import png_text
 from odom_laser_calib.io.samples_file import header_save_id, write_samples
-from odom_laser_calib.pipeline.calibrator import CalibrationContext
 
 CALIBRATION_FILE = 'calibration.yaml'
 SAMPLES_FILE = 'samples.jsonl'
@@ -50,6 +49,32 @@ PNG_SAVE_ID_KEYWORD = 'odom_laser_calib.save_id'
 _YAML_SAVE_ID = re.compile(rf'^{SAVE_ID_KEY}:.*$', re.MULTILINE)
 
 
+class FileContext(Protocol):
+    """What the files record besides the result, as plain values (e.g. the pipeline's
+    ``CalibrationContext``): nominal values [m], frames, rejected intervals, the source, the
+    initial laser pose (x [m], y [m], yaw [rad]), the ground truth of a simulated drive (the
+    six parameter names; None for real data) and whether the laser is upside down."""
+
+    @property
+    def nominal_wheel_radius_m(self) -> float: ...
+    @property
+    def nominal_wheel_base_m(self) -> float: ...
+    @property
+    def base_frame(self) -> str: ...
+    @property
+    def laser_frame(self) -> str: ...
+    @property
+    def samples_rejected(self) -> int: ...
+    @property
+    def source(self) -> str: ...
+    @property
+    def initial_laser_pose(self) -> tuple[float, float, float]: ...
+    @property
+    def truth(self) -> Mapping[str, float] | None: ...
+    @property
+    def upside_down(self) -> bool: ...
+
+
 def check_output_directory(directory: str | os.PathLike[str], *,
                            config: OutputConfig = OutputConfig()) -> Path:
     """The expanded output directory, if :func:`save_outputs` can write there; checked
@@ -62,7 +87,7 @@ def check_output_directory(directory: str | os.PathLike[str], *,
 
 
 def save_outputs(directory: str | os.PathLike[str], result: CalibrationResult,
-                 samples: Sequence[MotionSample], context: CalibrationContext, *,
+                 samples: Sequence[MotionSample], context: FileContext, *,
                  config: OutputConfig = OutputConfig(),
                  save_id: str | None = None) -> dict[str, Path]:
     """Write ``calibration.yaml``, ``samples.jsonl`` and ``calibration.png`` (the report

@@ -2,11 +2,11 @@
 
 The format is the one ``ros2 run … --params-file`` takes: node name (or ``/**``) →
 ``ros__parameters`` → names, flat and dotted or nested. Values are checked against the
-node's parameter table (:mod:`odom_laser_calib.parameters`): type, range, choices.
+node's parameter table (:mod:`odom_laser_calib.parameters`) as the node and ``build_configs``
+check them: names (an unknown one with the closest valid names), type, range, choices.
 """
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 from typing import Any, Mapping
@@ -19,7 +19,7 @@ from odom_laser_calib.parameters import (
     PARAMETERS,
     RESULT_PARAMETERS,
     STANDARD_PARAMETERS,
-    ParamSpec,
+    check_values,
 )
 
 
@@ -45,36 +45,6 @@ def _node_matches(key: str) -> bool:
     return key in ('/**', '**') or key.rstrip('/').split('/')[-1] == NODE_NAME
 
 
-def _check_value(spec: ParamSpec, value: Any) -> Any:
-    default = spec.default
-    where = f'parameter {spec.name}'
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ParamsFileError(f'{where} must be true or false, got {value!r}')
-        return value
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ParamsFileError(f'{where} must be a string, got {value!r}')
-        if spec.choices and value not in spec.choices:
-            raise ParamsFileError(f'{where} is {value!r}; expected one of '
-                                  f'{", ".join(spec.choices)}')
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ParamsFileError(f'{where} must be an integer, got {value!r}')
-    elif isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParamsFileError(f'{where} must be a number, got {value!r}')
-    else:
-        value = float(value)
-        if math.isnan(value):
-            raise ParamsFileError(f'{where} must not be NaN')
-    lo, hi = spec.min_value, spec.max_value
-    if (lo is not None and value < lo) or (hi is not None and value > hi):
-        unit = f' {spec.unit}' if spec.unit else ''
-        raise ParamsFileError(f'{where} = {value!r} is outside [{lo:g}, {hi:g}]{unit}')
-    return value
-
-
 def parse_params(document: Any, *, source: str = 'params file') -> dict[str, Any]:
     """Parameter values by ROS name from a params file's content (``odom_laser_calib:`` or
     ``/**:`` → ``ros__parameters:`` → names, flat and dotted or nested). Sections of other
@@ -95,16 +65,15 @@ def parse_params(document: Any, *, source: str = 'params file') -> dict[str, Any
         if not isinstance(params, dict):
             raise ParamsFileError(f'{source}: section {key!r} has no ros__parameters mapping')
         values.update(_flatten(params))
-    specs = {s.name: s for s in PARAMETERS}
-    results = {name for name, _ in RESULT_PARAMETERS}
-    unknown = sorted(n for n in values if n not in specs and n not in STANDARD_PARAMETERS)
-    if unknown:
-        read_only = [n for n in unknown if n in results]
-        note = (f' ({", ".join(read_only)} are results the node sets, not inputs)'
-                if read_only else '')
-        raise ParamsFileError(f'{source} sets unknown parameters of {NODE_NAME}: '
-                              f'{", ".join(unknown)}{note}')
-    return {n: _check_value(specs[n], v) for n, v in values.items() if n in specs}
+    results = sorted(n for n in values if n in {name for name, _ in RESULT_PARAMETERS})
+    if results:
+        raise ParamsFileError(f'{source} sets {", ".join(results)}: results the node sets, '
+                              'not inputs (a params file of ros2 param dump?)')
+    try:
+        return check_values({n: v for n, v in values.items() if n not in STANDARD_PARAMETERS},
+                            PARAMETERS)
+    except ValueError as exc:  # the node's message: unknown names with the closest valid ones
+        raise ParamsFileError(f'{source}: {exc}') from exc
 
 
 def load_params_file(path: str | os.PathLike[str]) -> dict[str, Any]:

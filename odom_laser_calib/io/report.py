@@ -5,7 +5,7 @@ from typing import Sequence
 
 import numpy as np
 
-from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.estimator import REFINEMENT_NOT_RUN, CalibrationResult
 from odom_laser_calib.core.fit_quality import FitQuality, noise_causes
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 
@@ -70,12 +70,22 @@ def fit_lines(result: CalibrationResult) -> list[str]:
     return [unexplained_line(fit)] + [f'noise: {cause}' for cause in noise_causes(fit)]
 
 
+def estimate_title(result: CalibrationResult) -> str:
+    """Which estimate the table shows: the maximum-likelihood one when the refinement
+    converged, else the closed form — with why, when a refinement ran and did not converge."""
+    if result.refined:
+        return 'maximum-likelihood estimate'
+    if result.refinement == REFINEMENT_NOT_RUN:
+        return 'closed-form estimate'
+    return (f'closed-form estimate — maximum-likelihood refinement {result.refinement} (the '
+            'closed form and its covariance are shown)')
+
+
 def format_result(result: CalibrationResult, *, truth: Sequence[float] | None = None,
                   show_closed_form: bool = False) -> str:
     """The result table plus samples, noise and the observability advice."""
     est = result.estimate
-    title = 'maximum-likelihood estimate' if result.refined else 'closed-form estimate'
-    parts = [title, format_table(est.params, est.std, truth=truth)]
+    parts = [estimate_title(result), format_table(est.params, est.std, truth=truth)]
     if show_closed_form and result.refined:
         parts += ['', 'closed-form estimate',
                   format_table(result.closed_form.params, result.closed_form.std, truth=truth)]

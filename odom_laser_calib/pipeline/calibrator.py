@@ -99,8 +99,7 @@ class Calibrator:
         self.time_offset_config = offset = configs['time_offset']
         grid = edge_grid(offset)
         self._margin_s = 0.0 if grid is None else grid.half_width_s
-        self.frontend = Frontend(odo, self._keyframe_config, self.input_config,
-                                 margin_s=self._margin_s, log=log)
+        self.frontend = self._new_frontend()
         initial = np.array([odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
                             odo.nominal_wheel_base_m, node.initial_laser_x_m,
                             node.initial_laser_y_m, node.initial_laser_yaw_rad])
@@ -124,8 +123,6 @@ class Calibrator:
         self._frames: dict[str, str] = {}
         #: (stamp [ns], (x [m], y [m], yaw [rad])) of the last Odometry message accepted.
         self.last_odometry_pose: tuple[int, tuple[float, float, float]] | None = None
-        #: The last keyframe job the worker accepted (threaded): the chain's reference.
-        self._last_queued: KeyframeJob | None = None
         if threaded:
             self.worker.start()
 
@@ -228,23 +225,27 @@ class Calibrator:
             scan = mirrored_scan(scan)
         self._submit(self.frontend.add_scan(scan))
 
+    def _new_frontend(self) -> Frontend:
+        """The front end, reading the wheel parameters of the worker's current estimate."""
+        return Frontend(self.odometry_config, self._keyframe_config, self.input_config,
+                        margin_s=self._margin_s, wheel_params=self._wheel_params, log=self._log)
+
+    def _wheel_params(self) -> tuple[float, float, float]:
+        """(r_L, r_R, b) [m] of the current plausible estimate, else the initial guess."""
+        r_l, r_r, b = (float(v) for v in self.worker.prediction_params()[:3])
+        return r_l, r_r, b
+
     def _submit(self, jobs: list[KeyframeJob]) -> None:
         if not jobs or self.frozen:
             return
-        # Keyframe selection predicts the motion with the latest wheel parameters.
-        self.frontend.wheel_params = tuple(float(v) for v in self.worker.prediction_params()[:3])
         for i, job in enumerate(jobs):
             if not self._threaded:
                 self.worker.process(job)
-            elif self.worker.submit(job):
-                self._last_queued = job
-            else:
+            elif not self.worker.submit(job):
                 # The queue is full: this job and the rest of the batch (built on it) are
-                # dropped, and the next keyframe is judged against the last one queued, which
-                # the worker will hold as its reference (no chain restart: under load that
-                # would make every scan a new first keyframe, flooding the queue).
+                # dropped, and handed back to the front end, which owns the chain.
                 self.counts['keyframe_queue_full'] += len(jobs) - i
-                self.frontend.resume_from(self._last_queued)
+                self.frontend.take_back(job)
                 break
 
     # -- control ---------------------------------------------------------------------------
@@ -253,18 +254,14 @@ class Calibrator:
         afresh (those set aside were not lost, and the pause is no time jump)."""
         if self.frozen and not on:
             self.frontend.resume_scans()
-            self.worker.restart_chain()
-            self._last_queued = None
         self.frozen = on
 
     def reset(self) -> None:
         """Drop all samples, odometry, counts and the estimate; collect again."""
         self.frozen = False
-        self.frontend = Frontend(self.odometry_config, self._keyframe_config, self.input_config,
-                                 margin_s=self._margin_s, log=self._log)
+        self.frontend = self._new_frontend()
         for counter in (self.counts, self.received, self.ignored):
             counter.clear()
-        self._last_queued = None
         self._frames.clear()
         self.worker.reset()
 

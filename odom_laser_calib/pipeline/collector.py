@@ -5,10 +5,18 @@ previous keyframe with PL-ICP from the odometry prediction ``⊖ℓ ⊕ r(wheels
 al. 2013, eq. 2) under the current estimate, and appends a
 :class:`~odom_laser_calib.core.samples.MotionSample`. Every rejection is counted by its reason.
 
-A sample is made only when the job's wheel steps start at the collector's own reference scan
-(``KeyframeJob.reference_stamp_ns``), so its wheel and laser motions cover one interval. A
-sample whose interval overlaps a kept one's is data time played again (a bag in a loop) and is
-dropped: counting it twice would shrink σ without new information.
+The keyframe chain is the front end's (:class:`~odom_laser_calib.pipeline.frontend.Frontend`):
+it alone decides which keyframe each interval starts at (``KeyframeJob.reference_stamp_ns``).
+The collector only holds the last keyframe's prepared scan to match against, and makes a
+sample when that scan is the job's reference (the one check that the wheel and laser motions
+cover one interval); a keyframe whose reference it does not hold (it gave no usable scan)
+only becomes the scan to match the next one against. A sample whose interval overlaps a kept
+one's is data time played again (a bag in a loop) and is dropped: counting it twice would
+shrink σ without new information.
+
+Keyframes deskewed with a provisional time offset are kept, and deskewed and matched again
+once it is determined, by :class:`~odom_laser_calib.core.provisional_deskew.ProvisionalDeskew`
+(:meth:`SampleCollector.settle_offset`).
 """
 from __future__ import annotations
 
@@ -22,6 +30,7 @@ from numpy.typing import NDArray
 from odom_laser_calib.config import IcpConfig, ScanConfig
 from odom_laser_calib.core import se2
 from odom_laser_calib.core.odometry import arc_motion, compose_segments, integrate_path
+from odom_laser_calib.core.provisional_deskew import ProvisionalDeskew
 from odom_laser_calib.core.samples import EdgeGrid, MotionSample
 from odom_laser_calib.errors import DeskewError
 from odom_laser_calib.matching.plicp import ReferenceScan, match
@@ -82,19 +91,21 @@ class SampleCollector:
     #: live δ converges, so the older one is the farther from the final δ).
     _reference_offset_s: float | None = None
     _covered: CoveredTime = field(default_factory=CoveredTime)
-    #: Keyframes processed since the deskew used a provisional δ, in order, to do again.
-    max_redo_keyframes: int = 1000
-    _redo: list[KeyframeJob] = field(default_factory=list)
-    _redo_offset_s: float | None = None
+    #: The stamp of the last keyframe processed [ns] (None: none yet).
+    _last_stamp_ns: int | None = None
+    #: The keyframes deskewed with a provisional δ, to do again once it is determined.
+    provisional: ProvisionalDeskew[KeyframeJob] = field(default_factory=ProvisionalDeskew)
 
     def reset(self, *, drop_samples: bool) -> None:
         self._reference = None
-        self._redo.clear()
+        self.provisional.clear()
         if drop_samples:
             self.samples.clear()
             self._covered.clear()
 
-    def restart_chain(self) -> None:
+    def forget_reference(self) -> None:
+        """The held scan is not to be matched against (after an internal error): the next
+        keyframe only becomes the reference."""
         self._reference = None
 
     def process(self, job: KeyframeJob, params: NDArray[np.float64], *,
@@ -103,26 +114,28 @@ class SampleCollector:
         predictions and the current time offset δ [s] (laser stamps minus capture times, on
         the odometry's clock) for the deskew; returns 'sample', 'reference' or the reason the
         keyframe gave nothing. ``provisional``: δ is not determined yet, so the keyframe is
-        kept for :meth:`redeskew` (and so is every later one until then)."""
-        if (provisional or self._redo) and len(self._redo) < self.max_redo_keyframes:
-            if not self._redo:
-                self._redo_offset_s = time_offset_s
-            self._redo.append(job)
+        kept for :meth:`settle_offset` (:class:`ProvisionalDeskew`)."""
+        self.provisional.keep(job, offset_s=time_offset_s, provisional=provisional)
         return self._process(job, params, time_offset_s)
 
-    @property
-    def redo_offset_s(self) -> float | None:
-        """The δ the kept keyframes were deskewed with (None: none kept)."""
-        return self._redo_offset_s if self._redo else None
+    def settle_offset(self, params: NDArray[np.float64], time_offset_s: float, *,
+                      tolerance_s: float) -> int:
+        """δ is determined at ``time_offset_s`` [s]: the kept keyframes deskewed farther than
+        ``tolerance_s`` [s] from it are deskewed and matched again (the others let go);
+        returns how many samples came out."""
+        return self._redeskew(self.provisional.settle(time_offset_s, tolerance_s),
+                              params, time_offset_s)
 
-    def redeskew(self, params: NDArray[np.float64], time_offset_s: float) -> int:
-        """Deskew and match the kept keyframes again with ``time_offset_s`` (now determined),
-        replacing the samples they gave; returns how many samples came out. The chain goes on
-        from the last of them, deskewed anew."""
-        jobs, self._redo = self._redo, []
+    def _redeskew(self, jobs: list[KeyframeJob], params: NDArray[np.float64],
+                  time_offset_s: float) -> int:
+        """Deskew and match ``jobs`` again with ``time_offset_s``, replacing the samples they
+        gave. When they end at the last keyframe processed, the chain goes on from it,
+        deskewed anew; when the cap left later keyframes out, from the last of those."""
         if not jobs:
             return 0
-        stamps = {job.scan.stamp_ns for job in jobs}
+        # The samples between kept keyframes are made again; the one from the last kept
+        # keyframe on (when the cap left the next out) stays.
+        stamps = {job.scan.stamp_ns for job in jobs[:-1]}
         kept = [s for s in self.samples if s.start_ns not in stamps]
         for s in self.samples:
             if s.start_ns in stamps:
@@ -136,18 +149,16 @@ class SampleCollector:
         self.samples = deque(sorted(kept + list(again.samples), key=lambda s: s.start_ns))
         while len(self.samples) > self.max_samples:
             self._covered.remove(self.samples.popleft().start_ns)
-        self._reference, self._reference_stamp_ns = again._reference, again._reference_stamp_ns
-        self._reference_edges, self._reference_offset_s = (again._reference_edges,
-                                                           again._reference_offset_s)
+        if jobs[-1].scan.stamp_ns == self._last_stamp_ns:
+            self._reference, self._reference_stamp_ns = again._reference, again._reference_stamp_ns
+            self._reference_edges, self._reference_offset_s = (again._reference_edges,
+                                                               again._reference_offset_s)
         self.counts['samples_redeskewed'] += len(again.samples)
         return len(again.samples)
 
-    def redeskew_not_needed(self) -> None:
-        """The provisional δ was close enough: forget the kept keyframes."""
-        self._redo.clear()
-
     def _process(self, job: KeyframeJob, params: NDArray[np.float64],
                  time_offset_s: float) -> str:
+        self._last_stamp_ns = job.scan.stamp_ns
         prepared = preprocess(job.scan, self.scan_config)
         for reason, n in prepared.rejected.items():
             if n:
@@ -169,7 +180,7 @@ class SampleCollector:
         self._reference_offset_s = time_offset_s if deskewed else None
         if job.decision is not Decision.KEYFRAME or previous is None or job.steps.shape[0] == 0:
             return 'reference'
-        if previous_stamp != job.reference_stamp_ns:  # e.g. the job in between was dropped
+        if previous_stamp != job.reference_stamp_ns:  # the front end's chain went elsewhere
             self.counts['interval_chain_mismatch'] += 1
             return 'interval_chain_mismatch'
         end_ns = job.scan.stamp_ns

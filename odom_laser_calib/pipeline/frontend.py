@@ -7,11 +7,17 @@ odometry messages later), and selects keyframes, emitting
 (:class:`~odom_laser_calib.pipeline.collector.SampleCollector`). Every rejection is counted
 by its reason.
 
-Pairing: every job names the keyframe its wheel steps start at (``reference_stamp_ns``), and
-the reference moves the moment a job is emitted, so that scans released together (odometry
-slower than the laser, a burst, a scan that waited) are each judged against the one before.
-The collector makes a sample only when its own reference scan is that keyframe: the wheel
+The keyframe chain is the front end's alone. Every job names the keyframe its wheel steps
+start at (``reference_stamp_ns``), and the reference moves the moment a job is emitted, so
+that scans released together (odometry slower than the laser, a burst, a scan that waited)
+are each judged against the one before. A job the ICP worker has no room for is handed back
+(:meth:`Frontend.take_back`): the chain goes on from where it was before that job. The
+collector makes a sample only when the scan it holds is the job's reference: the wheel
 motion and the laser motion of a sample always cover the same interval.
+
+The motion since the reference is predicted with the current wheel parameters, which the
+front end reads (``wheel_params``, a callable: the pipeline's current estimate) each time it
+takes a keyframe; nobody writes them into it.
 """
 from __future__ import annotations
 
@@ -27,7 +33,12 @@ from numpy.typing import NDArray
 from odom_laser_calib.config import InputConfig, KeyframeConfig, OdometryConfig
 from odom_laser_calib.core.odometry import merge_similar_steps
 from odom_laser_calib.matching.scan import LaserScanData, scan_problem
-from odom_laser_calib.pipeline.keyframes import Decision, KeyframeSelector, MessageAlignment
+from odom_laser_calib.pipeline.keyframes import (
+    Decision,
+    KeyframeSelector,
+    MessageAlignment,
+    Reference,
+)
 from odom_laser_calib.pipeline.odom_buffer import (
     OdometryCoverageError,
     OdometryGapError,
@@ -41,6 +52,8 @@ SLOW_LOG_EVERY = 1000
 
 #: Log callback: (severity 'info' | 'warn', message).
 Logger = Callable[[str, str], None]
+#: The current wheel parameters (r_L [m], r_R [m], b [m]), read when a keyframe is taken.
+WheelParams = Callable[[], tuple[float, float, float]]
 
 
 def no_log(level: str, message: str) -> None:
@@ -66,6 +79,9 @@ class KeyframeJob:
     odometry_wheels_rad: NDArray[np.float64]
     wheels_rad: tuple[float, float]
     margin_s: float = 0.0
+    #: The chain's reference before this job (None: no chain), where
+    #: :meth:`Frontend.take_back` returns it.
+    previous_reference: Reference | None = None
 
 
 def sweep_end_ns(scan: LaserScanData) -> int:
@@ -302,12 +318,18 @@ class Frontend:
     one caller. ``counts`` holds every rejection by reason; ``missing`` the messages that
     the stamps say never arrived, per stream ('scan', 'odometry'): a message that arrived
     but was rejected is not missing (the caller reports those it rejects itself with
-    :meth:`arrived`)."""
+    :meth:`arrived`). ``wheel_params``: the current estimate's (r_L, r_R, b) [m], read each
+    time a keyframe is taken (the nominal values when None)."""
 
     def __init__(self, odometry: OdometryConfig, keyframes: KeyframeConfig,
                  inputs: InputConfig = InputConfig(), *, margin_s: float = 0.0,
-                 log: Logger = no_log) -> None:
+                 wheel_params: WheelParams | None = None, log: Logger = no_log) -> None:
         self._odometry = odometry
+        nominal = (odometry.nominal_wheel_radius_m, odometry.nominal_wheel_radius_m,
+                   odometry.nominal_wheel_base_m)
+        self._read_wheel_params: WheelParams = wheel_params or (lambda: nominal)
+        #: (r_L, r_R, b) [m] as read when the last keyframe was taken.
+        self._wheel_params = nominal
         #: Odometry kept in every job around its scan (the time offset's search range) [s].
         self._margin_ns = int(round(margin_s * 1e9))
         self._inputs = inputs
@@ -328,8 +350,6 @@ class Frontend:
         self._beams: int | None = None
         self._log = log
         self.counts: Counter[str] = Counter()
-        self.wheel_params = (odometry.nominal_wheel_radius_m, odometry.nominal_wheel_radius_m,
-                             odometry.nominal_wheel_base_m)
 
     @property
     def missing(self) -> dict[str, int]:
@@ -351,10 +371,6 @@ class Frontend:
         self._selector.reset()
         self._alignment.reset()
 
-    def restart_chain(self) -> None:
-        """The next keyframe starts a new chain (after a freeze, a reset)."""
-        self._new_chain()
-
     def resume_scans(self) -> None:
         """After scans were set aside (a freeze): a new keyframe chain, and the scans' stamp
         timeline and rate start afresh, so that the pause is neither a gap of missing scans
@@ -372,13 +388,15 @@ class Frontend:
             return  # no stamp to go by, or behind: not a message of the timeline
         self._rates[stream].add(stamp_ns)
 
-    def resume_from(self, job: KeyframeJob | None) -> None:
-        """The next keyframe is judged against ``job``'s scan (the later ones were dropped),
-        or starts a new chain when there is none."""
-        if job is None:
+    def take_back(self, job: KeyframeJob) -> None:
+        """``job`` (and the later ones of its batch, built on it) will not be processed (the
+        ICP queue is full): the chain goes on from its reference before ``job``, the last
+        keyframe that was taken (no chain restart: under load that would make every scan a
+        new first keyframe, flooding the queue)."""
+        if job.previous_reference is None:
             self._new_chain()
         else:
-            self._selector.accept(job.scan.stamp_ns, job.wheels_rad)
+            self._selector.restore(job.previous_reference)
 
     # -- inputs ----------------------------------------------------------------------------
     def add_pose(self, stamp_ns: int, pose: tuple[float, float, float]) -> list[KeyframeJob]:
@@ -546,7 +564,7 @@ class Frontend:
     def _select(self, scan: LaserScanData, end_ns: int) -> KeyframeJob | None:
         try:
             wheels = self._buffer.at(scan.stamp_ns)
-            r_l, r_r, b = self.wheel_params
+            r_l, r_r, b = self._wheel_params
             decision = self._selector.consider(scan.stamp_ns, wheels, radius_left_m=r_l,
                                                radius_right_m=r_r, wheel_base_m=b)
             if decision is Decision.SKIP or not self._aligned(scan.stamp_ns, decision):
@@ -563,6 +581,8 @@ class Frontend:
         reference = self._selector.reference
         self._selector.accept(scan.stamp_ns, wheels)  # the next scan is judged against this one
         self._alignment.reset()
+        r_l, r_r, b = self._read_wheel_params()  # ... with the estimate as it is now
+        self._wheel_params = (float(r_l), float(r_r), float(b))
         steps = np.zeros((0, 3))
         reference_ns = None
         if decision is Decision.KEYFRAME:
@@ -572,7 +592,7 @@ class Frontend:
             else:
                 steps, reference_ns = interval, reference.stamp_ns
         return KeyframeJob(decision, scan, reference_ns, steps, times, wheels_path, wheels,
-                           self._margin_ns * 1e-9)
+                           self._margin_ns * 1e-9, previous_reference=reference)
 
     def _odometry_too_slow(self) -> bool:
         """True (the scan is counted and dropped, with a warning now and then) while the

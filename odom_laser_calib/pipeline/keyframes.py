@@ -5,7 +5,8 @@ A scan becomes a keyframe when the robot travelled ``min_translation_m`` or turn
 current estimate), or when ``max_interval_s`` passed and the robot moved at all. A robot that
 stood still for ``max_interval_s`` renews the reference without a sample, so that stationary
 periods produce nothing. The selector only decides; :meth:`KeyframeSelector.accept` moves the
-reference, so that a keyframe the ICP queue had no room for does not break the chain.
+reference (and :meth:`KeyframeSelector.restore` moves it back), so that a keyframe the ICP
+queue had no room for does not break the chain.
 
 With odometry slower than the laser, :class:`MessageAlignment` holds a keyframe back to the
 scan nearest an odometry message: there the wheel angles are read, not interpolated.
@@ -67,6 +68,10 @@ class KeyframeSelector:
 
     def accept(self, stamp_ns: int, wheels_rad: tuple[float, float]) -> None:
         self._reference = Reference(int(stamp_ns), (float(wheels_rad[0]), float(wheels_rad[1])))
+
+    def restore(self, reference: Reference | None) -> None:
+        """Go back to an earlier reference (a keyframe taken back), or to none."""
+        self._reference = reference
 
 
 @dataclass

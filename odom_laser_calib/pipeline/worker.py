@@ -20,10 +20,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
-from odom_laser_calib.core.estimator import CalibrationResult, TimeOffsetEstimate
+from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
-from odom_laser_calib.core.time_offset import calibrate_with_time_offset
+from odom_laser_calib.core.time_offset import TimeOffsetEstimate, calibrate_with_time_offset
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.pipeline.collector import SampleCollector
 from odom_laser_calib.pipeline.frontend import KeyframeJob, Logger, no_log
@@ -178,10 +178,6 @@ class CalibrationWorker:
                 self._sequence += 1
                 self._epoch += 1
 
-    def restart_chain(self) -> None:
-        with self._collector_lock:
-            self._collector.restart_chain()
-
     def _discard_queued(self) -> None:
         while True:
             try:
@@ -230,7 +226,7 @@ class CalibrationWorker:
         message = f'{reason}: {type(exc).__name__}: {exc}'
         with self._collector_lock:
             self._collector.counts[reason] += 1
-            self._collector.restart_chain()
+            self._collector.forget_reference()
         with self._state_lock:
             self._counts[reason] = self._counts.get(reason, 0) + 1
             self._error = message
@@ -274,17 +270,11 @@ class CalibrationWorker:
         self._redeskew_if_known()
 
     def _redeskew_if_known(self) -> None:
-        """Once δ is determined: the keyframes deskewed with a provisional δ farther from it
-        than ``deskew_tolerance_s`` are deskewed and matched again (else just let go)."""
+        """Once δ is determined, the keyframes deskewed with a provisional δ are settled
+        (:class:`~odom_laser_calib.core.provisional_deskew.ProvisionalDeskew`)."""
         offset = self._determined_offset()
         if offset is None:
             return
-        delta = offset.value_s
         with self._collector_lock:
-            was = self._collector.redo_offset_s
-            if was is None:
-                return
-            if abs(was - delta) > self._time_offset.deskew_tolerance_s:
-                self._collector.redeskew(self.prediction_params(), delta)
-            else:
-                self._collector.redeskew_not_needed()
+            self._collector.settle_offset(self.prediction_params(), offset.value_s,
+                                          tolerance_s=self._time_offset.deskew_tolerance_s)

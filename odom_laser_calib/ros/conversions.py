@@ -10,7 +10,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from odom_laser_calib.core.estimator import CalibrationResult
-from odom_laser_calib.io.diagnostics import ERROR, OK, WARN, CalibrationStatus
+from odom_laser_calib.session.status import ERROR, OK, WARN, CalibrationStatus
 from odom_laser_calib.ros.visuals import quaternion
 
 
@@ -57,7 +57,7 @@ def laser_pose_message(result: CalibrationResult | None, *, frame_id: str, stamp
     return msg
 
 
-#: Diagnostic levels of :mod:`odom_laser_calib.io.diagnostics`.
+#: Diagnostic levels of :mod:`odom_laser_calib.session.status`.
 LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
 
 

@@ -14,10 +14,23 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from odom_laser_calib.parameters import ParamSpec
 
-def descriptor(name: str, description: str, *, default: Any, lo: float | None = None,
-               hi: float | None = None, read_only: bool = True) -> ParameterDescriptor:
-    """A descriptor with the description and, for numbers, the inclusive range [lo, hi]."""
+
+def descriptor(name: str | ParamSpec, description: str = '', *, default: Any = None,
+               lo: float | None = None, hi: float | None = None,
+               read_only: bool = True) -> ParameterDescriptor:
+    """A descriptor with the description and, for numbers, the inclusive range [lo, hi].
+
+    Given a :class:`~odom_laser_calib.parameters.ParamSpec` instead of a name, all of it
+    comes from the spec: the description with its unit and choices, the range, and
+    ``read_only`` unless the spec is ``mutable``."""
+    if isinstance(name, ParamSpec):
+        spec = name
+        unit = f' [{spec.unit}]' if spec.unit else ''
+        choices = f" (one of {', '.join(spec.choices)})" if spec.choices else ''
+        return descriptor(spec.name, spec.description + unit + choices, default=spec.default,
+                          lo=spec.min_value, hi=spec.max_value, read_only=not spec.mutable)
     d = ParameterDescriptor(name=name, description=description, read_only=read_only)
     if lo is not None and isinstance(default, float):
         d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),

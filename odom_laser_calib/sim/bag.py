@@ -11,10 +11,9 @@ rosbag2, ROS 1 Noetic for ROS 1), with the same content as ``sim_node`` publishe
 Every message's log time is the time it became available (a scan's last beam), as a recorder
 would have received it; header stamps are the simulated sensor times.
 
-The ground truth travels with the bag: rosbag2 keeps it in ``metadata.yaml``'s
-``custom_data`` (key :data:`TRUTH_KEY`, a JSON object); ROS 1 bags have no such field, so it is
-written beside the bag as ``<name>.truth.yaml`` (:func:`truth_sidecar_path`).
-:func:`read_truth` finds either.
+The ground truth travels with the bag as :mod:`odom_laser_calib.io.bag_truth` describes
+(rosbag2: ``metadata.yaml``'s ``custom_data``; ROS 1: a ``<name>.truth.yaml`` beside the bag);
+:func:`~odom_laser_calib.io.bag_truth.read_truth` finds either.
 """
 from __future__ import annotations
 
@@ -29,6 +28,7 @@ import numpy as np
 import yaml
 
 from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.io.bag_truth import TRUTH_KEY, truth_sidecar_path
 from odom_laser_calib.io.cdr import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
 from odom_laser_calib.sim import Event, JointEvent, OdomEvent, ScanEvent, SimConfig, SimStream
 from odom_laser_calib.sim.config import POSE_COVARIANCE_DIAG, TWIST_COVARIANCE_DIAG
@@ -36,8 +36,6 @@ from odom_laser_calib.sim.config import POSE_COVARIANCE_DIAG, TWIST_COVARIANCE_D
 BagFormat = Literal['sqlite3', 'mcap', 'ros1']
 BAG_FORMATS: tuple[str, ...] = ('sqlite3', 'mcap', 'ros1')
 ODOMETRY_SOURCES: tuple[str, ...] = ('odom', 'joint_states', 'both')
-#: custom_data key (rosbag2) of the ground truth.
-TRUTH_KEY = 'odom_laser_calib.truth'
 ODOM_TOPIC, JOINT_STATES_TOPIC, SCAN_TOPIC = '/odom', '/joint_states', '/scan'
 
 
@@ -58,43 +56,13 @@ class SimBagInfo:
     truth: dict[str, float] = field(default_factory=dict)
 
 
-def truth_sidecar_path(bag_path: str | os.PathLike[str]) -> Path:
-    """``drive.bag`` → ``drive.truth.yaml`` (beside the bag)."""
-    p = Path(bag_path)
-    return p.with_name(p.stem + '.truth.yaml') if p.suffix == '.bag' else \
-        p.with_name(p.name + '.truth.yaml')
-
-
 def truth_document(config: SimConfig) -> dict[str, Any]:
     """The ground truth of a simulated drive: the six true values (SI, radians), the nominal
     values its odometry uses, and the seed."""
     return {'truth': config.truth(), 'nominal': config.nominal(), 'seed': int(config.seed)}
 
 
-def read_truth(bag_path: str | os.PathLike[str]) -> dict[str, float] | None:
-    """The six true parameter values recorded with a simulated bag, or None for other bags."""
-    p = Path(bag_path)
-    doc: Any = None
-    if p.is_dir() and (p / 'metadata.yaml').is_file():
-        try:
-            meta = yaml.safe_load((p / 'metadata.yaml').read_text())
-            custom = (meta or {}).get('rosbag2_bagfile_information', {}).get('custom_data') or {}
-            if TRUTH_KEY in custom:
-                doc = json.loads(custom[TRUTH_KEY])
-        except (OSError, yaml.YAMLError, json.JSONDecodeError, AttributeError):
-            doc = None
-    if doc is None and truth_sidecar_path(p).is_file():
-        try:
-            doc = yaml.safe_load(truth_sidecar_path(p).read_text())
-        except (OSError, yaml.YAMLError):
-            doc = None
-    truth = doc.get('truth') if isinstance(doc, dict) else None
-    if not isinstance(truth, dict):
-        return None
-    try:
-        return {str(k): float(v) for k, v in truth.items()}
-    except (TypeError, ValueError):
-        return None
+
 
 
 class _Messages:

@@ -1,21 +1,32 @@
 """SimConfig: every setting of the simulated robot, its sensors and its driver, with defaults.
 
-Each field carries a description and an inclusive valid range in its metadata; the dataclass
-validates itself against them and the ROS node (``sim_node``) declares its parameters from
-them, so the numbers live in one place. The defaults model a small indoor robot whose
-odometry uses round nominal values while the true ones differ by a few percent, with a cheap
-360° laser (10 Hz, 360 beams, 12 m); :data:`LIDAR_270_40HZ` is a 1081-beam 270° 40 Hz scanner.
+Each field carries its :class:`~odom_laser_calib.parameters.ParamSpec` (description, unit,
+inclusive valid range) in its metadata, collected in :data:`SIM_PARAMETERS`; the dataclass
+validates itself with them as the calibration node's parameters are validated, and the ROS
+node (``sim.node``) declares its parameters from them, so the numbers live in one place.
+The defaults model a small indoor robot whose odometry uses round nominal values while the
+true ones differ by a few percent, with a cheap 360° laser (10 Hz, 360 beams, 12 m);
+:data:`LIDAR_270_40HZ` is a 1081-beam 270° 40 Hz scanner.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
+from odom_laser_calib.parameters import ParamSpec
+
 
 def _param(default: Any, description: str, *, lo: float | None = None,
            hi: float | None = None) -> Any:
-    return field(default=default, metadata={'description': description, 'min': lo, 'max': hi})
+    """A field whose metadata ``'spec'`` is its :class:`ParamSpec` (named after the class is
+    made, in :data:`SIM_PARAMETERS`); a trailing ``[unit]`` of ``description`` is its unit."""
+    unit = ''
+    if description.endswith(']') and ' [' in description:
+        description, _, unit = description[:-1].rpartition(' [')
+    return field(default=default, metadata={'spec': ParamSpec('', default, description, unit,
+                                                              lo, hi)})
 
 
 #: Fields that bound an interval from below and above.
@@ -104,21 +115,17 @@ class SimConfig:
     right_wheel_joint: str = _param('right_wheel_joint', 'Joint name of the right wheel')
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.type == 'str':
-                if not isinstance(value, str) or not value:
-                    raise ValueError(f'SimConfig.{f.name} must be a non-empty string, got {value!r}')
-                continue
-            expected = int if f.type == 'int' else (int, float)
-            if isinstance(value, bool) or not isinstance(value, expected):
-                raise ValueError(f'SimConfig.{f.name} must be {f.type}, got {value!r}')
-            if not math.isfinite(value):
-                raise ValueError(f'SimConfig.{f.name} must be finite, got {value!r}')
-            lo, hi = f.metadata['min'], f.metadata['max']
-            if (lo is not None and value < lo) or (hi is not None and value > hi):
-                raise ValueError(f'SimConfig.{f.name} = {value!r} is outside [{lo}, {hi}] '
-                                 f'({f.metadata["description"]})')
+        for spec in SIM_PARAMETERS:
+            value = getattr(self, spec.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f'SimConfig.{spec.name} must be finite, got {value!r}')
+            try:
+                checked = spec.check(value)
+            except ValueError as exc:
+                raise ValueError(f'SimConfig: {exc} ({spec.description})') from exc
+            if isinstance(checked, str) and not checked:
+                raise ValueError(f'SimConfig.{spec.name} must be a non-empty string')
+            object.__setattr__(self, spec.name, checked)  # an int given for a float: that float
         for short, long_ in _MIN_MAX_PAIRS:
             if getattr(self, short) > getattr(self, long_):
                 raise ValueError(f'SimConfig.{short} = {getattr(self, short)} exceeds '
@@ -194,10 +201,9 @@ class SimConfig:
         return replace(self, **changes)
 
 
-def parameter_table() -> Mapping[str, tuple[Any, str, float | None, float | None]]:
-    """``name -> (default, description, min, max)`` of every SimConfig field."""
-    return {f.name: (f.default, f.metadata['description'], f.metadata['min'], f.metadata['max'])
-            for f in fields(SimConfig)}
+#: Every SimConfig field as a parameter (the simulator node declares them under these names).
+SIM_PARAMETERS: tuple[ParamSpec, ...] = tuple(
+    dataclasses.replace(f.metadata['spec'], name=f.name, field=f.name) for f in fields(SimConfig))
 
 
 #: Diagonals of the covariances the simulated robot's Odometry messages carry, for (x, y, z,

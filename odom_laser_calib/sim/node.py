@@ -11,9 +11,10 @@ Topics (stamps are simulated time, starting at ``start_ns``, not the wall clock)
 
 Events are paced by the wall clock: ``rate_factor`` simulated seconds per wall second (0 = as
 fast as possible). Every :class:`~odom_laser_calib.sim.SimConfig` field is a read-only
-parameter of the same name, with its description and range. :class:`StreamPublisher`
-publishes single events from any node (tests pace it themselves); the ``*_message`` functions
-build the messages.
+parameter of the same name, with its description, unit and range (:data:`SIM_PARAMETERS`),
+besides the node's own (:data:`NODE_PARAMETERS`); unknown names and wrong types are refused
+as the calibration node refuses them. :class:`StreamPublisher` publishes single events from
+any node (tests pace it themselves); the ``*_message`` functions build the messages.
 """
 from __future__ import annotations
 
@@ -43,7 +44,8 @@ from odom_laser_calib.sim import (
     SimConfig,
     iter_events,
 )
-from odom_laser_calib.sim.config import POSE_COVARIANCE_DIAG, TWIST_COVARIANCE_DIAG, parameter_table
+from odom_laser_calib.parameters import STANDARD_PARAMETERS, ParamSpec, check_values
+from odom_laser_calib.sim.config import POSE_COVARIANCE_DIAG, SIM_PARAMETERS, TWIST_COVARIANCE_DIAG
 
 NODE_NAME = 'simulated_robot'
 ODOMETRY_SOURCES = ('odom', 'joint_states', 'both')
@@ -55,24 +57,28 @@ CALLBACK_BUDGET_S = 0.02
 ODOM_QOS_DEPTH = 100
 #: Odometry pose covariance diagonal (x, y, z, roll, pitch, yaw): planar, z/roll/pitch unused.
 
-# name -> (default, description, min, max) of the node's own parameters (not SimConfig's).
-NODE_PARAMETERS: dict[str, tuple[Any, str, float | None, float | None]] = {
-    'duration_s': (60.0, 'Simulated time to publish [s]', 0.01, 1.0e7),
-    'rate_factor': (1.0, 'Simulated seconds per wall second (1 = real time, 0 = as fast as possible)',
-                    0.0, 1000.0),
-    'odometry_source': ('both', "Which odometry to publish: 'odom', 'joint_states' or 'both'", None, None),
-    'publish_clock': (False, 'Publish the simulated time on /clock', None, None),
-    'scan_reliable': (False, 'Publish scans with reliable QoS (default: sensor-data, best effort)',
-                      None, None),
-    'odom_best_effort': (False, 'Publish odometry and joint states best effort (as some drivers '
-                         'do; default: reliable)', None, None),
-    'start_delay_s': (1.0, 'Wall time to wait before the first message, for subscribers to connect [s]',
-                      0.0, 600.0),
-    'wait_for_subscribers': (False, 'After start_delay_s, start the drive only once every topic '
-                             'published has a subscriber', None, None),
-    'keep_alive': (False, 'Keep the node running after the last message (default: exit)', None, None),
-    'start_ns': (DEFAULT_START_NS, 'Stamp of the first odometry message [ns]', 0, 2**63 - 1),
-}
+#: The node's own parameters (besides SimConfig's, :data:`SIM_PARAMETERS`), all read-only.
+NODE_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('duration_s', 60.0, 'Simulated time to publish', 's', 0.01, 1.0e7),
+    ParamSpec('rate_factor', 1.0, 'Simulated seconds per wall second (1 = real time, 0 = as '
+              'fast as possible)', '', 0.0, 1000.0),
+    ParamSpec('odometry_source', 'both', 'Which odometry to publish', choices=ODOMETRY_SOURCES),
+    ParamSpec('publish_clock', False, 'Publish the simulated time on /clock'),
+    ParamSpec('scan_reliable', False, 'Publish scans with reliable QoS (default: sensor-data, '
+              'best effort)'),
+    ParamSpec('odom_best_effort', False, 'Publish odometry and joint states best effort (as '
+              'some drivers do; default: reliable)'),
+    ParamSpec('start_delay_s', 1.0, 'Wall time to wait before the first message, for '
+              'subscribers to connect', 's', 0.0, 600.0),
+    ParamSpec('wait_for_subscribers', False, 'After start_delay_s, start the drive only once '
+              'every topic published has a subscriber'),
+    ParamSpec('keep_alive', False, 'Keep the node running after the last message (default: '
+              'exit)'),
+    ParamSpec('start_ns', DEFAULT_START_NS, 'Stamp of the first odometry message', 'ns', 0,
+              2**63 - 1),
+)
+#: Where the unknown-name message sends a user for the valid names.
+PARAMETERS_HINT = 'The README section "Simulated robot" lists them all'
 
 
 # --- messages ---
@@ -200,13 +206,10 @@ class SimulatedRobotNode(Node):
     """
 
     def __init__(self, **node_kwargs: Any) -> None:
+        node_kwargs['automatically_declare_parameters_from_overrides'] = True  # _declare()
         super().__init__(NODE_NAME, **node_kwargs)
-        self.config = self._declare_sim_config()
-        p = {name: self.declare_parameter(name, default, descriptor(name, desc, default=default, lo=lo, hi=hi)).value
-             for name, (default, desc, lo, hi) in NODE_PARAMETERS.items()}
-        if p['odometry_source'] not in ODOMETRY_SOURCES:
-            raise ValueError(f"parameter odometry_source must be one of {ODOMETRY_SOURCES}, "
-                             f"got {p['odometry_source']!r}")
+        p = self._declare()
+        self.config = SimConfig(**{s.name: p[s.name] for s in SIM_PARAMETERS})
         self.duration_s = float(p['duration_s'])
         self.rate_factor = float(p['rate_factor'])
         self.keep_alive = bool(p['keep_alive'])
@@ -229,11 +232,24 @@ class SimulatedRobotNode(Node):
             f'(seed {self.config.seed}); truth: {truth}; nominal: r={self.config.nominal_wheel_radius_m}, '
             f'b={self.config.nominal_wheel_base_m}')
 
-    def _declare_sim_config(self) -> SimConfig:
-        values = {name: self.declare_parameter(
-                      name, default, descriptor(name, desc, default=default, lo=lo, hi=hi)).value
-                  for name, (default, desc, lo, hi) in parameter_table().items()}
-        return SimConfig(**values)
+    def _declare(self) -> dict[str, Any]:
+        """Declare every parameter with its spec's descriptor; their values by name. Given
+        values (params files, -p, parameter_overrides) are checked first as build_configs
+        checks the calibration node's: ValueError for an unknown name (naming the closest
+        valid ones) or a wrong type (an int is taken for a float); rclpy checks the ranges.
+        rclpy (7.1) has no public accessor for the given values: the node is made with
+        ``automatically_declare_parameters_from_overrides``, so they are the declared ones
+        (less rclpy's own), undeclared here to be declared with their descriptors."""
+        given = {name: self.get_parameter(name).value
+                 for name in set(self.list_parameters([], 0).names) - STANDARD_PARAMETERS}
+        for name in given:
+            self.undeclare_parameter(name)
+        specs = SIM_PARAMETERS + NODE_PARAMETERS
+        checked = check_values(given, specs, node=self.get_fully_qualified_name(),
+                               hint=PARAMETERS_HINT, ranges=False)
+        return {s.name: self.declare_parameter(s.name, checked.get(s.name, s.default),
+                                               descriptor(s), ignore_override=True).value
+                for s in specs}
 
     def _on_timer(self) -> None:
         if self.finished:

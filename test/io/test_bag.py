@@ -22,16 +22,20 @@ from odom_laser_calib.io.bag import (
     MissingTopicError,
     UnusableMessagesError,
     WrongMessageTypeError,
-    bag_configs,
-    calibrate_bag,
     default_output_directory,
 )
-from odom_laser_calib.io.params_file import ParamsFileError, load_params_file, parse_params
+from odom_laser_calib.io.bag_truth import read_truth, truth_sidecar_path
+from odom_laser_calib.io.params_file import (
+    ParamsFileError,
+    load_params_file,
+    parse_params,
+)
 from odom_laser_calib.io.samples_file import read_samples
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import Calibrator
+from odom_laser_calib.session.bag import bag_configs, calibrate_bag
 from odom_laser_calib.sim import OdomEvent, ScanEvent, SimConfig, generate
-from odom_laser_calib.sim.bag import SimBagError, read_truth, truth_sidecar_path, write_sim_bag
+from odom_laser_calib.sim.bag import SimBagError, write_sim_bag
 
 #: Every parameter within this many reported σ of the simulator's truth.
 SIGMA_TOL = 4.0
@@ -238,8 +242,10 @@ def test_unknown_parameters_are_named(tmp_path):
         'keyframes.min_distance': 0.3}}}))
     with pytest.raises(ParamsFileError) as info:
         load_params_file(path)
-    assert 'keyframes.min_distance, odometry.wheel_radius' in str(info.value)
-    assert 'nominal_wheel_radius,' not in str(info.value)
+    assert ('of odom_laser_calib: keyframes.min_distance (did you mean keyframes.min_rotation, '
+            'keyframes.min_translation?); odometry.wheel_radius (did you mean '
+            'odometry.nominal_wheel_radius') in str(info.value)
+    assert '; odometry.nominal_wheel_radius' not in str(info.value)
 
 
 @pytest.mark.parametrize('params, expected', [
@@ -355,7 +361,8 @@ def test_progress_bar(stream_cls, live):
 
 def test_cli_refuses_an_implausible_result_unless_forced(bags, tmp_path, capsys):
     """The wheel diameter given as the radius (joint states give absolute wheel angles): the
-    gate names the parameter, nothing is written; --force writes it anyway."""
+    gate names the parameter, nothing is written; --force writes it anyway, printing the
+    result table once."""
     params = tmp_path / 'p.yaml'
     params.write_text('/**:\n  ros__parameters:\n    odometry.nominal_wheel_radius: 0.1\n')
     out = tmp_path / 'out'
@@ -367,5 +374,8 @@ def test_cli_refuses_an_implausible_result_unless_forced(bags, tmp_path, capsys)
     assert 'not the diameter' in err and '--force' in err
     assert not out.exists()
     assert main(args + ['--force']) == EXIT_OK
-    assert 'written anyway' in capsys.readouterr().err
+    got = capsys.readouterr()
+    assert 'written anyway' in got.err
     assert (out / 'calibration.yaml').is_file()
+    # One policy, one print: the table once (it was printed twice, to stderr and stdout).
+    assert (got.out + got.err).count('scan-matching noise') == 1, got

@@ -9,15 +9,15 @@ from odom_laser_calib.core import se2
 from odom_laser_calib.core.convergence import assess_convergence
 from odom_laser_calib.core.estimator import calibrate
 from odom_laser_calib.core.likelihood import predict_laser_motion
-from odom_laser_calib.io.diagnostics import ERROR, OK, WARN, calibration_status
-from odom_laser_calib.io.input_watch import (
+from odom_laser_calib.session.status import ERROR, OK, WARN, calibration_status
+from odom_laser_calib.ros.input_watch import (
     BEST_EFFORT,
     RELIABLE,
     Publisher,
     StreamFacts,
     stream_problem,
 )
-from odom_laser_calib.io.paths import AFTER, BEFORE, LASER, PoseHistory, laser_paths
+from odom_laser_calib.session.paths import AFTER, BEFORE, LASER, PoseHistory, laser_paths
 from odom_laser_calib.io.samples_file import read_samples
 from odom_laser_calib.pipeline.worker import WorkerStatus
 

@@ -17,10 +17,11 @@ from sim_samples import TRUE_PARAMS, draw
 from odom_laser_calib.cli.main import EXIT_BAD_INPUT, EXIT_OK, main
 from odom_laser_calib.cli.report import nominal_values
 from odom_laser_calib.core import se2
-from odom_laser_calib.core.estimator import TimeOffsetEstimate, calibrate
+from odom_laser_calib.core.estimator import calibrate
 from odom_laser_calib.core.likelihood import predict_laser_motion
 from odom_laser_calib.core.observability import ADVICE
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
+from odom_laser_calib.core.time_offset import TimeOffsetEstimate
 from odom_laser_calib.io import picture
 from odom_laser_calib.io.picture import draw as picture_draw
 from odom_laser_calib.io.picture import histograms, table

@@ -26,6 +26,8 @@ SIGMA_TOL = 3.0
 JITTER_S = 0.015
 #: A laser clock this far ahead of the odometry's (beyond time_offset.max) [s].
 OTHER_CLOCK_S = 0.5
+#: ... shown on this much of the drive (its ~180 samples show the offset at the range's end) [s].
+OTHER_CLOCK_DRIVE_S = 120.0
 
 
 @pytest.fixture(scope='module')
@@ -74,7 +76,17 @@ def test_wrong_inputs_are_refused_with_their_cause(samples, case):
     assert not verdict.ok and needle in verdict.summary(), verdict.summary()
 
 
+def _first(stream, duration_s: float):
+    """The events of the first ``duration_s`` of the drive."""
+    end_ns = stream.start_ns + int(duration_s * 1e9)
+    return (ev for ev in stream if ev.stamp_ns < end_ns)
+
+
 def test_scans_on_another_clock_are_refused(stream):
-    wrong = pipeline_samples(scan_stamps_moved(stream, lambda _: int(OTHER_CLOCK_S * 1e9)))
+    """On the first OTHER_CLOCK_DRIVE_S of the drive: with its scan stamps moved, the
+    pipeline takes about 4x as long as on the honest drive (11 s of the whole drive's)."""
+    moved = scan_stamps_moved(_first(stream, OTHER_CLOCK_DRIVE_S),
+                              lambda _: int(OTHER_CLOCK_S * 1e9))
+    wrong = pipeline_samples(moved)
     verdict = assess_plausibility(_solve(wrong), **NOMINAL)
     assert not verdict.ok and 'end of its search range' in verdict.summary()

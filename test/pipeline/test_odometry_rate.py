@@ -25,7 +25,7 @@ from odom_laser_calib.config import OdometryConfig
 from odom_laser_calib.core import se2
 from odom_laser_calib.core.odometry import arc_motion, compose_segments, integrate_path
 from odom_laser_calib.errors import TooFewSamplesError
-from odom_laser_calib.io.bag import bag_configs
+from odom_laser_calib.session.bag import bag_configs
 from odom_laser_calib.matching.scan import LaserScanData, interpolate_poses
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import Calibrator

@@ -1,15 +1,16 @@
 """Each sample's wheel motion and laser motion cover the same interval, whatever the rates and
-the order in which odometry and scans arrive: the rate matrix through the bag path, bursts
-and scans released together, a full ICP queue. Checked against the simulator's truth."""
+the order in which odometry and scans arrive: the rate matrix through the bag path (one drive
+per bag format recorded and read back, the others fed as the bag path feeds them), bursts and
+scans released together, a full ICP queue. Checked against the simulator's truth."""
 from __future__ import annotations
 
 import dataclasses
 
 import numpy as np
 import pytest
-from sim_feed import laser_motion_errors_m, z_scores
+from sim_feed import feed, laser_motion_errors_m, z_scores
 
-from odom_laser_calib.io.bag import calibrate_bag
+from odom_laser_calib.session.bag import bag_configs, calibrate_bag
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.sim import OdomEvent, ScanEvent, SimConfig, generate
@@ -39,17 +40,35 @@ def _check(result, samples, stream) -> None:
     assert np.all(np.abs(z) < SIGMA_TOL), z.round(2)
 
 
-@pytest.mark.parametrize('odom_hz, scan_hz', [(10, 40), (20, 40), (30, 40), (10, 20),
-                                              (50, 5), (100, 10), (100, 40), (30, 5)])
+#: The rates of the matrix, each with the bag format its drive is recorded in and read back
+#: from (one round trip per format), or None: fed to the pipeline as the bag path feeds it.
+RATE_MATRIX = {(10, 40): 'mcap', (20, 40): None, (30, 40): 'ros1', (10, 20): 'sqlite3',
+               (50, 5): None, (100, 10): None, (100, 40): None, (30, 5): None}
+
+
+def _bag_path_run(stream, fmt: str | None, tmp_path):
+    """The samples and final estimate of ``stream`` through the bag path: written into a bag
+    of format ``fmt`` and read back, or (``fmt`` None) fed in stream order to a Calibrator
+    configured as the bag path configures it."""
+    if fmt is not None:
+        name = 'drive.bag' if fmt == 'ros1' else 'drive'
+        run = calibrate_bag(write_sim_bag(tmp_path / name, stream, fmt=fmt).path,
+                            build_configs({}))
+        return run.samples, run.result
+    calibrator = Calibrator(bag_configs(build_configs({})), threaded=False)
+    feed(calibrator, stream)
+    return calibrator.samples(), calibrator.estimate()  # refined as the bag path refines
+
+
+@pytest.mark.parametrize('odom_hz, scan_hz', list(RATE_MATRIX))
 def test_rate_matrix_through_the_bag_path(tmp_path, odom_hz, scan_hz):
     """Odometry slower than the laser releases two to four scans per message: each is
     judged against the keyframe before it (at 20 Hz / 40 Hz this was −11.8σ)."""
     config = SimConfig(seed=3, odom_rate_hz=odom_hz, scan_rate_hz=scan_hz, scan_beams=BEAMS)
     stream = generate(DRIVE_S, config)
-    path = write_sim_bag(tmp_path / 'drive', stream, fmt='mcap').path
-    run = calibrate_bag(path, build_configs({}))
-    assert len(run.samples) >= MIN_SAMPLES_PER_S * DRIVE_S
-    _check(run.result, run.samples, stream)
+    samples, result = _bag_path_run(stream, RATE_MATRIX[odom_hz, scan_hz], tmp_path)
+    assert len(samples) >= MIN_SAMPLES_PER_S * DRIVE_S
+    _check(result, samples, stream)
 
 
 @pytest.fixture(scope='module')

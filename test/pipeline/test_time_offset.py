@@ -3,6 +3,7 @@ simulator's truth: scan stamps late and early, odometry stamps late; what estima
 when there is none; a drive that cannot show δ."""
 from __future__ import annotations
 
+import functools
 import json
 
 import numpy as np
@@ -29,11 +30,15 @@ MAX_SIGMA_RATIO_WITH_OFFSET = 1.25
 MAX_SIGMA_RATIO_ESTIMATING = 1.05
 
 
-def _run(*, scan_offset_s: float = 0.0, odom_offset_s: float = 0.0, estimate: bool = True,
-         **config):
-    stream = generate(DRIVE_S, SimConfig(seed=SEED, scan_stamp_offset_s=scan_offset_s,
-                                         odom_stamp_offset_s=odom_offset_s, scan_beams=BEAMS,
-                                         **config))
+@functools.lru_cache(maxsize=None)
+def _stream(scan_offset_s: float = 0.0, odom_offset_s: float = 0.0):
+    """The drive with these stamp offsets, generated once for the tests that share it."""
+    return generate(DRIVE_S, SimConfig(seed=SEED, scan_stamp_offset_s=scan_offset_s,
+                                       odom_stamp_offset_s=odom_offset_s, scan_beams=BEAMS))
+
+
+def _run(*, scan_offset_s: float = 0.0, odom_offset_s: float = 0.0, estimate: bool = True):
+    stream = _stream(scan_offset_s, odom_offset_s)
     calibrator = Calibrator(build_configs({'time_offset.estimate': estimate}))
     feed(calibrator, stream)
     return calibrator.estimate(), stream
@@ -82,12 +87,11 @@ def test_through_a_bag_and_back_from_its_sample_file(tmp_path, capsys):
     import yaml
 
     from odom_laser_calib.cli.main import EXIT_OK, main
-    from odom_laser_calib.io.bag import calibrate_bag, save_bag_outputs
+    from odom_laser_calib.session.bag import calibrate_bag, save_bag_outputs
     from odom_laser_calib.io.samples_file import read_samples
     from odom_laser_calib.sim.bag import write_sim_bag
 
-    stream = generate(DRIVE_S, SimConfig(seed=SEED, scan_stamp_offset_s=0.030, scan_beams=BEAMS))
-    path = write_sim_bag(tmp_path / 'lagging', stream, fmt='mcap').path
+    path = write_sim_bag(tmp_path / 'lagging', _stream(0.030, 0.0), fmt='mcap').path
     run = calibrate_bag(path, build_configs({}))
     offset = run.result.time_offset
     assert abs(offset.value_s - 0.030) <= max(DELTA_ABS_TOL_S, DELTA_SIGMA_TOL * offset.std_s)

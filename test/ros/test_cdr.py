@@ -127,6 +127,6 @@ def test_the_node_counts_a_message_it_cannot_read(tmp_path):
         garbage = h.driver.create_publisher(LaserScan, '/scan', 10)
         garbage.publish(b'\x00\x01\x00\x00' + b'\xff' * 40)  # serialised bytes, published as is
         garbage.publish(serialize_message(_scan('laser', 20)))  # well-formed: read
-        assert h.wait_for(lambda: h.node._calibrator.all_counts().get('scan_undecodable') == 1
-                          and h.node._calibrator.received['scan'] == 1, 10.0), \
-            (h.node._calibrator.all_counts(), dict(h.node._calibrator.received))
+        assert h.wait_for(lambda: h.node.session.all_counts().get('scan_undecodable') == 1
+                          and h.node.session.received('scan') == 1, 10.0), \
+            (h.node.session.all_counts(), h.node.session.received_counts())

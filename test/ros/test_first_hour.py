@@ -23,7 +23,9 @@ from repo import ROOT
 from ros_harness import DOMAIN_ID, LATCHED, Harness, node_overrides
 from std_msgs.msg import Float64MultiArray
 
-import odom_laser_calib.ros.node as node_module
+import odom_laser_calib.ros.node_parameters as node_parameters
+import odom_laser_calib.ros.results as results_module
+import odom_laser_calib.session.save as save_module
 from odom_laser_calib.io.samples_file import read_samples
 from odom_laser_calib.parameters import RESULT_PARAMETERS
 from odom_laser_calib.ros.node import CalibrationNode
@@ -70,8 +72,8 @@ def _fresh_values(h: Harness) -> dict[str, str]:
 def _drive(h: Harness, stream) -> int:
     """Play the drive; returns the samples collected (waits for the ICP worker)."""
     h.play(stream, rate=PLAY_RATE)
-    assert h.node._worker.wait_idle(WAIT_S)
-    n = h.node._worker.status().n_samples
+    assert h.node.session.wait_idle(WAIT_S)
+    n = h.node.session.worker_status().n_samples
     assert n >= MIN_DRIVE_SAMPLES, n
     return n
 
@@ -126,7 +128,7 @@ def test_a_check_failing_unexpectedly_refuses_the_value_and_the_node_lives_on(tm
         raise RuntimeError('unexpected in the check')
 
     with Harness({}) as h:
-        monkeypatch.setattr(node_module, 'check_output_directory', broken_check)
+        monkeypatch.setattr(node_parameters, 'check_output_directory', broken_check)
         ok, reason = _set(h, 'output.directory', str(tmp_path / 'x'))
         assert not ok and 'RuntimeError: unexpected in the check' in reason, reason
         assert h.get_parameters(['output.directory']) == {'output.directory': ''}
@@ -139,14 +141,14 @@ def test_a_failed_save_restores_the_freeze_state_it_found_and_says_what_to_do(tm
         response = h.save()  # no samples at all
         assert not response.success and 'motion samples' in response.message
         assert 'collects again' in response.message, response.message
-        assert not h.node._calibrator.frozen
+        assert not h.node.session.frozen
         assert _fresh_values(h)['state'] != 'frozen'
 
         assert h.freeze(True).success
         response = h.save()
         assert not response.success and 'stays frozen' in response.message, response.message
         assert '~/freeze false' in response.message
-        assert h.node._calibrator.frozen
+        assert h.node.session.frozen
         assert _fresh_values(h)['state'] == 'frozen'
 
 
@@ -156,22 +158,22 @@ def test_a_save_failing_for_any_reason_keeps_collecting_and_the_samples(tmp_path
     beforehand can see): the reply says so, the node collects again, the samples stay and a
     later ~/save writes them all. After a manual freeze the status says nothing of the old
     save but keeps last_save."""
-    real_save = node_module.save_outputs
+    real_save = save_module.save_outputs
 
     def disk_full(*args, **kwargs):
         raise OSError(errno.ENOSPC, 'No space left on device')
 
     with Harness(node_overrides(stream, tmp_path / 'out')) as h:
         collected = _drive(h, stream)
-        monkeypatch.setattr(node_module, 'save_outputs', disk_full)
+        monkeypatch.setattr(save_module, 'save_outputs', disk_full)
         response = h.save()
         assert not response.success and 'No space left on device' in response.message
         assert f'{collected} samples are kept' in response.message, response.message
         assert 'collects again' in response.message, response.message
-        assert not h.node._calibrator.frozen
-        assert h.node._worker.status().n_samples == collected
+        assert not h.node.session.frozen
+        assert h.node.session.worker_status().n_samples == collected
 
-        monkeypatch.setattr(node_module, 'save_outputs', real_save)
+        monkeypatch.setattr(save_module, 'save_outputs', real_save)
         response = h.save()
         assert response.success, response.message
         samples, _ = read_samples(tmp_path / 'out' / 'samples.jsonl')
@@ -198,7 +200,7 @@ def _transform_stand_in(node, qos):
 
 def test_after_reset_a_late_tf_static_subscriber_gets_no_old_transform(tmp_path, stream,
                                                                        monkeypatch):
-    monkeypatch.setattr(node_module, 'tf_static_publisher', _transform_stand_in)
+    monkeypatch.setattr(results_module, 'tf_static_publisher', _transform_stand_in)
     names = [name for name, _ in RESULT_PARAMETERS]
     with Harness(node_overrides(stream, tmp_path, **{'tf.publish_calibrated': True})) as h:
         _drive(h, stream)

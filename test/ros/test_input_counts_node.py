@@ -39,9 +39,9 @@ def test_scans_while_frozen_are_ignored_not_missing(tmp_path, stream):
         h.play(parts[1], rate=5.0)
         assert h.freeze(False).success
         h.play(parts[2], rate=5.0)
-        received = h.node._calibrator.received
-        assert h.wait_for(lambda: int(h.values().get('received.scan', 0)) == received['scan']
-                          and received['scan'] >= (1 - TRANSPORT_LOSS_FRACTION) * n_scans,
+        received = h.node.session.received
+        assert h.wait_for(lambda: int(h.values().get('received.scan', 0)) == received('scan')
+                          and received('scan') >= (1 - TRANSPORT_LOSS_FRACTION) * n_scans,
                           WAIT_S), (h.values(), n_scans)
         values = h.values()
     allowed = TRANSPORT_LOSS_FRACTION * n_scans

@@ -125,7 +125,7 @@ def test_an_implausible_estimate_is_reported_not_published_and_saved_only_when_f
                                                 'odometry.nominal_wheel_radius': 0.1})
     with Harness(overrides, odometry_source='joint_states', scan_qos=reliable) as h:
         h.play(stream, rate=10.0)
-        assert h.wait_for(lambda: h.node._worker.status().result is not None, 10.0)
+        assert h.wait_for(lambda: h.node.session.worker_status().result is not None, 10.0)
         h.received['diagnostics'].clear()
         assert h.wait_for(lambda: h.received['diagnostics'], 5.0)
         status = h.received['diagnostics'][-1].status[0]
@@ -195,7 +195,7 @@ def test_bad_input_is_counted_and_a_failed_save_loses_nothing(tmp_path, stream):
         assert not response.success
         assert 'not saved' in response.message and 'samples are kept' in response.message
         assert 'output.directory' in response.message
-        kept = h.node._calibrator.worker.status().n_samples  # frozen since that save
+        kept = h.node.session.worker_status().n_samples  # frozen since that save
         assert f'the {kept} samples are kept' in response.message
 
         assert h.set_parameter('output.directory', str(tmp_path / 'good'))
@@ -225,14 +225,14 @@ def test_freeze_resume_and_reset(tmp_path, stream):
         assert h.freeze(True).success
         h.play(events[:len(events) // 2], rate=10.0)
         # Frozen: the scans arrive (and are counted) but nothing is collected.
-        assert h.wait_for(lambda: h.node._calibrator.ignored['scans_while_frozen'] >= 50, 5.0)
-        assert h.node._calibrator.worker.status().n_samples == 0
+        assert h.wait_for(lambda: h.node.session.ignored('scans_while_frozen') >= 50, 5.0)
+        assert h.node.session.worker_status().n_samples == 0
         assert h.freeze(False).success
         h.play(events[len(events) // 2:], rate=10.0)
-        assert h.wait_for(lambda: h.node._calibrator.worker.status().n_samples > 5, 10.0)
+        assert h.wait_for(lambda: h.node.session.worker_status().n_samples > 5, 10.0)
         response = h.reset()
         assert response.success
-        assert h.node._calibrator.worker.status().n_samples == 0
+        assert h.node.session.worker_status().n_samples == 0
         response = h.save()
         assert not response.success and 'motion samples' in response.message
 

@@ -17,7 +17,8 @@ from repo import ROOT
 from ros_harness import DOMAIN_ID
 
 from odom_laser_calib.parameters import PARAMETERS
-from odom_laser_calib.ros.node import PATH_TOPICS, CalibrationNode
+from odom_laser_calib.ros.node import CalibrationNode
+from odom_laser_calib.ros.results import PATH_TOPICS
 
 #: A node process imports numpy, scipy and cv2: slow on a loaded machine [s].
 PROCESS_TIMEOUT_S = 120
@@ -71,6 +72,25 @@ def test_a_misspelt_parameter_is_an_error_naming_the_right_one(tmp_path):
         _node(tmp_path, '/**:\n  ros__parameters:\n    odometry.nominal_wheelbase: 0.31\n')
     with pytest.raises(ValueError, match=r'odom\.source \(did you mean odometry\.source\?\)'):
         _node(tmp_path, **{'odom.source': 'odom'})
+
+
+def test_a_wrong_type_is_an_error_in_the_words_of_build_configs_and_an_int_is_a_float(
+        tmp_path):
+    """The node checks the given values with the one description of its parameters
+    (parameters.check_values), as build_configs and the params-file reader do."""
+    out = str(tmp_path / 'out')
+    with pytest.raises(ValueError, match=r'odometry\.nominal_wheel_radius must be a number, '
+                                         r"got '0\.05'"):
+        _node(tmp_path, **{'odometry.nominal_wheel_radius': '0.05', 'output.directory': out})
+    with pytest.raises(ValueError, match=r'odometry\.source is .imu.; expected one of'):
+        _node(tmp_path, **{'odometry.source': 'imu', 'output.directory': out})
+    node, context = _node(tmp_path, **{'odometry.nominal_wheel_base': 1,
+                                       'output.directory': out})
+    try:
+        value = node.get_parameter('odometry.nominal_wheel_base').value
+        assert value == 1.0 and isinstance(value, float)
+    finally:
+        _close(node, context)
 
 
 def test_output_directory_default_per_node_and_unusable_values_refused(tmp_path, monkeypatch):

@@ -183,6 +183,48 @@ def test_bad_parameters_are_rejected_with_the_parameter_named(context, name, val
         SimulatedRobotNode(context=context, parameter_overrides=[Parameter(name, value=value)])
 
 
+@pytest.mark.parametrize('name, value, expected', [
+    ('true_wheel_base', 0.3, r'true_wheel_base \(did you mean true_wheel_base_m'),
+    ('duration', 2.0, r'duration \(did you mean duration_s'),
+    ('duration_s', 'long', r'duration_s must be a number'),
+    ('scan_beams', 360.0, r'scan_beams must be an integer'),
+    ('publish_clock', 1, r'publish_clock must be true or false'),
+])
+def test_unknown_names_and_wrong_types_are_refused_as_the_calibration_node_does(
+        context, name, value, expected):
+    """The same messages as build_configs and the calibration node: rclpy alone starts on
+    the default for an unknown name, and refuses an int for a float."""
+    with pytest.raises(ValueError, match=expected):
+        SimulatedRobotNode(context=context, parameter_overrides=[Parameter(name, value=value)])
+
+
+def test_an_int_is_taken_for_a_float_parameter(context):
+    sim = SimulatedRobotNode(context=context, parameter_overrides=[
+        Parameter('duration_s', value=2), Parameter('true_wheel_base_m', value=1)])
+    try:
+        assert sim.get_parameter('duration_s').value == 2.0 and sim.duration_s == 2.0
+        assert type(sim.get_parameter('duration_s').value) is float
+        assert sim.config.true_wheel_base_m == 1.0
+        assert type(sim.config.true_wheel_base_m) is float
+    finally:
+        sim.destroy_node()
+
+
+def test_the_readme_documents_every_parameter_of_the_simulated_robot():
+    """The table in the README section "Simulated robot" is generated from the specs
+    (scripts/gen_param_docs.py readme)."""
+    from odom_laser_calib.sim.config import SIM_PARAMETERS
+    from odom_laser_calib.sim.node import NODE_PARAMETERS
+    readme = (ROOT / 'README.md').read_text()
+    section = readme[readme.index('## Simulated robot'):]
+    section = section[:section.index('\n## ', 1)]
+    for spec in NODE_PARAMETERS + SIM_PARAMETERS:
+        row = next((line for line in section.splitlines()
+                    if line.startswith(f'| `{spec.name}` |')), None)
+        assert row is not None, f'{spec.name} missing from the README (Simulated robot)'
+        assert f'| {spec.unit} |' in row and spec.description in row, spec.name
+
+
 def _simulated_robot_command() -> list[str]:
     installed = installed_executable('simulated_robot')
     if installed is not None:

@@ -1,5 +1,6 @@
-"""What the node's ``/diagnostics`` say, built without ROS: a level, a state, a one-line
-summary (what is wrong, or what to drive next) and key-value pairs.
+"""The status model of a calibration session, built without ROS: a level, a state, a one-line
+summary (what is wrong, or what to drive next) and key-value pairs; the node's
+``/diagnostics`` say it.
 
 :func:`calibration_status` reads a :class:`~odom_laser_calib.pipeline.worker.WorkerStatus`
 and the :class:`~odom_laser_calib.pipeline.calibrator.Calibrator`'s counters; the node turns
@@ -57,7 +58,7 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
     ``missing`` the messages the stamps say were lost, ``ignored`` what was set aside on
     purpose (scans while frozen). ``inputs``: a status line per input stream;
     ``input_problems``: the missing inputs, each saying what to set
-    (:mod:`odom_laser_calib.io.input_watch`); ``convergence``: the estimate against the
+    (:mod:`odom_laser_calib.ros.input_watch`); ``convergence``: the estimate against the
     targets; ``mounting``: the upside-down diagnosis ('' when none,
     :func:`odom_laser_calib.core.mounting.upside_down_advice`); ``output_directory``: where
     ~/save writes; ``last_save``: the calibration.yaml of the last save ('' if none);

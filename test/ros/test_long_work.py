@@ -1,0 +1,163 @@
+"""Long work off the executor: while ``~/save``'s final solve runs (made slow here), the node
+keeps taking scans, publishing /diagnostics and answering its other services, and the save
+still answers std_srvs/Trigger with the file it wrote: on the harness's
+SingleThreadedExecutor with data, and on main()'s EventsExecutor (a node process)."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from repo import ROOT
+from ros_harness import DOMAIN_ID, Harness, node_overrides
+from std_srvs.srv import SetBool, Trigger
+
+from odom_laser_calib.pipeline.calibrator import Calibrator
+from odom_laser_calib.sim.config import SimConfig
+from odom_laser_calib.sim.stream import ScanEvent, generate
+
+DRIVE_S = 40.0
+#: How long the save's final solve is made to take [s].
+SLOW_SOLVE_S = 3.0
+#: ~/freeze answers within this while the save solves [s].
+ANSWER_S = 0.5
+#: Scans published while the save solves, and /diagnostics expected meanwhile (one every
+#: 0.5 s: this many come well within the solve).
+SCANS_DURING_SAVE = 20
+MIN_DIAGNOSTICS_DURING_SAVE = 2
+
+
+#: What the node process needs of the environment to load rclpy (and nothing else).
+ROS_ENVIRONMENT = ('PATH', 'PYTHONPATH', 'LD_LIBRARY_PATH', 'AMENT_PREFIX_PATH',
+                   'RMW_IMPLEMENTATION', 'ROS_DISTRO', 'ROS_VERSION', 'ROS_PYTHON_VERSION')
+
+
+@pytest.fixture(scope='module')
+def stream():
+    return generate(DRIVE_S, SimConfig(seed=5))
+
+
+def test_a_slow_save_stops_neither_inputs_nor_diagnostics_nor_services(
+        tmp_path, stream, monkeypatch):
+    final_estimate = Calibrator.final_estimate
+
+    def slow(self, samples, *, refine):
+        time.sleep(SLOW_SOLVE_S)
+        return final_estimate(self, samples, refine=refine)
+
+    monkeypatch.setattr(Calibrator, 'final_estimate', slow)
+    events = list(stream)
+    split = int(len(events) * 0.9)
+    with Harness(node_overrides(stream, tmp_path / 'out'), ) as h:
+        h.play(events[:split], rate=10.0)
+        client = h.driver.create_client(Trigger, f'{h.fqn}/save')
+        assert client.wait_for_service(timeout_sec=10.0)
+        saving = client.call_async(Trigger.Request())
+        time.sleep(0.5)  # the save has frozen and is in its final solve
+        assert not saving.done()
+        received = h.node.session.received('scan')
+        diagnostics = len(h.received['diagnostics'])
+
+        t0 = time.monotonic()
+        answer = h.freeze(True)
+        freeze_s = time.monotonic() - t0
+        assert answer.success and freeze_s < ANSWER_S, freeze_s
+
+        scans = [e for e in events[split:] if isinstance(e, ScanEvent)][:SCANS_DURING_SAVE]
+        h.play(scans, rate=20.0, keep_up=False)
+        assert h.wait_for(lambda: h.node.session.received('scan') >= received + len(scans),
+                          1.0), (received, h.node.session.received('scan'))
+        assert h.wait_for(lambda: len(h.received['diagnostics']) - diagnostics >=
+                          MIN_DIAGNOSTICS_DURING_SAVE, SLOW_SOLVE_S)
+        assert not saving.done()  # all the above happened while the save solved
+
+        response = h.wait(saving, 30.0)
+        assert response.success, response.message
+        assert Path(response.message).name == 'calibration.yaml'
+        assert Path(response.message).is_file()
+
+
+def _wait_until(predicate, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+#: The node process, its final solve made slow: ``main()`` spins the executor the
+#: ``executor`` parameter names in the main thread (rclpy 7.1's EventsExecutor runs no
+#: timers when spun in another thread, so the harness cannot host it).
+SLOW_NODE = f'''
+import sys, time
+from odom_laser_calib.pipeline.calibrator import Calibrator
+final_estimate = Calibrator.final_estimate
+def slow(self, samples, *, refine):
+    time.sleep({SLOW_SOLVE_S!r})
+    return final_estimate(self, samples, refine=refine)
+Calibrator.final_estimate = slow
+from odom_laser_calib.ros.node import main
+sys.exit(main(['calibration_node', *sys.argv[1:]]))
+'''
+PROCESS_TIMEOUT_S = 30.0
+
+
+def test_on_the_events_executor_a_slow_save_stops_neither_diagnostics_nor_services(tmp_path):
+    """main()'s default executor: no data, so the save answers why it did not save, after
+    the slow solve; meanwhile /diagnostics come and ~/freeze answers."""
+    env = {k: os.environ[k] for k in ROS_ENVIRONMENT if k in os.environ}
+    env.update({'ROS_DOMAIN_ID': str(DOMAIN_ID), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                'HOME': str(tmp_path), 'ROS_HOME': str(tmp_path / 'ros')})
+    node = subprocess.Popen(
+        [sys.executable, '-c', SLOW_NODE, '--ros-args', '-r', '__node:=slow_saver',
+         '-p', 'executor:=events', '-p', f'output.directory:={tmp_path / "out"}'],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    probe = Node('long_work_probe', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    spin = threading.Thread(target=executor.spin, daemon=True)
+    spin.start()
+    try:
+        diagnostics: list = []
+        probe.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+        save = probe.create_client(Trigger, '/slow_saver/save')
+        freeze = probe.create_client(SetBool, '/slow_saver/freeze')
+        assert save.wait_for_service(timeout_sec=PROCESS_TIMEOUT_S)
+        assert freeze.wait_for_service(timeout_sec=PROCESS_TIMEOUT_S)
+        assert _wait_until(lambda: diagnostics, PROCESS_TIMEOUT_S)
+        saving = save.call_async(Trigger.Request())
+        time.sleep(0.5)  # the save is in its final solve
+        assert not saving.done()
+        before = len(diagnostics)
+        t0 = time.monotonic()
+        answer = Harness.wait(freeze.call_async(SetBool.Request(data=True)), SLOW_SOLVE_S)
+        freeze_s = time.monotonic() - t0
+        assert answer.success and freeze_s < ANSWER_S, freeze_s
+        assert _wait_until(lambda: len(diagnostics) - before >=
+                                  MIN_DIAGNOSTICS_DURING_SAVE, SLOW_SOLVE_S)
+        assert not saving.done()
+        response = Harness.wait(saving, PROCESS_TIMEOUT_S)
+        assert not response.success and 'motion samples' in response.message, response.message
+    finally:
+        executor.shutdown(timeout_sec=5.0)
+        probe.destroy_node()
+        rclpy.try_shutdown(context=context)
+        node.send_signal(signal.SIGINT)
+        try:
+            node.communicate(timeout=PROCESS_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            node.kill()
+            node.communicate()
