@@ -86,7 +86,7 @@ class CalibrationNode(Node):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         create_deferred_service(self, Trigger, '~/save', self._on_save, callback_group=services)
         self.create_service(SetBool, '~/freeze', self._on_freeze, callback_group=services)
-        self.create_service(Trigger, '~/reset', self._on_reset, callback_group=services)
+        create_deferred_service(self, Trigger, '~/reset', self._on_reset, callback_group=services)
         # Wall clock: the diagnostics go on (and say what is missing) when no data and no
         # /clock arrive; they are stamped with the node's clock.
         self.create_timer(PUBLISH_PERIOD_S, self._on_timer,
@@ -184,14 +184,14 @@ class CalibrationNode(Node):
 
     # -- outputs: reads snapshots only, never waits for a match ------------------------------
     def _on_timer(self) -> None:
-        session = self._session
+        session, generation = self._session, self._results.generation  # before the status
         status = session.worker_status()
         plausible = status.plausibility is None or status.plausibility.ok
         result = status.result if plausible else None
         if status.result is not None and status.sequence != self._published_sequence:
             self._published_sequence = status.sequence
             if result is not None:  # an implausible estimate is reported, never published
-                self._results.publish(result, status.last_stamp_ns)
+                self._results.publish(result, status.last_stamp_ns, generation=generation)
         convergence = None if result is None else assess_convergence(result, self._targets())
         key = (session.epoch, status.n_samples, status.sequence)
         if self._results.paths_wanted(key):
@@ -232,15 +232,17 @@ class CalibrationNode(Node):
         response.message = 'frozen: collecting stopped' if request.data else 'collecting'
         return response
 
-    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
-                  ) -> Trigger.Response:
-        del request
-        self._session.reset()  # waits for a keyframe in progress, then drops all
-        self._results.clear(self._paths_frame())
-        self._published_sequence = -1
-        response.success = True
-        response.message = 'all samples dropped; collecting again'
-        return response
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Deferred:
+        """Drop all, in the session's thread (a match in progress ends first); answered then."""
+        answer = Deferred()
+
+        def done() -> None:
+            self._results.clear(self._paths_frame())
+            self._published_sequence = -1
+            response.success, response.message = True, 'all samples dropped; collecting again'
+            answer.complete(response)
+        self._session.reset(done)
+        return answer
 
     def _on_save(self, request: Trigger.Request, response: Trigger.Response) -> Deferred:
         """Freeze, final estimate, files, in the session's thread; answered when done, with

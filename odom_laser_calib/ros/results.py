@@ -57,6 +57,7 @@ class ResultPublisher:
         self._node, self._odom_cfg, self._cfg = node, odometry, config
         self._set_results, self._laser_frame = set_results, laser_frame
         self._lock = threading.Lock()
+        self.generation = 0  # how many clear() calls so far
         self._tf = tf_static_publisher(node, LATCHED) if config.publish_calibrated_tf \
             else None
         self._calibration_pub = node.create_publisher(Float64MultiArray, '~/calibration',
@@ -70,10 +71,15 @@ class ResultPublisher:
         self._paths_published_s = -math.inf
         self._cloud_scan: LaserScan | None = None
 
-    def publish(self, result: CalibrationResult, stamp_ns: int) -> None:
-        """An estimate on the latched topics, /tf_static and the result parameters."""
+    def publish(self, result: CalibrationResult, stamp_ns: int, *,
+                generation: int | None = None) -> None:
+        """An estimate on the latched topics, /tf_static and the result parameters; not if
+        a :meth:`clear` came since ``generation`` (the :attr:`generation` read before the
+        estimate was: a reset in another thread must not be undone by an old estimate)."""
         upside_down = self._cfg.upside_down
         with self._lock:
+            if generation is not None and generation != self.generation:
+                return
             self._calibration_pub.publish(calibration_array(result))
             self._pose_pub.publish(laser_pose_message(result, frame_id=self._cfg.base_frame,
                                                       stamp_ns=stamp_ns,
@@ -104,6 +110,7 @@ class ResultPublisher:
         goes with it, so that a late subscriber gets nothing until the next estimate."""
         node = self._node
         with self._lock:
+            self.generation += 1
             if self._tf is not None:
                 old, self._tf = self._tf[1], tf_static_publisher(node, LATCHED)
                 node.destroy_publisher(old)

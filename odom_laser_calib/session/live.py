@@ -223,14 +223,21 @@ class LiveSession:
                 self._save_froze = False
             self._calibrator.freeze(on)
 
-    def reset(self) -> None:
-        """Drop every sample, count and estimate; collect again (waits for a keyframe in
-        progress)."""
-        with self._lock:
-            self._calibrator.reset()
+    def reset(self, done: Callable[[], None]) -> None:
+        """Queue a reset for the session's thread (drop every sample, count and estimate;
+        collect again); ``done`` is called there once it is done. The caller never waits for
+        the match in progress, which a re-deskew can make last seconds."""
+        self._jobs.put(('reset', None, done))
+
+    def _reset(self) -> None:
+        with self._lock:  # inputs are set aside from here on, and the paths forget
+            self._calibrator.freeze(True)
             self.epoch += 1
             self._save_froze = False
             self._snapshot = (self.epoch, [])
+        self._calibrator.worker.reset()  # waits for a match in progress: not under the lock
+        with self._lock:
+            self._calibrator.reset()
 
     def auto_save_due(self, enabled: bool) -> bool:
         """True once per epoch while ``enabled`` and collecting (convergence.auto_save):
@@ -257,11 +264,15 @@ class LiveSession:
             if kind == 'refresh':
                 self._refresh()
                 continue
-            outcome = self._save(request)
+            if kind == 'reset':
+                self._reset()
+                outcome = ()
+            else:
+                outcome = (self._save(request),)
             try:
-                done(outcome)
-            except Exception as exc:  # noqa: BLE001 - the thread serves the next save
-                self._log('warn', f'after ~/save: {exc!r}\n{traceback.format_exc()}')
+                done(*outcome)
+            except Exception as exc:  # noqa: BLE001 - the thread serves the next job
+                self._log('warn', f'after ~/{kind}: {exc!r}\n{traceback.format_exc()}')
 
     def _refresh(self) -> None:
         epoch = self.epoch

@@ -23,6 +23,7 @@ from ros_harness import DOMAIN_ID, Harness, node_overrides
 from std_srvs.srv import SetBool, Trigger
 
 from odom_laser_calib.pipeline.calibrator import Calibrator
+from odom_laser_calib.pipeline.worker import CalibrationWorker
 from odom_laser_calib.sim.config import SimConfig
 from odom_laser_calib.sim.stream import ScanEvent, generate
 
@@ -85,6 +86,41 @@ def test_a_slow_save_stops_neither_inputs_nor_diagnostics_nor_services(
         assert response.success, response.message
         assert Path(response.message).name == 'calibration.yaml'
         assert Path(response.message).is_file()
+
+
+def test_a_reset_waiting_for_a_long_match_stops_neither_inputs_nor_services(
+        tmp_path, stream, monkeypatch):
+    """~/reset drops the worker's samples once the match in progress ends, which a
+    re-deskew can make last seconds (made to here): meanwhile scans come in and ~/freeze
+    answers; the reset answers after, and no estimate is left."""
+    worker_reset = CalibrationWorker.reset
+
+    def slow(self):
+        time.sleep(SLOW_SOLVE_S)  # the collector lock held by a long match
+        worker_reset(self)
+
+    events = list(stream)
+    split = int(len(events) * 0.9)
+    with Harness(node_overrides(stream, tmp_path / 'out')) as h:
+        h.play(events[:split], rate=10.0)
+        monkeypatch.setattr(CalibrationWorker, 'reset', slow)
+        client = h.driver.create_client(Trigger, f'{h.fqn}/reset')
+        assert client.wait_for_service(timeout_sec=10.0)
+        resetting = client.call_async(Trigger.Request())
+        time.sleep(0.5)  # the reset waits for the match
+        assert not resetting.done()
+        received = h.node.session.received('scan')
+        t0 = time.monotonic()
+        answer = h.freeze(False)
+        assert answer.success and time.monotonic() - t0 < ANSWER_S, time.monotonic() - t0
+        scans = [e for e in events[split:] if isinstance(e, ScanEvent)][:SCANS_DURING_SAVE]
+        h.play(scans, rate=20.0, keep_up=False)
+        assert h.wait_for(lambda: h.node.session.received('scan') >= received + len(scans),
+                          1.0), (received, h.node.session.received('scan'))
+        assert not resetting.done()  # all the above happened while the reset waited
+        response = h.wait(resetting, 30.0)
+        assert response.success, response.message
+        assert h.node.session.worker_status().n_samples == 0
 
 
 def _wait_until(predicate, timeout_s: float) -> bool:
