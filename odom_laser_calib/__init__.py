@@ -17,8 +17,9 @@ The public API, for scripts and tests with an injected message stream::
 Layers, each a subpackage that imports only the ones before it: :mod:`.core` (numpy/scipy:
 SE(2), odometry model, samples, closed form, likelihood, estimator, observability),
 :mod:`.matching` (scan preprocessing, PL-ICP), :mod:`.pipeline` (odometry buffer, keyframes,
-front end, ICP worker, Calibrator), :mod:`.io` (files, bags, report), then the adapters
-:mod:`.ros` (the node), :mod:`.sim` (the simulated robot) and :mod:`.cli`. Only the adapters
+front end, ICP worker, Calibrator), :mod:`.io` (files, bags, report), :mod:`.session` (the
+calibration as a running job), then the adapters :mod:`.ros` (the node), :mod:`.sim` (the
+simulated robot) and :mod:`.cli`. Only the adapters
 import rclpy; names here are imported on first use, so ``import odom_laser_calib`` is cheap.
 """
 from __future__ import annotations
@@ -52,12 +53,17 @@ __all__ = sorted(_EXPORTS)
 
 if TYPE_CHECKING:  # the names for type checkers and editors
     from odom_laser_calib.config import EstimatorConfig  # noqa: F401
-    from odom_laser_calib.core.estimator import CalibrationResult, calibrate  # noqa: F401
+    from odom_laser_calib.core.estimator import (  # noqa: F401
+        CalibrationResult,
+        calibrate,
+    )
     from odom_laser_calib.core.likelihood import PARAM_NAMES  # noqa: F401
     from odom_laser_calib.core.plausibility import assess_plausibility  # noqa: F401
     from odom_laser_calib.core.samples import MotionSample, MotionSamples  # noqa: F401
-    from odom_laser_calib.errors import CalibrationError, DegenerateDataError  # noqa: F401
-    from odom_laser_calib.session.bag import calibrate_bag  # noqa: F401
+    from odom_laser_calib.errors import (  # noqa: F401
+        CalibrationError,
+        DegenerateDataError,
+    )
     from odom_laser_calib.io.report import format_result  # noqa: F401
     from odom_laser_calib.io.samples_file import (  # noqa: F401
         read_sample_file,
@@ -67,6 +73,7 @@ if TYPE_CHECKING:  # the names for type checkers and editors
     from odom_laser_calib.matching.scan import LaserScanData  # noqa: F401
     from odom_laser_calib.parameters import build_configs  # noqa: F401
     from odom_laser_calib.pipeline.calibrator import Calibrator  # noqa: F401
+    from odom_laser_calib.session.bag import calibrate_bag  # noqa: F401
 
 
 def __getattr__(name: str) -> Any:

@@ -17,19 +17,12 @@ import pytest
 
 TEST_DIR = Path(__file__).resolve().parent
 sys.path.insert(0, str(TEST_DIR))
+from repo import ROS_FACING, ROS_PACKAGES  # noqa: E402 - test/ is importable from here on
 
 #: The option that also runs the tests marked LONG_MARKER (registered in setup.cfg).
 LONG_OPTION, LONG_MARKER = '--long', 'long'
 #: Set to 1 to skip the test modules that need ROS 2 instead of failing on them.
 ROS_FREE_ENV = 'ODOM_LASER_CALIB_ROS_FREE'
-#: Top-level names of ROS Python packages (rclpy, the message, launch and ament packages).
-ROS_PACKAGES = frozenset({'rclpy', 'sensor_msgs', 'nav_msgs', 'geometry_msgs', 'std_msgs',
-                          'std_srvs', 'diagnostic_msgs', 'builtin_interfaces', 'rosgraph_msgs',
-                          'rcl_interfaces', 'tf2_msgs', 'tf2_ros', 'launch', 'launch_ros',
-                          'launch_testing', 'ament_index_python', 'rosidl_parser',
-                          'rosidl_runtime_py'})
-#: The package's adapters: the only modules of it that import those when imported.
-ROS_MODULES = ('odom_laser_calib.ros', 'odom_laser_calib.sim.node', 'odom_laser_calib.cli.demo')
 #: Test modules (relative to test/) that need ROS only in a subprocess they start.
 ROS_BY_SUBPROCESS = {'cli/test_demo.py': 'its subprocess runs the demo over rclpy'}
 
@@ -66,7 +59,7 @@ def ros_imports(path: Path, seen: set[Path] | None = None) -> list[str]:
         if top in ROS_PACKAGES or (helper is not None and helper not in seen
                                    and ros_imports(helper, seen)):
             found.add(top)
-        found.update(m for m in ROS_MODULES if name == m or name.startswith(m + '.'))
+        found.update(m for m in ROS_FACING if name == m or name.startswith(m + '.'))
     return sorted(found)
 
 

@@ -3,6 +3,14 @@ from pathlib import Path
 
 #: The checkout: README.md, config/, data/, package.xml, setup.py ...
 ROOT = Path(__file__).resolve().parents[1]
+#: Top-level names of ROS Python packages (rclpy, the message, launch and ament packages).
+ROS_PACKAGES = frozenset({'rclpy', 'sensor_msgs', 'nav_msgs', 'geometry_msgs', 'std_msgs',
+                          'std_srvs', 'diagnostic_msgs', 'builtin_interfaces', 'rosgraph_msgs',
+                          'rcl_interfaces', 'tf2_msgs', 'tf2_ros', 'launch', 'launch_ros',
+                          'launch_testing', 'ament_index_python', 'rosidl_parser',
+                          'rosidl_runtime_py'})
+#: The package's adapters: the only modules of it that may import those.
+ROS_FACING = ('odom_laser_calib.ros', 'odom_laser_calib.sim.node', 'odom_laser_calib.cli.demo')
 
 
 def installed_executable(name: str) -> Path | None:

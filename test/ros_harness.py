@@ -28,6 +28,22 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+#: What a sourced ROS 2 install (/opt/ros/jazzy/setup.bash, colcon's install/setup.bash) puts
+#: in the environment for rclpy and its libraries to load.
+ROS_INSTALL_VARIABLES = ('PATH', 'PYTHONPATH', 'LD_LIBRARY_PATH', 'AMENT_PREFIX_PATH',
+                         'COLCON_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'RMW_IMPLEMENTATION',
+                         'ROS_DISTRO', 'ROS_VERSION', 'ROS_PYTHON_VERSION')
+
+
+def node_process_env(home) -> dict[str, str]:
+    """The environment of a node process: the ROS install's variables and nothing else of
+    the caller's, this test process's DDS domain (localhost only), HOME and ROS_HOME under
+    ``home``."""
+    env = {k: os.environ[k] for k in ROS_INSTALL_VARIABLES if k in os.environ}
+    env.update({'ROS_DOMAIN_ID': str(DOMAIN_ID), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                'HOME': str(home), 'ROS_HOME': str(home / 'ros')})
+    return env
+
 def node_overrides(stream, directory=None, **extra: Any) -> dict[str, Any]:
     """The node's parameters for a simulated ``stream``: its nominal wheel radius and base,
     an estimate every 2 s, ``output.directory`` when given, then ``extra``."""

@@ -7,7 +7,7 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
-from repo import ROOT
+from repo import ROOT, ROS_FACING, ROS_PACKAGES
 
 PACKAGE = ROOT / 'odom_laser_calib'
 #: Layers, lowest first: a module may import its own layer and the ones before it, never one
@@ -33,13 +33,6 @@ PUBLIC_FOR_SIM: dict[str, frozenset[str] | None] = {
 NODE_MAX_LINES = 300
 #: Top-level modules of the base layer.
 BASE_MODULES = ('config', 'errors', 'parameters')
-#: The only modules that may import rclpy or ROS message packages.
-ROS_FACING = ('odom_laser_calib.ros', 'odom_laser_calib.sim.node', 'odom_laser_calib.cli.demo')
-#: Top-level names of ROS Python packages (rclpy and the message and launch packages).
-ROS_PACKAGES = frozenset({'rclpy', 'sensor_msgs', 'nav_msgs', 'geometry_msgs', 'std_msgs',
-                          'std_srvs', 'diagnostic_msgs', 'builtin_interfaces', 'rosgraph_msgs',
-                          'rcl_interfaces', 'tf2_msgs', 'launch', 'launch_ros',
-                          'rosidl_parser', 'rosidl_runtime_py'})
 
 
 def _modules() -> dict[str, ast.Module]:

@@ -201,19 +201,14 @@ class LiveSession:
         with self._lock:
             c = self._calibrator
             counts = c.all_counts()
-            last_save = self._last_save if self._save_froze or not c.frozen else ''
-            report = calibration_status(
+            return calibration_status(
                 status, frozen=c.frozen, counts=counts, received=dict(c.received),
                 missing=c.frontend.missing, ignored=dict(c.ignored),
                 worker_alive=c.worker.alive, inputs=inputs, input_problems=problems,
                 convergence=convergence, mounting=mounting,
-                output_directory=output_directory, last_save=last_save,
+                output_directory=output_directory, last_save=self._last_save,
+                frozen_by_save=self._save_froze,
                 losses=explain_losses(counts, scans_received=c.received['scan']).sentences)
-            every_save = self._last_save
-        if every_save and not last_save:
-            report = dataclasses.replace(report, values=report.values + (
-                ('last_save', every_save),))
-        return report
 
     # -- control --------------------------------------------------------------------------
     def freeze(self, on: bool) -> None:

@@ -52,6 +52,7 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
                        input_problems: Sequence[str] = (),
                        convergence: Convergence | None = None, mounting: str = '',
                        output_directory: str = '', last_save: str = '',
+                       frozen_by_save: bool = True,
                        losses: Sequence[str] = ()) -> CalibrationStatus:
     """The diagnostics of the calibration: see the module docstring. ``counts`` are the
     rejections by reason (``Calibrator.all_counts``), ``received`` the messages per stream,
@@ -61,7 +62,9 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
     (:mod:`odom_laser_calib.ros.input_watch`); ``convergence``: the estimate against the
     targets; ``mounting``: the upside-down diagnosis ('' when none,
     :func:`odom_laser_calib.core.mounting.upside_down_advice`); ``output_directory``: where
-    ~/save writes; ``last_save``: the calibration.yaml of the last save ('' if none);
+    ~/save writes; ``last_save``: the calibration.yaml of the last save ('' if none), which
+    the summary names while the node is frozen by that save (``frozen_by_save``, not by a
+    later ~/freeze);
     ``losses``: the dominant losses of scans and intervals with their causes
     (:func:`odom_laser_calib.pipeline.losses.explain_losses`), empty when little is lost.
 
@@ -130,7 +133,7 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
     if mounting and not frozen:
         summary = f'{mounting} ({summary})'
         values.append(('mounting', mounting))
-    if frozen and last_save:
+    if frozen and frozen_by_save and last_save:
         summary = f'saved {last_save}; {summary}'
     values.append(('advice', summary))
     if output_directory:

@@ -4,7 +4,6 @@ still answers std_srvs/Trigger with the file it wrote: on the harness's
 SingleThreadedExecutor with data, and on main()'s EventsExecutor (a node process)."""
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -19,7 +18,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from repo import ROOT
-from ros_harness import DOMAIN_ID, Harness, node_overrides
+from ros_harness import DOMAIN_ID, Harness, node_overrides, node_process_env
 from std_srvs.srv import SetBool, Trigger
 
 from odom_laser_calib.pipeline.calibrator import Calibrator
@@ -36,11 +35,6 @@ ANSWER_S = 0.5
 #: 0.5 s: this many come well within the solve).
 SCANS_DURING_SAVE = 20
 MIN_DIAGNOSTICS_DURING_SAVE = 2
-
-
-#: What the node process needs of the environment to load rclpy (and nothing else).
-ROS_ENVIRONMENT = ('PATH', 'PYTHONPATH', 'LD_LIBRARY_PATH', 'AMENT_PREFIX_PATH',
-                   'RMW_IMPLEMENTATION', 'ROS_DISTRO', 'ROS_VERSION', 'ROS_PYTHON_VERSION')
 
 
 @pytest.fixture(scope='module')
@@ -152,9 +146,7 @@ PROCESS_TIMEOUT_S = 30.0
 def test_on_the_events_executor_a_slow_save_stops_neither_diagnostics_nor_services(tmp_path):
     """main()'s default executor: no data, so the save answers why it did not save, after
     the slow solve; meanwhile /diagnostics come and ~/freeze answers."""
-    env = {k: os.environ[k] for k in ROS_ENVIRONMENT if k in os.environ}
-    env.update({'ROS_DOMAIN_ID': str(DOMAIN_ID), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                'HOME': str(tmp_path), 'ROS_HOME': str(tmp_path / 'ros')})
+    env = node_process_env(tmp_path)
     node = subprocess.Popen(
         [sys.executable, '-c', SLOW_NODE, '--ros-args', '-r', '__node:=slow_saver',
          '-p', 'executor:=events', '-p', f'output.directory:={tmp_path / "out"}'],

@@ -3,7 +3,6 @@ it, output.directory checks, --help and bad arguments, the launch file and the R
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 import types
@@ -14,7 +13,7 @@ import yaml
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 from repo import ROOT
-from ros_harness import DOMAIN_ID
+from ros_harness import DOMAIN_ID, node_process_env
 
 from odom_laser_calib.parameters import PARAMETERS
 from odom_laser_calib.ros.node import CalibrationNode
@@ -126,21 +125,10 @@ def test_the_calibrated_transform_needs_tf2_msgs(tmp_path):
         _close(node, context)
 
 
-#: What a sourced ROS 2 install (/opt/ros/jazzy/setup.bash, colcon's install/setup.bash) puts
-#: in the environment for rclpy and its libraries to load: passed on to the node process,
-#: which gets nothing else of the caller's environment.
-ROS_INSTALL_VARIABLES = ('PATH', 'PYTHONPATH', 'LD_LIBRARY_PATH', 'AMENT_PREFIX_PATH',
-                         'COLCON_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'RMW_IMPLEMENTATION',
-                         'ROS_DISTRO', 'ROS_VERSION', 'ROS_PYTHON_VERSION')
-
-
 def _run(home, *args: str) -> subprocess.CompletedProcess:
-    env = {k: os.environ[k] for k in ROS_INSTALL_VARIABLES if k in os.environ}
-    env.update({'ROS_DOMAIN_ID': str(DOMAIN_ID), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                'HOME': str(home), 'ROS_HOME': str(home / 'ros')})
     return subprocess.run([sys.executable, '-m', 'odom_laser_calib.ros.node', *args],
                           capture_output=True, text=True, timeout=PROCESS_TIMEOUT_S, cwd=ROOT,
-                          env=env)
+                          env=node_process_env(home))
 
 
 def test_help_prints_the_usage_and_bad_arguments_exit_2_without_a_traceback(tmp_path):
