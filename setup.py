@@ -28,6 +28,7 @@ setup(
             'odom-laser-calib = odom_laser_calib.cli.main:main',
             'simulated_robot = odom_laser_calib.sim.node:main',
             'calibration_node = odom_laser_calib.ros.node:main',
+            'monitor_node = odom_laser_calib.ros.monitor_node:main',
         ],
     },
 )

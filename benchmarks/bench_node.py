@@ -109,7 +109,8 @@ def serve_floor(kind: str) -> None:
     from rclpy.node import Node
     from sensor_msgs.msg import LaserScan
 
-    from odom_laser_calib.ros.node import ODOMETRY_QUEUE_DEPTH, SCAN_QOS
+    from odom_laser_calib.ros.node import SCAN_QOS
+    from odom_laser_calib.ros.subscriptions import ODOMETRY_QUEUE_DEPTH
 
     rclpy.init()
     node = Node('bench_floor')
@@ -129,6 +130,30 @@ def dds_events(seconds: float) -> list:
     """The odometry and scan events of ``seconds`` of 40 Hz × 1081-beam, 100 Hz driving."""
     stream = generate(seconds, SimConfig(**LIDAR_270_40HZ, odom_rate_hz=100.0))
     return [e for e in stream if isinstance(e, (OdomEvent, ScanEvent))]
+
+
+def play_at_real_time(publisher, executor, events: list, pid: int, *,
+                      started=None) -> tuple[float, float]:
+    """Wait for the node (process ``pid``) to subscribe, publish ``events`` at their data
+    pace, let it drain for 2 s; its CPU time [s] and the wall time [s] over the playback.
+    ``started()`` runs just before the playback."""
+    deadline = time.monotonic() + 30.0
+    while not publisher.subscribed():
+        executor.spin_once(timeout_sec=0.1)
+        if time.monotonic() > deadline:
+            raise TimeoutError('the node never subscribed')
+    time.sleep(1.0)
+    if started is not None:
+        started()
+    cpu0, wall0 = _process_cpu_s(pid), time.monotonic()
+    t0_ns = events[0].available_ns
+    for ev in events:
+        delay = wall0 + (ev.available_ns - t0_ns) * 1e-9 - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        publisher.publish(ev)
+    time.sleep(2.0)  # the queue drains, the last re-estimation runs
+    return _process_cpu_s(pid) - cpu0, time.monotonic() - wall0
 
 
 def cpu_end_to_end(events: list, seconds: float, domain_id: int, *, floor: str = '') -> None:
@@ -153,21 +178,7 @@ def cpu_end_to_end(events: list, seconds: float, domain_id: int, *, floor: str =
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(driver)
     try:
-        deadline = time.monotonic() + 30.0
-        while not publisher.subscribed():
-            executor.spin_once(timeout_sec=0.1)
-            if time.monotonic() > deadline:
-                raise TimeoutError('calibration_node never subscribed')
-        time.sleep(1.0)
-        cpu0, wall0 = _process_cpu_s(node.pid), time.monotonic()
-        t0_ns = events[0].available_ns
-        for ev in events:
-            delay = wall0 + (ev.available_ns - t0_ns) * 1e-9 - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            publisher.publish(ev)
-        time.sleep(2.0)  # the queue drains, the last re-estimation runs
-        cpu, wall = _process_cpu_s(node.pid) - cpu0, time.monotonic() - wall0
+        cpu, wall = play_at_real_time(publisher, executor, events, node.pid)
     finally:
         node.terminate()
         try:

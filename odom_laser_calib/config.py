@@ -416,3 +416,52 @@ class FoldsConfig:
 
     #: Probability that all six parameters of honestly computed σ get 'honest' [0..1).
     band_probability: float = 0.95
+
+
+#: The drift monitor's keyframes (its ``keyframes.*`` defaults): farther apart than the
+#: calibration's. The scan-matching error hardly grows with the motion while the signal
+#: does, so fewer, longer samples carry more: over 120 s of simulated navigation with the
+#: 40 Hz × 1081-beam scanner, 0.2 m (the calibration's) gave 159 samples for 0.80 % of a
+#: core, 0.6 m 74 samples for 0.56 %, with σ 15–35 % smaller for every parameter.
+MONITOR_KEYFRAMES = KeyframeConfig(min_translation_m=0.5, max_interval_s=5.0)
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """The drift monitor (node ``monitor.*``, :mod:`odom_laser_calib.core.drift`).
+
+    Samples are tested in blocks of ``block_s`` of data time; each parameter is tested for a
+    move of its design size (``detect_*``: the change the CUSUMs are tuned to, smaller
+    changes are found later, larger ones sooner) at ``false_alarms_per_hour`` by design.
+    """
+
+    #: Path of the reference calibration.yaml ('' : none; the node refuses to start).
+    reference: str = ''
+    #: Data time per test block [s].
+    block_s: float = 60.0
+    #: A block closes only with at least this many samples [samples].
+    min_block_samples: int = 10
+    #: The drift estimate covers this much data time, or the time since a change [s].
+    window_s: float = 1800.0
+    #: Blocks kept for the change-time search, the accept service and plots [blocks].
+    history_blocks: int = 1440
+    #: Design rate of false alarms per hour of driving, all parameters together [1/h].
+    false_alarms_per_hour: float = 0.01
+    #: Design change of a wheel radius, relative to the reference [-] (0.25 %).
+    detect_radius_fraction: float = 0.0025
+    #: Design change of the wheel base, relative to the reference [-] (0.5 %).
+    detect_base_fraction: float = 0.005
+    #: Design change of the laser position, each axis [m].
+    detect_position_m: float = 0.01
+    #: Design change of the laser yaw [rad] (0.25°).
+    detect_yaw_rad: float = 0.004363
+    #: A change at least this many times its design size is an ERROR, below a WARN [-].
+    error_factor: float = 4.0
+    #: A sample whose χ² (3 dof) at the current estimate exceeds this quantile is an
+    #: outlier (wheel slip, a bad match) and is left out [-].
+    outlier_quantile: float = 0.999
+    #: The fraction of outliers over the window above which the reference does not fit the
+    #: robot at all (an ERROR) [-].
+    max_outlier_fraction: float = 0.5
+    #: Where ~/accept writes the new calibration set ('' : beside the reference) [path].
+    output_directory: str = ''

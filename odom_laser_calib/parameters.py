@@ -21,7 +21,9 @@ from odom_laser_calib.config import (
     EstimatorConfig,
     IcpConfig,
     InputConfig,
+    MONITOR_KEYFRAMES,
     KeyframeConfig,
+    MonitorConfig,
     NodeConfig,
     OdometryConfig,
     PlausibilityConfig,
@@ -42,6 +44,10 @@ SECTIONS: dict[str, type] = {'odometry': OdometryConfig, 'keyframes': KeyframeCo
                              'time_offset': TimeOffsetConfig,
                              'plausibility': PlausibilityConfig, 'node': NodeConfig,
                              'convergence': ConvergenceConfig}
+#: The drift monitor's own section (:data:`MONITOR_PARAMETERS`; not in build_configs).
+MONITOR_SECTION = 'monitor'
+#: The monitor node's default name.
+MONITOR_NODE_NAME = 'odom_laser_calib_monitor'
 
 
 @dataclass(frozen=True)
@@ -128,7 +134,8 @@ def _p(name: str, section: str, field: str, description: str, unit: str = '',
        lo: float | None = None, hi: float | None = None,
        choices: tuple[str, ...] = ()) -> ParamSpec:
     """A node parameter whose default is that of ``SECTIONS[section]().field`` (config.py)."""
-    return ParamSpec(name, getattr(SECTIONS[section](), field), description, unit, lo, hi,
+    defaults = MonitorConfig() if section == MONITOR_SECTION else SECTIONS[section]()
+    return ParamSpec(name, getattr(defaults, field), description, unit, lo, hi,
                      choices, mutable=name in _MUTABLE or section == 'convergence',
                      section=section, field=field)
 
@@ -281,6 +288,83 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _p('initial.laser_yaw', 'node', 'initial_laser_yaw_rad',
        'laser yaw guess for ICP predictions until the first estimate', 'rad', -3.1416, 3.1416),
 )
+
+#: The drift monitor's parameters (``monitor_node``), besides :data:`MONITOR_INPUT_PARAMETERS`.
+MONITOR_PARAMETERS: tuple[ParamSpec, ...] = (
+    _p('monitor.reference', MONITOR_SECTION, 'reference',
+       'the calibration.yaml (or its directory) to compare with: a ~/save or bag result'),
+    _p('monitor.block', MONITOR_SECTION, 'block_s', 'data time of driving per test block',
+       's', 5.0, 3600.0),
+    _p('monitor.min_block_samples', MONITOR_SECTION, 'min_block_samples',
+       'a block closes only with at least this many samples', 'samples', 3, 100000),
+    _p('monitor.window', MONITOR_SECTION, 'window_s',
+       'the drift estimate covers this much driving, or the time since a change', 's',
+       60.0, 604800.0),
+    _p('monitor.history_blocks', MONITOR_SECTION, 'history_blocks',
+       'test blocks kept in memory (change time, accepted estimate)', 'blocks', 10, 1000000),
+    _p('monitor.false_alarms_per_hour', MONITOR_SECTION, 'false_alarms_per_hour',
+       'design rate of false alarms, all parameters together', '1/h', 1e-6, 10.0),
+    _p('monitor.detect.wheel_radius', MONITOR_SECTION, 'detect_radius_fraction',
+       'change of a wheel radius the test is tuned to, relative to the reference', '',
+       1e-4, 0.5),
+    _p('monitor.detect.wheel_base', MONITOR_SECTION, 'detect_base_fraction',
+       'change of the wheel base the test is tuned to, relative to the reference', '',
+       1e-4, 0.5),
+    _p('monitor.detect.laser_position', MONITOR_SECTION, 'detect_position_m',
+       'change of the laser x or y the test is tuned to', 'm', 1e-4, 1.0),
+    _p('monitor.detect.laser_yaw', MONITOR_SECTION, 'detect_yaw_rad',
+       'change of the laser yaw the test is tuned to', 'rad', 1e-5, 1.0),
+    _p('monitor.error_factor', MONITOR_SECTION, 'error_factor',
+       'a change this many times its design size is an ERROR (below: WARN)', '', 1.0, 1000.0),
+    _p('monitor.outlier_quantile', MONITOR_SECTION, 'outlier_quantile',
+       'samples beyond this chi2 (3 dof) quantile at their block\'s own fit are left out '
+       '(wheel slip, bad matches)', '', 0.9, 0.999999),
+    _p('monitor.max_outlier_fraction', MONITOR_SECTION, 'max_outlier_fraction',
+       'more outliers than this over the window: the reference does not fit (ERROR)', '',
+       0.05, 1.0),
+    _p('monitor.output_directory', MONITOR_SECTION, 'output_directory',
+       "where ~/accept writes the new calibration set (a new <save id>/ directory); '' is "
+       "the reference's directory"),
+)
+#: Sections and names of :data:`PARAMETERS` the calibration alone uses (solver, gate,
+#: convergence, saving, the time-offset estimate, the initial guess, paths and tf).
+_CALIBRATION_ONLY_SECTIONS = frozenset({'estimator', 'plausibility', 'time_offset',
+                                        'convergence'})
+_CALIBRATION_ONLY_PREFIXES = ('estimator.', 'output.', 'convergence.', 'time_offset.',
+                              'initial.', 'paths.', 'tf.')
+#: The inputs' parameters the monitor node declares, as the calibration node has them.
+def _monitor_input(spec: ParamSpec) -> ParamSpec:
+    """``spec`` as the monitor node declares it: ``keyframes.*`` default to
+    :data:`~odom_laser_calib.config.MONITOR_KEYFRAMES`."""
+    if spec.section != 'keyframes':
+        return spec
+    return dataclasses.replace(spec, default=getattr(MONITOR_KEYFRAMES, spec.field))
+
+
+MONITOR_INPUT_PARAMETERS: tuple[ParamSpec, ...] = tuple(
+    _monitor_input(p) for p in PARAMETERS if p.section not in _CALIBRATION_ONLY_SECTIONS
+    and not p.name.startswith(_CALIBRATION_ONLY_PREFIXES))
+
+
+#: The calibration node's own parameters: a params file shared by both nodes may hold them;
+#: the monitor (node and command) accepts and ignores them.
+CALIBRATION_ONLY_PARAMETERS: tuple[ParamSpec, ...] = tuple(
+    p for p in PARAMETERS if p.name not in {m.name for m in MONITOR_INPUT_PARAMETERS})
+
+
+def build_monitor_configs(values: Mapping[str, Any]) -> tuple[dict[str, Any], MonitorConfig]:
+    """The pipeline's configs and the :class:`MonitorConfig` for the monitor node's
+    parameter values (by ROS name). Raises ValueError as :func:`build_configs` does."""
+    specs = MONITOR_INPUT_PARAMETERS + MONITOR_PARAMETERS
+    checked = check_values(values, specs, node=MONITOR_NODE_NAME,
+                           hint='monitor_node --help lists them all')
+    inputs = {s.name: s.default for s in MONITOR_INPUT_PARAMETERS if s.section == 'keyframes'}
+    inputs.update({k: v for k, v in checked.items()
+                   if not k.startswith(MONITOR_SECTION + '.')})
+    monitor = {spec.field: checked[spec.name] for spec in MONITOR_PARAMETERS
+               if spec.name in checked}
+    return build_configs(inputs), dataclasses.replace(MonitorConfig(), **monitor)
+
 
 #: Read-only parameters the node updates with every estimate.
 RESULT_PARAMETERS: tuple[tuple[str, str], ...] = (

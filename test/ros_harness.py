@@ -68,14 +68,17 @@ class Harness:
                  scan_qos: QoSProfile | None = None, publish_clock: bool = False,
                  ros_args: list[str] | None = None, odom_qos: QoSProfile | int | None = None,
                  odom_topic: str | None = None, scan_topic: str = 'scan',
-                 wait_for: list[str] | None = None) -> None:
+                 wait_for: list[str] | None = None, node_class: type = CalibrationNode) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
-        self.node = CalibrationNode(
+        self.node = node_class(
             context=self.context,
             cli_args=None if ros_args is None else ['--ros-args', *ros_args],
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
         self.fqn = self.node.get_fully_qualified_name()
+        #: What :meth:`play` reads of the node's progress: received(), queue_capacity and
+        #: worker_status().queued, as a LiveSession has them.
+        self.session = self.node.session
         self.driver = Node('test_driver', context=self.context)
         kw: dict[str, Any] = {} if scan_qos is None else {'scan_qos': scan_qos}
         if odom_qos is not None:
@@ -188,14 +191,14 @@ class Harness:
     def _progress(self) -> tuple[int, int]:
         """(messages the driver published, messages through the node's input callbacks)."""
         published = sum(v for k, v in self.publisher.counts.items() if k != 'clock')
-        return published, self.node.session.received()
+        return published, self.session.received()
 
     def _wait_for_the_node(self, start: tuple[int, int], stall_s: float = 0.5) -> float:
         """Wait while the node is behind (see :meth:`play`), counting from ``start``, and
         while it makes progress (none for ``stall_s``: messages lost, or sent where the node
         does not listen); returns the seconds waited. Messages that a stall shows lost are
         counted as such (``self._lost``), so that later scans do not wait for them again."""
-        session = self.node.session
+        session = self.session
         half = max(1, session.queue_capacity // 2)
         began = last_change = time.monotonic()
         last = None

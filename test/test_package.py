@@ -29,7 +29,7 @@ PUBLIC_FOR_SIM: dict[str, frozenset[str] | None] = {
                                                 'read_truth'}),
     'odom_laser_calib.ros.util': frozenset({'descriptor', 'run_node'}),
 }
-#: The node is a thin adapter: at most this many lines (its helpers live in other ros/ modules).
+#: The nodes are thin adapters: at most this many lines each (its helpers live in other ros/ modules).
 NODE_MAX_LINES = 300
 #: Top-level modules of the base layer.
 BASE_MODULES = ('config', 'errors', 'parameters')
@@ -124,9 +124,10 @@ def test_sim_uses_only_the_public_api():
     assert wrong == []
 
 
-def test_the_node_is_a_thin_adapter():
-    lines = (PACKAGE / 'ros' / 'node.py').read_text().count('\n')
-    assert lines <= NODE_MAX_LINES, lines
+def test_the_nodes_are_thin_adapters():
+    for name in ('node.py', 'monitor_node.py'):
+        lines = (PACKAGE / 'ros' / name).read_text().count('\n')
+        assert lines <= NODE_MAX_LINES, (name, lines)
 
 
 def test_only_the_adapters_import_rclpy_or_message_packages():
@@ -196,9 +197,28 @@ def test_every_parameter_is_documented_in_the_readme_and_the_params_file():
         assert f'`{name}`' in readme
 
 
+def test_every_monitor_parameter_is_documented_in_the_readme_and_its_params_file():
+    import yaml
+
+    from odom_laser_calib.parameters import MONITOR_INPUT_PARAMETERS, MONITOR_PARAMETERS
+
+    params = yaml.safe_load((ROOT / 'config' / 'monitor.yaml').read_text())
+    values = params['/**']['ros__parameters']
+    specs = MONITOR_INPUT_PARAMETERS + MONITOR_PARAMETERS
+    assert values == {p.name: p.default for p in specs}
+    assert values['keyframes.min_translation'] == 0.5  # the monitor's own default
+    readme = (ROOT / 'README.md').read_text()
+    for p in MONITOR_PARAMETERS:
+        row = next((line for line in readme.splitlines() if line.startswith(f'| `{p.name}` |')),
+                   None)
+        assert row is not None, f'{p.name} missing from the README monitor parameter table'
+        assert f'| {p.unit} |' in row and p.description in row, row
+
+
 def test_launch_file_and_entry_points_are_installed():
     setup = (ROOT / 'setup.py').read_text()
     for entry in ("'calibration_node = odom_laser_calib.ros.node:main'",
+                  "'monitor_node = odom_laser_calib.ros.monitor_node:main'",
                   "'simulated_robot = odom_laser_calib.sim.node:main'",
                   "'odom-laser-calib = odom_laser_calib.cli.main:main'"):
         assert entry in setup

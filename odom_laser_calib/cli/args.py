@@ -46,3 +46,19 @@ def fold_count(text: str) -> int:
     if value < 2:
         raise argparse.ArgumentTypeError(f'must be >= 2, got {value}')
     return value
+
+
+def add_bag_input_options(parser: argparse.ArgumentParser, *, params_help: str) -> None:
+    """The options of the verbs that read a bag: ``--odom-topic``, ``--scan-topic``,
+    ``--joint-states-topic``, ``--params-file`` (also ``--params``; ``params_help`` says
+    whose params file) and ``--no-progress``."""
+    parser.add_argument('--odom-topic', default='/odom',
+                        help='nav_msgs/Odometry topic (default /odom)')
+    parser.add_argument('--scan-topic', default='/scan',
+                        help='sensor_msgs/LaserScan topic (default /scan)')
+    parser.add_argument('--joint-states-topic', default=None, metavar='TOPIC',
+                        help='read wheel angles from this sensor_msgs/JointState topic instead '
+                             'of odometry (wheel joint names from the params file)')
+    parser.add_argument('--params-file', '--params', dest='params_file', default=None,
+                        metavar='FILE', help=params_help)
+    parser.add_argument('--no-progress', action='store_true', help='no progress line')

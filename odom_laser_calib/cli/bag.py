@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-from odom_laser_calib.cli.args import non_negative_int, positive_float
+from odom_laser_calib.cli.args import add_bag_input_options, non_negative_int, positive_float
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.errors import CalibrationError, ImplausibleResultError
 from odom_laser_calib.io.report import format_result
@@ -77,20 +77,12 @@ def add_arguments(subparsers: Any) -> None:
                     'allows, print the result and write calibration.yaml and samples.jsonl.')
     bag.add_argument('path', help='rosbag2 directory (or one of its .db3/.mcap files) or '
                                   'ROS 1 .bag file')
-    bag.add_argument('--odom-topic', default='/odom',
-                     help='nav_msgs/Odometry topic (default /odom)')
-    bag.add_argument('--scan-topic', default='/scan',
-                     help='sensor_msgs/LaserScan topic (default /scan)')
-    bag.add_argument('--joint-states-topic', default=None, metavar='TOPIC',
-                     help='read wheel angles from this sensor_msgs/JointState topic instead of '
-                          'odometry (wheel joint names from the params file)')
-    bag.add_argument('--params-file', default=None, metavar='FILE',
-                     help='ROS 2 params file of the node (format of config/calibration.yaml); '
-                          'default: every parameter at its default')
+    add_bag_input_options(bag, params_help='ROS 2 params file of the node (format of '
+                                           'config/calibration.yaml); default: every '
+                                           'parameter at its default')
     bag.add_argument('--output', default=None, metavar='DIR',
                      help='directory for calibration.yaml and samples.jsonl '
                           '(default: <bag>_calibration beside the bag)')
-    bag.add_argument('--no-progress', action='store_true', help='no progress line')
     bag.add_argument('--force', action='store_true',
                      help='write the files even when the result fails the plausibility gate')
     bag.set_defaults(run=run_bag)

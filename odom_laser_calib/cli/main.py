@@ -5,7 +5,8 @@
 table, or one JSON object (SI units, radians) with ``--json``; ``--folds K`` adds the check
 of the reported σ against the spread of K subset estimates (:mod:`.folds`). Exit status:
 0 solved, 1 the data cannot be calibrated (the message says what to drive), 2 unusable input
-(the message names the file and line).
+(the message names the file and line). The other verbs (``bag``, ``monitor``, ``report``,
+``demo``) are in their modules.
 """
 from __future__ import annotations
 
@@ -35,7 +36,8 @@ EXIT_OK, EXIT_UNSOLVABLE, EXIT_BAD_INPUT = 0, 1, 2
 #: Modules that add verbs: each has ``add_arguments(subparsers)``, registering its verbs with
 #: ``set_defaults(run=function)``, where ``function(args) -> int`` returns the exit status.
 _VERB_MODULES: tuple[str, ...] = tuple(
-    m for m in ('odom_laser_calib.cli.bag', 'odom_laser_calib.cli.report', 'odom_laser_calib.cli.demo')
+    m for m in ('odom_laser_calib.cli.bag', 'odom_laser_calib.cli.monitor',
+                'odom_laser_calib.cli.report', 'odom_laser_calib.cli.demo')
     if importlib.util.find_spec(m) is not None)
 
 

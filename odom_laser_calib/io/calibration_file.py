@@ -33,12 +33,34 @@ def calibration_document(result: 'CalibrationResult', *, nominal_wheel_radius_m:
     roll π for a laser mounted upside down (the six parameters are then those of the
     upright frame: yaw about the robot's z axis)."""
     est = result.estimate
-    p = {n: float(v) for n, v in zip(PARAM_NAMES, est.params)}
+    doc = parameter_document(est.params, est.covariance,
+                             nominal_wheel_radius_m=nominal_wheel_radius_m,
+                             nominal_wheel_base_m=nominal_wheel_base_m, base_frame=base_frame,
+                             laser_frame=laser_frame, upside_down=upside_down,
+                             samples_used=result.n_inliers,
+                             samples_rejected=int(samples_rejected + result.n_samples
+                                                  - result.n_inliers))
+    if result.time_offset is not None:
+        doc['time_offset'] = time_offset_block(result)
+    doc['observability'] = result.observability.summary()
+    doc['noise'] = result.noise.to_dict()
+    return doc
+
+
+def parameter_document(params: Any, covariance: Any, *, nominal_wheel_radius_m: float,
+                       nominal_wheel_base_m: float, base_frame: str, laser_frame: str,
+                       upside_down: bool, samples_used: int, samples_rejected: int
+                       ) -> dict[str, Any]:
+    """The six parameters with their covariance, σ, sample counts, frames, nominal values
+    and the ``diff_drive_controller`` and ``static_transform`` blocks (see
+    :func:`calibration_document`)."""
+    p = {n: float(v) for n, v in zip(PARAM_NAMES, params)}
+    cov = [[float(v) for v in row] for row in covariance]
     doc: dict[str, Any] = dict(p)
-    doc['covariance'] = [[float(v) for v in row] for row in est.covariance]
-    doc['std'] = {n: float(s) for n, s in zip(PARAM_NAMES, est.std)}
-    doc['samples_used'] = result.n_inliers
-    doc['samples_rejected'] = int(samples_rejected + result.n_samples - result.n_inliers)
+    doc['covariance'] = cov
+    doc['std'] = {n: math.sqrt(max(cov[i][i], 0.0)) for i, n in enumerate(PARAM_NAMES)}
+    doc['samples_used'] = int(samples_used)
+    doc['samples_rejected'] = int(samples_rejected)
     doc['frames'] = {'base': base_frame, 'laser': laser_frame}
     doc['nominal'] = {'wheel_radius': float(nominal_wheel_radius_m),
                       'wheel_base': float(nominal_wheel_base_m)}
@@ -60,10 +82,6 @@ def calibration_document(result: 'CalibrationResult', *, nominal_wheel_radius_m:
             f'--yaw {yaw:.6f}' + (f' --roll {roll:.6f}' if upside_down else '')
             + f' --frame-id {base_frame} --child-frame-id {laser_frame}'),
     }
-    if result.time_offset is not None:
-        doc['time_offset'] = time_offset_block(result)
-    doc['observability'] = result.observability.summary()
-    doc['noise'] = result.noise.to_dict()
     return doc
 
 

@@ -9,16 +9,18 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import yaml
 
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.parameters import (
+    HELP_HINT,
     NODE_NAME,
     PARAMETERS,
     RESULT_PARAMETERS,
     STANDARD_PARAMETERS,
+    ParamSpec,
     check_values,
 )
 
@@ -39,24 +41,27 @@ def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
     return out
 
 
-def _node_matches(key: str) -> bool:
+def _node_matches(key: str, node: str = NODE_NAME) -> bool:
     """``odom_laser_calib``, ``/odom_laser_calib``, ``/ns/odom_laser_calib``, ``/**``, ``**``."""
     key = str(key)
-    return key in ('/**', '**') or key.rstrip('/').split('/')[-1] == NODE_NAME
+    return key in ('/**', '**') or key.rstrip('/').split('/')[-1] == node
 
 
-def parse_params(document: Any, *, source: str = 'params file') -> dict[str, Any]:
+def parse_params(document: Any, *, source: str = 'params file', node: str = NODE_NAME,
+                 specs: Sequence[ParamSpec] = PARAMETERS,
+                 hint: str = HELP_HINT) -> dict[str, Any]:
     """Parameter values by ROS name from a params file's content (``odom_laser_calib:`` or
     ``/**:`` → ``ros__parameters:`` → names, flat and dotted or nested). Sections of other
     nodes are ignored; ``/**`` applies first and the node's own section overrides it. Raises
-    ParamsFileError naming unknown parameters, bad types and values out of range."""
+    ParamsFileError naming unknown parameters, bad types and values out of range. ``node``,
+    ``specs``, ``hint``: another node's file (the monitor's)."""
     if not isinstance(document, dict):
         raise ParamsFileError(f'{source}: expected a mapping of node names to '
                               f'ros__parameters, got {type(document).__name__}')
-    sections = sorted((k for k in document if _node_matches(k)),
+    sections = sorted((k for k in document if _node_matches(k, node)),
                       key=lambda k: str(k) not in ('/**', '**'))
     if not sections:
-        raise ParamsFileError(f'{source} has no section for node {NODE_NAME} (nor /**); it has '
+        raise ParamsFileError(f'{source} has no section for node {node} (nor /**); it has '
                               f'{", ".join(map(str, document)) or "nothing"}')
     values: dict[str, Any] = {}
     for key in sections:
@@ -71,13 +76,14 @@ def parse_params(document: Any, *, source: str = 'params file') -> dict[str, Any
                               'not inputs (a params file of ros2 param dump?)')
     try:
         return check_values({n: v for n, v in values.items() if n not in STANDARD_PARAMETERS},
-                            PARAMETERS)
+                            specs, node=node, hint=hint)
     except ValueError as exc:  # the node's message: unknown names with the closest valid ones
         raise ParamsFileError(f'{source}: {exc}') from exc
 
 
-def load_params_file(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """:func:`parse_params` of a YAML params file (e.g. ``config/calibration.yaml``)."""
+def load_params_file(path: str | os.PathLike[str], **node: Any) -> dict[str, Any]:
+    """:func:`parse_params` of a YAML params file (e.g. ``config/calibration.yaml``);
+    ``node``: its ``node``, ``specs`` and ``hint``."""
     p = Path(path)
     try:
         document = yaml.safe_load(p.read_text())
@@ -85,4 +91,4 @@ def load_params_file(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ParamsFileError(f'cannot read params file {p}: {exc.strerror or exc}') from exc
     except yaml.YAMLError as exc:
         raise ParamsFileError(f'params file {p} is not valid YAML: {exc}') from exc
-    return parse_params(document, source=f'params file {p}')
+    return parse_params(document, source=f'params file {p}', **node)

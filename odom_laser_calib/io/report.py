@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import math
+
 import numpy as np
 
 from odom_laser_calib.core.estimator import REFINEMENT_NOT_RUN, CalibrationResult
@@ -18,6 +20,32 @@ DISPLAY = {
     'laser_y': ('laser y', 'mm', 1e3),
     'laser_yaw': ('laser yaw', 'deg', float(np.rad2deg(1.0))),
 }
+
+#: The drift monitor's display: parameter → (label, unit); the radii and the base as a
+#: percentage of the reference (:func:`drift_factor`).
+DRIFT_DISPLAY: dict[str, tuple[str, str]] = {
+    'wheel_radius_left': ('left wheel radius', '%'),
+    'wheel_radius_right': ('right wheel radius', '%'),
+    'wheel_base': ('wheel base', '%'),
+    'laser_x': ('laser x', 'cm'), 'laser_y': ('laser y', 'cm'), 'laser_yaw': ('laser yaw', '°'),
+}
+#: The parameters whose drift is shown relative to the reference.
+RELATIVE_DRIFT = ('wheel_radius_left', 'wheel_radius_right', 'wheel_base')
+
+
+def drift_factor(name: str, reference: float) -> float:
+    """Display units per SI unit of a drift of ``name``: percent of ``reference`` for the
+    radii and the base, cm per m for the laser position, degrees per radian for the yaw."""
+    if name in RELATIVE_DRIFT:
+        return 100.0 / abs(reference)
+    return 100.0 if name in ('laser_x', 'laser_y') else math.degrees(1.0)
+
+
+def drift_text(name: str, value: float, reference: float, *, signed: bool = True) -> str:
+    """A drift in display units: ``-0.52 %`` (of the reference), ``+2.10 cm``, ``+0.45°``."""
+    unit = DRIFT_DISPLAY[name][1]
+    sep = '' if unit == '°' else ' '
+    return f'{value * drift_factor(name, reference):{"+.2f" if signed else ".2f"}}{sep}{unit}'
 
 
 def format_table(params: Sequence[float], std: Sequence[float], *,

@@ -17,9 +17,10 @@ import dataclasses
 import math
 from collections import Counter
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from odom_laser_calib.config import TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult
@@ -86,10 +87,16 @@ def mirrored_scan(scan: LaserScanData) -> LaserScanData:
 class Calibrator:
     """``configs`` is :func:`odom_laser_calib.parameters.build_configs`'s mapping (every
     default when None). ``threaded``: matching and solving run in the worker thread (the
-    node); otherwise in the caller, message by message (bags, scripts, tests)."""
+    node); otherwise in the caller, message by message (bags, scripts, tests).
+
+    For the drift monitor: ``initial_params`` (the six, PARAM_NAMES order) replace the
+    nominal guess for the predictions and the deskew; without ``periodic_estimates`` the
+    worker only collects; ``on_sample`` gets each new sample, in the worker's thread."""
 
     def __init__(self, configs: dict[str, Any] | None = None, *, threaded: bool = False,
-                 log: Logger = no_log) -> None:
+                 log: Logger = no_log, initial_params: NDArray[np.float64] | None = None,
+                 periodic_estimates: bool = True,
+                 on_sample: Callable[[MotionSample], None] | None = None) -> None:
         configs = build_configs({}) if configs is None else configs
         odo, node = configs['odometry'], configs['node']
         self.odometry_config, self.node_config = odo, node
@@ -102,17 +109,19 @@ class Calibrator:
         self.frontend = self._new_frontend()
         initial = np.array([odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
                             odo.nominal_wheel_base_m, node.initial_laser_x_m,
-                            node.initial_laser_y_m, node.initial_laser_yaw_rad])
+                            node.initial_laser_y_m, node.initial_laser_yaw_rad]) \
+            if initial_params is None else np.asarray(initial_params, dtype=float)
         collector = SampleCollector(scan_config=configs['scan'], icp_config=configs['icp'],
                                     max_samples=node.max_samples, deskew=node.deskew,
                                     use_scan_covariance=node.use_scan_covariance,
                                     edge_grid=grid)
         self.worker = CalibrationWorker(collector, self.estimator_config, time_offset=offset,
                                         queue_size=node.queue_size,
-                                        update_period_s=node.update_period_s,
+                                        update_period_s=node.update_period_s
+                                        if periodic_estimates else math.inf,
                                         update_min_growth=node.update_min_growth,
                                         initial_params=initial, plausibility=self.plausibility,
-                                        log=log)
+                                        on_sample=on_sample, log=log)
         self._threaded = threaded
         self.frozen = False
         self.counts: Counter[str] = Counter()

@@ -9,6 +9,7 @@ samples so far. Results are read with
 """
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
@@ -58,12 +59,16 @@ class CalibrationWorker:
                  queue_size: int, update_period_s: float,
                  initial_params: NDArray[np.float64], update_min_growth: float = 0.0,
                  plausibility: Callable[[CalibrationResult], Plausibility] | None = None,
+                 on_sample: Callable[[MotionSample], None] | None = None,
                  log: Logger = no_log) -> None:
         self._collector = collector
         self._estimator = estimator
         self._time_offset = time_offset
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
-        self._update_period_ns = int(update_period_s * 1e9)
+        # inf: never (the monitor only collects).
+        self._update_period_ns = int(update_period_s * 1e9) if math.isfinite(update_period_s) \
+            else None
+        self._on_sample = on_sample
         self._update_min_growth = update_min_growth
         self._solved_n = 0  # samples at the last estimate
         self._initial = np.asarray(initial_params, dtype=float)
@@ -239,12 +244,16 @@ class CalibrationWorker:
         offset = self._time_offset.initial_s if determined is None else determined.value_s
         provisional = self._time_offset.estimate and determined is None
         with self._collector_lock:
+            before = self._collector.samples[-1] if self._collector.samples else None
             self._collector.process(job, params, time_offset_s=offset, provisional=provisional)
             n, counts = len(self._collector.samples), dict(self._collector.counts)
+            last_sample = self._collector.samples[-1] if self._collector.samples else None
+            new = None if last_sample is before else last_sample  # this job's sample
             stamp, last = job.scan.stamp_ns, self._last_solve_ns
             # Data time going back (a bag looping) starts the period again.
-            due = ((last is None or stamp < last or stamp - last >= self._update_period_ns)
-                   and n - self._solved_n >= self._update_min_growth * self._solved_n)
+            due = self._update_period_ns is not None and (
+                (last is None or stamp < last or stamp - last >= self._update_period_ns)
+                and n - self._solved_n >= self._update_min_growth * self._solved_n)
             samples = list(self._collector.samples) if due else []
         with self._state_lock:
             self._n_samples, self._counts = n, counts
@@ -252,6 +261,8 @@ class CalibrationWorker:
             if due:
                 self._last_solve_ns, self._solved_n = job.scan.stamp_ns, n
             epoch = self._epoch
+        if new is not None and self._on_sample is not None:
+            self._on_sample(new)
         if due and len(samples) >= self._estimator.min_samples:
             self._estimate(samples, epoch)
 

@@ -21,20 +21,24 @@ from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState, LaserScan
 from std_srvs.srv import SetBool, Trigger
 
 from odom_laser_calib.config import ConvergenceConfig
 from odom_laser_calib.core.convergence import assess_convergence
 from odom_laser_calib.parameters import NODE_NAME, PARAMETERS, build_configs
-from odom_laser_calib.ros.cdr import CdrError, read_message
 from odom_laser_calib.ros.conversions import diagnostics_message
 from odom_laser_calib.ros.deferred import Deferred, create_deferred_service
-from odom_laser_calib.ros.input_watch import BEST_EFFORT
 from odom_laser_calib.ros.inputs import InputMonitor
 from odom_laser_calib.ros.node_parameters import NodeParameters
 from odom_laser_calib.ros.results import ResultPublisher
+from odom_laser_calib.ros.subscriptions import (
+    LOG_THROTTLE_S,
+    log_to,
+    read_bytes,
+    subscribe_odometry,
+)
 from odom_laser_calib.ros.usage import calibration_usage
 from odom_laser_calib.ros.util import run_node
 from odom_laser_calib.session.live import LiveSaveResult, LiveSession, SaveRequest
@@ -42,10 +46,6 @@ from odom_laser_calib.session.paths import PoseHistory
 
 #: Output timer period [s] (wall clock): new estimates are published this often at most.
 PUBLISH_PERIOD_S = 0.5
-#: Repeated warnings are logged at most this often [s].
-LOG_THROTTLE_S = 5.0
-#: Odometry messages the subscription buffers while the node is busy (10 s at 100 Hz).
-ODOMETRY_QUEUE_DEPTH = 1000
 #: Sensor-data QoS (best effort, so best-effort drivers are received) with room for a few
 #: seconds of scans at 40 Hz while the node is busy; the default depth 5 loses scans then.
 SCAN_QOS = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
@@ -113,25 +113,13 @@ class CalibrationNode(Node):
         return self._params.output_directory()
 
     def _subscribe_odometry(self, reliability: str):
-        qos = QoSProfile(depth=ODOMETRY_QUEUE_DEPTH, reliability=(
-            ReliabilityPolicy.BEST_EFFORT if reliability == BEST_EFFORT
-            else ReliabilityPolicy.RELIABLE))
-        if self._odom_cfg.source == 'odom':
-            return self.create_subscription(Odometry, 'odom', self._on_odom_bytes, qos,
-                                            callback_group=self._inputs_group, raw=True)
-        return self.create_subscription(JointState, 'joint_states', self._on_joint_states_bytes,
-                                        qos, callback_group=self._inputs_group, raw=True)
+        return subscribe_odometry(self, source=self._odom_cfg.source, reliability=reliability,
+                                  on_odometry=self._on_odom_bytes,
+                                  on_joint_states=self._on_joint_states_bytes,
+                                  group=self._inputs_group)
 
     def _log(self, level: str, message: str) -> None:
-        """The pipeline's and the session's log: warnings throttled per message text (data
-        can repeat a fault at the scan rate)."""
-        logger = self.get_logger()
-        if level == 'warn':
-            logger.warning(message, throttle_duration_sec=LOG_THROTTLE_S)
-        elif level == 'error':
-            logger.error(message)
-        else:
-            logger.info(message)
+        log_to(self, level, message)
 
     def destroy_node(self) -> None:
         self._session.stop()
@@ -143,13 +131,10 @@ class CalibrationNode(Node):
     # 100 Hz odometry (benchmarks/bench_node.py).
     def _on_bytes(self, data: bytes, msg_type: type, stream: str,
                   handle: Callable[[Any], None]) -> None:
-        try:
-            msg = read_message(data, msg_type)
-        except CdrError as exc:
-            self._session.count(f'{stream}_undecodable')
-            self._warn(f'{exc}: message ignored')
-            return
-        handle(msg)
+        msg = read_bytes(data, msg_type, stream=stream, count=self._session.count,
+                         warn=self._warn)
+        if msg is not None:
+            handle(msg)
 
     def _on_odom_bytes(self, data: bytes) -> None:
         self._on_bytes(data, Odometry, 'odom', self._on_odom)

@@ -1,13 +1,15 @@
-"""The calibration node's parameters: declared with descriptors from
-:data:`~odom_laser_calib.parameters.PARAMETERS`, the read-only results beside them, the
-checks at start-up (choices, unknown names, the output directory) and of every later set."""
+"""A node's parameters: declared with descriptors from a list of
+:class:`~odom_laser_calib.parameters.ParamSpec` (the calibration node's
+:data:`~odom_laser_calib.parameters.PARAMETERS` by default, the monitor node's its own), the
+read-only results beside them, the checks at start-up (choices, unknown names, the output
+directory) and of every later set."""
 from __future__ import annotations
 
 import math
 import os
 import threading
 import traceback
-from typing import Any
+from typing import Any, Collection, Sequence
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -16,6 +18,7 @@ from rclpy.parameter import Parameter
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.outputs import check_output_directory
 from odom_laser_calib.parameters import (
+    HELP_HINT,
     PARAMETERS,
     RESULT_PARAMETERS,
     STANDARD_PARAMETERS,
@@ -66,28 +69,41 @@ class NodeParameters:
     """Declares ``node``'s parameters (made with
     ``automatically_declare_parameters_from_overrides``) and guards their sets: ``values``
     are the declared inputs by name, ``given_results`` the results given as inputs (ignored,
-    to be warned about). Raises ValueError for a bad choice, an unknown name or an output
-    directory ~/save could not use."""
+    to be warned about), ``given_ignored`` the given names of ``ignored``. Raises ValueError
+    for a bad choice, an unknown name or an output directory ~/save could not use.
 
-    def __init__(self, node: Node) -> None:
-        self._node = node
+    ``specs``: the inputs (the calibration node's :data:`PARAMETERS` by default); ``results``:
+    the read-only results (name, description) the node sets itself; ``ignored``: names
+    another of the package's nodes reads, accepted and left undeclared (a params file shared
+    by both); ``hint``: where the unknown-name message sends the user."""
+
+    def __init__(self, node: Node, specs: Sequence[ParamSpec] = PARAMETERS, *,
+                 results: Sequence[tuple[str, str]] = RESULT_PARAMETERS,
+                 ignored: Collection[str] = (), hint: str = HELP_HINT) -> None:
+        self._node, self._specs, self._hint = node, tuple(specs), hint
+        self._result_names = tuple(name for name, _ in results)
+        self._ignored = frozenset(ignored) - {s.name for s in self._specs}
         given = self._given_values()
         self._check_unknown_names(set(given))
+        self.given_ignored = sorted(n for n in given if n in self._ignored)
         # the given values checked as build_configs and the params-file reader check them
         # (the names, the types, the choices; rclpy checks the ranges with the descriptors)
-        checked = check_values({n: v for n, v in given.items() if n not in RESULT_NAMES},
-                               PARAMETERS, node=node.get_fully_qualified_name(), ranges=False)
+        checked = check_values({n: v for n, v in given.items() if n not in self._result_names
+                                and n not in self._ignored},
+                               self._specs, node=node.get_fully_qualified_name(), hint=hint,
+                               ranges=False)
         self.values = {s.name: node.declare_parameter(
             s.name, checked.get(s.name, s.default), parameter_descriptor(s),
-            ignore_override=True).value for s in PARAMETERS}
+            ignore_override=True).value for s in self._specs}
         # Results are never inputs: a params file of `ros2 param dump` must not show an old
         # estimate as if it were this run's.
-        self.given_results = [n for n in RESULT_NAMES if n in given]
-        for name, description in RESULT_PARAMETERS:
+        self.given_results = [n for n in self._result_names if n in given]
+        for name, description in results:
             node.declare_parameter(name, result_default(name),
                                    _result_descriptor(name, description), ignore_override=True)
         self._own_update = threading.local()  # .active: this thread sets the results
-        self.check_output_directory(str(self.values['output.directory']))
+        if 'output.directory' in self.values:
+            self.check_output_directory(str(self.values['output.directory']))
         node.add_on_set_parameters_callback(self._on_set_parameters)
 
     def _given_values(self) -> dict[str, Any]:
@@ -103,9 +119,10 @@ class NodeParameters:
     def _check_unknown_names(self, given: set[str]) -> None:
         """A misspelt name must not start the node on a default: raise ValueError naming the
         closest valid ones."""
-        known = {s.name for s in PARAMETERS} | set(RESULT_NAMES)
-        message = unknown_parameters_message(given - known, known,
-                                             node=self._node.get_fully_qualified_name())
+        known = {s.name for s in self._specs} | set(self._result_names)
+        message = unknown_parameters_message(given - known - self._ignored, known,
+                                             node=self._node.get_fully_qualified_name(),
+                                             hint=self._hint)
         if message:
             raise ValueError(message)
 
@@ -152,7 +169,7 @@ class NodeParameters:
                 'the details'))
 
     def _check_set(self, params: list[Parameter]) -> SetParametersResult:
-        results = [p.name for p in params if p.name in RESULT_NAMES]
+        results = [p.name for p in params if p.name in self._result_names]
         if results and not getattr(self._own_update, 'active', False):
             return SetParametersResult(successful=False, reason=(
                 f'{", ".join(results)}: read-only, a result the node sets with every '

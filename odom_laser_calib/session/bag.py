@@ -73,13 +73,13 @@ class BagCalibration:
 
 
 @dataclass
-class _Feed:
+class BagFeed:
     messages: dict[str, int]
     timings: BagTimings
 
 
-def _feed(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: str,
-          joint_states_topic: str, progress: Progress | None) -> _Feed:
+def feed_bag(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: str,
+             joint_states_topic: str, progress: Progress | None) -> BagFeed:
     use_joints = calibrator.odometry_config.source == 'joint_states'
     timings = BagTimings()
     t_start = time.perf_counter()
@@ -116,7 +116,7 @@ def _feed(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: st
                 f'{why.get(topic, "rejected")}')
     timings.pipeline_s = pipeline_s
     timings.read_s = time.perf_counter() - t_start - pipeline_s
-    return _Feed(messages, timings)
+    return BagFeed(messages, timings)
 
 
 def bag_configs(configs: dict[str, Any], *,
@@ -149,7 +149,7 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
     p = Path(path)
     calibrator = Calibrator(bag_configs(configs, update_min_growth=update_min_growth),
                             threaded=False, log=log)
-    feed = _feed(p, calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
+    feed = feed_bag(p, calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
                  joint_states_topic=joint_states_topic, progress=progress)
     node = calibrator.node_config
     t0 = time.perf_counter()
@@ -182,7 +182,7 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
                           missing=calibrator.frontend.missing, losses=losses)
 
 
-def _summary(feed: _Feed, calibrator: Calibrator) -> str:
+def _summary(feed: BagFeed, calibrator: Calibrator) -> str:
     """Messages read, samples collected and rejections by reason (beams apart)."""
     counts = calibrator.all_counts()
     read = ', '.join(f'{topic} {n}' for topic, n in feed.messages.items())

@@ -7,6 +7,10 @@ node (``sim.node``) declares its parameters from them, so the numbers live in on
 The defaults model a small indoor robot whose odometry uses round nominal values while the
 true ones differ by a few percent, with a cheap 360° laser (10 Hz, 360 beams, 12 m);
 :data:`LIDAR_270_40HZ` is a 1081-beam 270° 40 Hz scanner.
+
+One true parameter may change during the drive (``change_parameter``): by ``change_step`` at
+``change_at_s`` and then by ``change_rate_per_s`` per second (a ramp), as a tyre wears or a
+laser mount is knocked; :meth:`SimConfig.truth_at` gives the six true values at any time.
 """
 from __future__ import annotations
 
@@ -15,18 +19,34 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from odom_laser_calib.parameters import ParamSpec
 
 
 def _param(default: Any, description: str, *, lo: float | None = None,
-           hi: float | None = None) -> Any:
+           hi: float | None = None, choices: tuple[str, ...] = ()) -> Any:
     """A field whose metadata ``'spec'`` is its :class:`ParamSpec` (named after the class is
     made, in :data:`SIM_PARAMETERS`); a trailing ``[unit]`` of ``description`` is its unit."""
     unit = ''
     if description.endswith(']') and ' [' in description:
         description, _, unit = description[:-1].rpartition(' [')
     return field(default=default, metadata={'spec': ParamSpec('', default, description, unit,
-                                                              lo, hi)})
+                                                              lo, hi, choices)})
+
+
+#: The drivers: random calibration manoeuvres (sim.driver) or waypoints (sim.navigation).
+DRIVERS = ('teleop', 'navigation')
+#: Each calibrated parameter (keyed as in :meth:`SimConfig.truth`) → the SimConfig field of
+#: its true value at the start of the drive.
+TRUTH_FIELDS: Mapping[str, str] = {
+    'wheel_radius_left': 'true_wheel_radius_left_m', 'wheel_radius_right': 'true_wheel_radius_right_m',
+    'wheel_base': 'true_wheel_base_m', 'laser_x': 'laser_x_m', 'laser_y': 'laser_y_m',
+    'laser_yaw': 'laser_yaw_rad'}
+#: The parameters of the wheels (the physics) and of the laser pose (the scans).
+WHEEL_PARAMETERS = ('wheel_radius_left', 'wheel_radius_right', 'wheel_base')
+LASER_PARAMETERS = ('laser_x', 'laser_y', 'laser_yaw')
 
 
 #: Fields that bound an interval from below and above.
@@ -106,6 +126,19 @@ class SimConfig:
     start_x_m: float = _param(0.5, 'True start position in the world, x [m]', lo=-1e6, hi=1e6)
     start_y_m: float = _param(-0.5, 'True start position in the world, y [m]', lo=-1e6, hi=1e6)
     start_yaw_rad: float = _param(0.3, 'True start heading in the world [rad]', lo=-math.pi, hi=math.pi)
+    driver: str = _param('teleop', 'How the robot is driven: teleop (random calibration '
+                                   'manoeuvres) or navigation (waypoints, gentle curves, few '
+                                   'turns in place)', choices=DRIVERS)
+    # --- a true parameter that changes during the drive ---
+    change_parameter: str = _param('', "The true parameter that changes during the drive "
+                                       "('' = none), named as in the calibration results",
+                                   choices=('',) + tuple(TRUTH_FIELDS))
+    change_at_s: float = _param(0.0, 'When it changes, after the start of the drive [s]',
+                                lo=0.0, hi=1.0e7)
+    change_step: float = _param(0.0, 'Added to its true value at change_at_s, in its unit '
+                                     '[m or rad]', lo=-1.0, hi=1.0)
+    change_rate_per_s: float = _param(0.0, 'Added to its true value per second after '
+                                           'change_at_s, a ramp [m/s or rad/s]', lo=-1.0, hi=1.0)
     seed: int = _param(0, 'Seed of every random choice (driver, slip, noise)', lo=0, hi=2**63 - 1)
     # --- names ---
     odom_frame_id: str = _param('odom', 'Frame of the odometry poses')
@@ -123,7 +156,7 @@ class SimConfig:
                 checked = spec.check(value)
             except ValueError as exc:
                 raise ValueError(f'SimConfig: {exc} ({spec.description})') from exc
-            if isinstance(checked, str) and not checked:
+            if isinstance(checked, str) and not checked and '' not in spec.choices:
                 raise ValueError(f'SimConfig.{spec.name} must be a non-empty string')
             object.__setattr__(self, spec.name, checked)  # an int given for a float: that float
         for short, long_ in _MIN_MAX_PAIRS:
@@ -135,6 +168,38 @@ class SimConfig:
                              f'range_max_m = {self.range_max_m}')
         if self.scan_fov_rad < 2.0 * math.pi and self.scan_beams < 2:
             raise ValueError('a partial field of view needs at least 2 beams')
+        self._check_change()
+
+    def _check_change(self) -> None:
+        """A change names its parameter and is not zero; without one, no step or rate; the
+        value just after the step lies in the parameter's valid range."""
+        step, rate = self.change_step, self.change_rate_per_s
+        if not self.change_parameter:
+            if step != 0.0 or rate != 0.0:
+                raise ValueError(f'SimConfig.change_step = {step!r} and change_rate_per_s = '
+                                 f'{rate!r} need a change_parameter (one of '
+                                 f'{", ".join(TRUTH_FIELDS)})')
+            return
+        if step == 0.0 and rate == 0.0:
+            raise ValueError(f'SimConfig.change_parameter = {self.change_parameter!r} needs a '
+                             f'non-zero change_step or change_rate_per_s')
+        self.check_change_until(self.change_at_s)
+
+    def check_change_until(self, duration_s: float) -> None:
+        """Raise ValueError if the changing parameter leaves its field's valid range within
+        ``duration_s`` of the start (a ramp is linear: its ends are the extremes)."""
+        if not self.change_parameter:
+            return
+        name = TRUTH_FIELDS[self.change_parameter]
+        spec = next(s for s in SIM_PARAMETERS if s.name == name)
+        for t_s in (self.change_at_s, max(self.change_at_s, float(duration_s))):
+            value = self.truth_at(t_s)[self.change_parameter]
+            if not spec.min_value <= value <= spec.max_value:
+                raise ValueError(
+                    f'SimConfig: {self.change_parameter} changes from {getattr(self, name)!r} to '
+                    f'{value!r} {spec.unit} at {t_s:g} s (change_step {self.change_step!r}, '
+                    f'change_rate_per_s {self.change_rate_per_s!r}), outside the valid range '
+                    f'[{spec.min_value:g}, {spec.max_value:g}] {spec.unit} of {name}')
 
     # --- derived quantities ---
     @property
@@ -192,6 +257,44 @@ class SimConfig:
                 'wheel_radius_right': self.true_wheel_radius_right_m,
                 'wheel_base': self.true_wheel_base_m, 'laser_x': self.laser_x_m,
                 'laser_y': self.laser_y_m, 'laser_yaw': self.laser_yaw_rad}
+
+    @property
+    def change_at_ns(self) -> int:
+        """When the change happens, after the start of the drive [ns]."""
+        return int(round(self.change_at_s * 1e9))
+
+    def value_at_ns(self, parameter: str, since_start_ns: ArrayLike) -> NDArray[np.float64]:
+        """True value of one calibrated parameter (a :meth:`truth` key) at times since the
+        start of the drive [ns], the shape of ``since_start_ns``: its start value, plus from
+        ``change_at_s`` on (inclusive) the step and the ramp if it is the one that changes."""
+        if parameter not in TRUTH_FIELDS:
+            raise ValueError(f'unknown parameter {parameter!r}; expected one of '
+                             f'{", ".join(TRUTH_FIELDS)}')
+        t = np.asarray(since_start_ns, dtype=np.int64)
+        start = float(getattr(self, TRUTH_FIELDS[parameter]))
+        if parameter != self.change_parameter:
+            return np.full(t.shape, start)
+        elapsed_ns = t - self.change_at_ns
+        changed = (start + self.change_step) + self.change_rate_per_s * (np.maximum(elapsed_ns, 0) * 1e-9)
+        return np.where(elapsed_ns >= 0, changed, start)
+
+    def truth_at_ns(self, since_start_ns: int) -> dict[str, float]:
+        """:meth:`truth_at` with the time in integer nanoseconds since the start."""
+        return {name: float(self.value_at_ns(name, since_start_ns)) for name in TRUTH_FIELDS}
+
+    def truth_at(self, t_s_since_start: float) -> dict[str, float]:
+        """The six true values at a time since the start of the drive [s] (:meth:`truth` is
+        the values at the start)."""
+        return self.truth_at_ns(int(round(t_s_since_start * 1e9)))
+
+    def wheel_geometry_at_ns(self, since_start_ns: ArrayLike) -> NDArray[np.float64]:
+        """True (r_L, r_R, b) [m] at times since the start [ns], shape (..., 3)."""
+        return np.stack([self.value_at_ns(n, since_start_ns) for n in WHEEL_PARAMETERS], axis=-1)
+
+    def laser_pose_at_ns(self, since_start_ns: ArrayLike) -> NDArray[np.float64]:
+        """True laser pose (x, y, yaw) on the robot [m, m, rad] at times since the start [ns],
+        shape (..., 3)."""
+        return np.stack([self.value_at_ns(n, since_start_ns) for n in LASER_PARAMETERS], axis=-1)
 
     def nominal(self) -> dict[str, float]:
         return {'wheel_radius': self.nominal_wheel_radius_m, 'wheel_base': self.nominal_wheel_base_m}

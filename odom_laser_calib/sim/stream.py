@@ -9,6 +9,10 @@ bounded memory; :func:`generate` collects a drive with its ground truth for test
 Order: events are sorted by the time they become *available*: odometry and joint states at
 their stamp, a scan when its last beam has fired (``stamp + (n − 1) · time_increment``), as a
 driver publishes it. Each kind's stamps increase.
+
+A true parameter that changes during the drive (SimConfig.change_parameter) takes effect in
+the physics at each physics step's start time (the wheels) and in the scans at each beam's
+firing time (the laser pose); the drivers predict their paths with the start values.
 """
 from __future__ import annotations
 
@@ -23,8 +27,9 @@ from numpy.typing import ArrayLike, NDArray
 from odom_laser_calib.matching.scan import LaserScanData
 from odom_laser_calib.sim import laser
 from odom_laser_calib.sim import world as world_mod
-from odom_laser_calib.sim.config import SimConfig
+from odom_laser_calib.sim.config import LASER_PARAMETERS, SimConfig
 from odom_laser_calib.sim.driver import CommandRecord, TeleopDriver
+from odom_laser_calib.sim.navigation import NavigationDriver
 from odom_laser_calib.sim.robot import (
     NominalOdometry,
     SlipEpisode,
@@ -138,9 +143,15 @@ class Trajectory:
         return np.column_stack([c * dx + s * dy, -s * dx + c * dy, self.poses[:, 2] - th0])
 
 
-def laser_poses(base_poses: NDArray[np.float64], config: SimConfig) -> NDArray[np.float64]:
-    """World poses of the laser ``base ⊕ ℓ`` for base poses ``(..., 3)``."""
-    lx, ly, lth = config.laser_pose
+def laser_poses(base_poses: NDArray[np.float64], config: SimConfig, *,
+                since_start_ns: ArrayLike | None = None) -> NDArray[np.float64]:
+    """World poses of the laser ``base ⊕ ℓ`` for base poses ``(..., 3)``: with the true
+    laser pose ℓ at the start of the drive, or at ``since_start_ns`` (times since the start
+    [ns], the shape of ``base_poses[..., 0]``) when given and the laser pose changes."""
+    if since_start_ns is None or config.change_parameter not in LASER_PARAMETERS:
+        lx, ly, lth = config.laser_pose
+    else:
+        lx, ly, lth = np.moveaxis(config.laser_pose_at_ns(since_start_ns), -1, 0)
     c, s = np.cos(base_poses[..., 2]), np.sin(base_poses[..., 2])
     return np.stack([base_poses[..., 0] + c * lx - s * ly, base_poses[..., 1] + s * lx + c * ly,
                      base_poses[..., 2] + lth], axis=-1)
@@ -173,7 +184,8 @@ class Simulator:
         self.start_ns = int(start_ns)
         driver_rng, slip_rng, self._laser_rng = (np.random.default_rng(s) for s in
                                                  np.random.SeedSequence(config.seed).spawn(3))
-        self._driver = TeleopDriver(self.world, config, driver_rng)
+        driver_class = NavigationDriver if config.driver == 'navigation' else TeleopDriver
+        self._driver = driver_class(self.world, config, driver_rng)
         self._slips = SlipProcess(config, slip_rng, self.start_ns)
         self._odometry = NominalOdometry(config)
         self._step_ns = config.physics_step_ns
@@ -199,6 +211,7 @@ class Simulator:
         start, including the first odometry sample)."""
         begin_ns = self._time_ns
         n_steps = max(0, math.ceil((until_ns - begin_ns) / self._step_ns))
+        self.config.check_change_until((begin_ns + n_steps * self._step_ns - self.start_ns) * 1e-9)
         trajectory, wheel_rad = self._run_physics(n_steps)
         new_slips = self._slips.episodes_until(self._time_ns)
         self._active_slips = [ep for ep in self._active_slips if ep.end_ns > begin_ns] + new_slips
@@ -218,6 +231,8 @@ class Simulator:
         poses = np.empty((n_steps + 1, 3))
         steps = np.empty((n_steps, 2))
         wheel_rad = np.empty((n_steps, 2))  # ground rotation of each wheel per step
+        # The true wheel geometry at each step's start (the same floats all along without a change).
+        geometry = c.wheel_geometry_at_ns(times[:-1] - self.start_ns).tolist()
         x, y, th = self._pose
         poses[0] = self._pose
         for i in range(n_steps):
@@ -225,8 +240,9 @@ class Simulator:
             left, right = wheel_speeds_for_twist(v, w, radius_m=c.nominal_wheel_radius_m,
                                                  wheel_base_m=c.nominal_wheel_base_m)
             dl, dr = left * dt_s, right * dt_s
-            ds = 0.5 * (c.true_wheel_radius_left_m * dl + c.true_wheel_radius_right_m * dr)
-            dth = (c.true_wheel_radius_right_m * dr - c.true_wheel_radius_left_m * dl) / c.true_wheel_base_m
+            radius_left_m, radius_right_m, wheel_base_m = geometry[i]
+            ds = 0.5 * (radius_left_m * dl + radius_right_m * dr)
+            dth = (radius_right_m * dr - radius_left_m * dl) / wheel_base_m
             x, y, th = step_pose(x, y, th, ds, dth)
             poses[i + 1] = (x, y, th)
             steps[i] = (ds, dth)
@@ -277,7 +293,8 @@ class Simulator:
         if not stamps:
             return []
         beam_times = np.asarray(stamps, dtype=np.int64)[:, None] + self._beam_offsets_ns[None, :]
-        poses = laser_poses(span.pose_at(beam_times.reshape(-1)), c)
+        beam_times = beam_times.reshape(-1)
+        poses = laser_poses(span.pose_at(beam_times), c, since_start_ns=beam_times - self.start_ns)
         angles = np.tile(self._beam_angles, len(stamps))
         ranges = laser.true_ranges_m(self.world, poses, angles).reshape(len(stamps), -1)
         off = c.scan_stamp_offset_ns
@@ -315,9 +332,15 @@ def _end_ns(duration_s: float, start_ns: int) -> int:
 def iter_chunks(duration_s: float, config: SimConfig = SimConfig(), *,
                 start_ns: int = DEFAULT_START_NS,
                 world: NDArray[np.float64] | None = None) -> Iterator[Chunk]:
-    """The drive chunk by chunk (about :data:`CHUNK_S` each), events with ``available_ns`` ≤ the end."""
+    """The drive chunk by chunk (about :data:`CHUNK_S` each), events with ``available_ns`` ≤ the end.
+
+    The arguments are checked at once (ValueError), the drive is simulated lazily."""
     end_ns = _end_ns(duration_s, start_ns)
-    sim = Simulator(config, world=world, start_ns=start_ns)
+    config.check_change_until(duration_s)
+    return _chunks(Simulator(config, world=world, start_ns=start_ns), end_ns)
+
+
+def _chunks(sim: Simulator, end_ns: int) -> Iterator[Chunk]:
     while sim.time_ns < end_ns:
         chunk = sim.advance(min(sim.time_ns + sim.chunk_ns, end_ns))
         if sim.time_ns > end_ns:  # the last physics step ends after the requested end
@@ -328,9 +351,10 @@ def iter_chunks(duration_s: float, config: SimConfig = SimConfig(), *,
 def iter_events(duration_s: float, config: SimConfig = SimConfig(), *,
                 start_ns: int = DEFAULT_START_NS,
                 world: NDArray[np.float64] | None = None) -> Iterator[Event]:
-    """The same events as :func:`generate`, produced lazily in bounded memory (any duration)."""
-    for chunk in iter_chunks(duration_s, config, start_ns=start_ns, world=world):
-        yield from chunk.events
+    """The same events as :func:`generate`, produced lazily in bounded memory (any duration);
+    the arguments are checked at once (ValueError)."""
+    chunks = iter_chunks(duration_s, config, start_ns=start_ns, world=world)
+    return (event for chunk in chunks for event in chunk.events)
 
 
 @dataclass(frozen=True)
@@ -339,7 +363,8 @@ class SimStream:
 
     events: tuple[Event, ...]
     #: The true values of the six calibrated parameters (wheel_radius_left, wheel_radius_right,
-    #: wheel_base [m], laser_x, laser_y [m], laser_yaw [rad]).
+    #: wheel_base [m], laser_x, laser_y [m], laser_yaw [rad]) at the start (:meth:`truth_at`
+    #: for later ones, when SimConfig.change_parameter changes one).
     truth: Mapping[str, float]
     #: The values the robot's odometry uses (wheel_radius, wheel_base [m]).
     nominal: Mapping[str, float]
@@ -361,6 +386,15 @@ class SimStream:
         """The events of one kind (OdomEvent, JointEvent or ScanEvent), in order."""
         return [e for e in self.events if isinstance(e, kind)]
 
+    def truth_at(self, t_ns: int) -> dict[str, float]:
+        """The six true values at a stamp ``t_ns`` [ns] (``truth`` holds those at the start)."""
+        return self.config.truth_at_ns(int(t_ns) - self.start_ns)
+
+    def laser_pose_at(self, t_ns: ArrayLike) -> NDArray[np.float64]:
+        """True world pose of the laser (x, y, yaw) at times within the drive, shape (..., 3)."""
+        t = np.asarray(t_ns, dtype=np.int64)
+        return laser_poses(self.trajectory.pose_at(t), self.config, since_start_ns=t - self.start_ns)
+
     def slipping(self, t_ns: ArrayLike) -> NDArray[np.bool_]:
         """Whether a wheel slips at each time."""
         t = np.asarray(t_ns, dtype=np.int64)
@@ -373,7 +407,7 @@ class SimStream:
 def generate(duration_s: float, config: SimConfig = SimConfig(), *,
              start_ns: int = DEFAULT_START_NS,
              world: NDArray[np.float64] | None = None) -> SimStream:
-    """Simulate ``duration_s`` of teleop driving; deterministic for ``config.seed``.
+    """Simulate ``duration_s`` of driving (``config.driver``); deterministic for ``config.seed``.
 
     ``world`` defaults to :func:`world.default_world`. Everything is kept in memory; for long
     drives use :func:`iter_events`, which yields the same events.

@@ -90,9 +90,12 @@ def test_live_calibration_over_dds_then_save(tmp_path, stream):
         assert pose.pose.covariance[0] == pytest.approx(doc['std']['laser_x'] ** 2)
         assert pose.pose.covariance[35] == pytest.approx(doc['std']['laser_yaw'] ** 2)
 
-        assert h.wait_for(lambda: any(_status_values(d).get('state') == 'frozen'
-                                      for d in h.received['diagnostics']), 5.0)
+        # A status published while the save was writing says 'frozen' without 'saved':
+        # wait for one published after it.
+        assert h.wait_for(lambda: h.received['diagnostics'] and _status_values(
+            h.received['diagnostics'][-1]).get('advice', '').startswith('saved'), 5.0)
         values = _status_values(h.received['diagnostics'][-1])
+        assert values['state'] == 'frozen'
         assert int(values['samples_used']) == doc['samples_used']
         assert values['wheel_base'].endswith(' mm') and '±' in values['wheel_base']
         assert values['advice'] == f'saved {response.message}; all parameters well determined'

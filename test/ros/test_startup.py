@@ -170,12 +170,17 @@ def test_launch_arguments_all_described_with_namespace_and_node_name(monkeypatch
         def __eq__(self, other):
             return isinstance(other, Config) and self.args == other.args
 
+        def perform(self, context):  # the launch configurations of a stand-in context
+            return context[self.args[0]]
+
     modules = {'launch': types.SimpleNamespace(LaunchDescription=Recorder,
                                                LaunchContext=Recorder),
                'launch.actions': types.SimpleNamespace(DeclareLaunchArgument=Argument,
                                                        OpaqueFunction=Recorder),
                'launch.conditions': types.SimpleNamespace(IfCondition=Recorder),
-               'launch.substitutions': types.SimpleNamespace(LaunchConfiguration=Config),
+               'launch.substitutions': types.SimpleNamespace(LaunchConfiguration=Config,
+                                                             EqualsSubstitution=Recorder,
+                                                             IfElseSubstitution=Recorder),
                'launch_ros': types.SimpleNamespace(), 'launch_ros.actions':
                types.SimpleNamespace(Node=Node), 'ament_index_python.packages':
                types.SimpleNamespace(get_package_share_directory=lambda p: f'/share/{p}',
@@ -188,13 +193,30 @@ def test_launch_arguments_all_described_with_namespace_and_node_name(monkeypatch
     exec(code, scope)  # noqa: S102 - the repository's own launch file
     scope['generate_launch_description']()
     names = [name for name, _ in made['args']]
-    assert {'namespace', 'node_name', 'params_file', 'odom_topic', 'scan_topic',
-            'joint_states_topic', 'use_sim_time', 'rviz'} == set(names)
+    assert {'mode', 'reference', 'namespace', 'node_name', 'params_file', 'odom_topic',
+            'scan_topic', 'joint_states_topic', 'use_sim_time', 'rviz'} == set(names)
     assert all(kw.get('description') for _, kw in made['args']), made['args']
     node = next(n for n in made['nodes'] if n['executable'] == 'calibration_node')
     assert node['name'] == Config('node_name') and node['namespace'] == Config('namespace')
+    monitor = next(n for n in made['nodes'] if n['executable'] == 'monitor_node')
+    assert monitor['name'] == node['name'] and monitor['remappings'] == node['remappings']
+    assert monitor['parameters'][1]['monitor.reference'] == Config('reference')
+    assert [n['condition'].args[0].args[1] for n in (node, monitor)] == ['calibrate', 'monitor']
+    # A wrong mode, and mode:=monitor without a reference, are refused before anything starts.
+    assert scope['check_mode']({'mode': 'monitor', 'reference': '/r/calibration.yaml'}) == []
+    for context, says in (({'mode': 'monitr', 'reference': ''}, "mode:='monitr': expected "
+                           'calibrate or monitor; nothing was started'),
+                          ({'mode': 'monitor', 'reference': ' '}, 'needs reference:=PATH')):
+        with pytest.raises(RuntimeError, match=says):
+            scope['check_mode'](context)
     defaults = {name: kw['default_value'] for name, kw in made['args']}
-    assert defaults['params_file'] == '/share/odom_laser_calib/config/calibration.yaml'
+    # params_file:='' (the default) is each mode's own file; another is given to both.
+    assert defaults['params_file'] == ''
+    for started, file in ((node, 'calibration.yaml'), (monitor, 'monitor.yaml')):
+        chosen = started['parameters'][0]
+        assert chosen.args[0].args == (Config('params_file'), '')
+        assert chosen.kwargs['if_value'] == f'/share/odom_laser_calib/config/{file}'
+        assert chosen.kwargs['else_value'] == Config('params_file')
     assert defaults['odom_topic'] == 'odom', 'relative: resolved in the namespace'
 
 

@@ -19,6 +19,9 @@ Over the outlier intervals (wheel slip, bad matches: samples outside the result'
 mask, marked on the laser trajectory) the odometry trajectories take the scan-matching
 motion by default, since no calibration can fix a slipping wheel (``bridge_outliers``).
 
+The drift picture of the ``monitor`` verb is :func:`render_drift` (:mod:`.drift`); both are
+written by :func:`write_report`.
+
 Only numpy and cv2: this module never imports rclpy.
 """
 from __future__ import annotations
@@ -39,6 +42,7 @@ from odom_laser_calib.core.samples import (  # noqa: F401
 )
 from odom_laser_calib.io.atomic import OutputPathError, expand_path, write_bytes_atomic
 from odom_laser_calib.io.picture.draw import Box, put_text
+from odom_laser_calib.io.picture.drift import DRIFT_IMAGE_SIZE, drift_series, render_drift
 from odom_laser_calib.io.picture.histograms import (
     RESIDUALS,
     draw_histogram,
@@ -66,7 +70,8 @@ from odom_laser_calib.io.picture.trajectories import (
 )
 from odom_laser_calib.io.png_text import png_with_text
 
-__all__ = ['IMAGE_SIZE', 'Trajectories', 'chain_poses', 'chain_segment_starts', 'render_report',
+__all__ = ['DRIFT_IMAGE_SIZE', 'IMAGE_SIZE', 'Trajectories', 'chain_poses',
+           'chain_segment_starts', 'drift_series', 'render_drift', 'render_report',
            'trajectories', 'write_report']
 
 

@@ -1,0 +1,235 @@
+"""The ROS 2 drift monitor node: watches a saved calibration during ordinary driving.
+
+A thin adapter over a :class:`~odom_laser_calib.session.monitor.MonitorSession`, which runs
+the pipeline with the reference calibration (``monitor.reference``) and tests each block of
+samples against it. The inputs are those of :mod:`odom_laser_calib.ros.node` (serialised
+bytes read by :mod:`odom_laser_calib.ros.cdr`, the input watch of
+:mod:`odom_laser_calib.ros.inputs`, the same QoS and one callback group). A timer (steady
+clock) publishes ``/diagnostics`` and, with each new drift state, ``~/drift``
+(:mod:`odom_laser_calib.ros.monitor_results`), and logs each new alarm once; ``~/accept``
+writes the monitor's estimate as a new calibration set (the old one stays) and ``~/reset``
+starts the test afresh.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Any, Callable
+
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState, LaserScan
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from odom_laser_calib.core.drift import DriftState, Reference
+from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.io.atomic import check_file_set_targets
+from odom_laser_calib.io.reference_file import ReferenceFileError, read_reference
+from odom_laser_calib.parameters import (
+    CALIBRATION_ONLY_PARAMETERS,
+    MONITOR_INPUT_PARAMETERS,
+    MONITOR_NODE_NAME,
+    MONITOR_PARAMETERS,
+    build_monitor_configs,
+)
+from odom_laser_calib.ros.conversions import diagnostics_message
+from odom_laser_calib.ros.inputs import InputMonitor
+from odom_laser_calib.ros.monitor_results import DRIFT_QOS, AlarmLog, drift_array
+from odom_laser_calib.ros.node import PUBLISH_PERIOD_S, SCAN_QOS
+from odom_laser_calib.ros.node_parameters import RESULT_NAMES, NodeParameters, shown
+from odom_laser_calib.ros.subscriptions import (
+    LOG_THROTTLE_S,
+    log_to,
+    read_bytes,
+    subscribe_odometry,
+)
+from odom_laser_calib.ros.usage import monitor_usage
+from odom_laser_calib.ros.util import run_node
+from odom_laser_calib.session.monitor import MonitorSession
+
+#: The monitor node's parameters: the inputs' (as the calibration node has them) and its own.
+MONITOR_SPECS = MONITOR_INPUT_PARAMETERS + MONITOR_PARAMETERS
+#: The calibration node's parameters the monitor does not use (and its results): accepted in a
+#: params file shared by both nodes, and ignored.
+CALIBRATION_ONLY = tuple(p.name for p in CALIBRATION_ONLY_PARAMETERS) + RESULT_NAMES
+#: What monitor.reference must be.
+WHAT_TO_GIVE = ("give the calibration.yaml (or its directory) that calibration_node's ~/save "
+                "or 'odom-laser-calib bag' wrote: -p monitor.reference:=PATH, or "
+                'reference:=PATH with the launch file\'s mode:=monitor')
+#: The ignored names the start-up message shows at most.
+SHOWN_IGNORED = 3
+
+
+def load_reference(path: str) -> tuple[Reference, dict[str, Any]]:
+    """The reference calibration and its whole document; ValueError naming
+    ``monitor.reference`` and what to give when it is '' or cannot be read or used."""
+    if not path.strip():
+        raise ValueError(f"monitor.reference is '': the monitor needs a calibration to "
+                         f'compare with; {WHAT_TO_GIVE}')
+    try:
+        return read_reference(path)
+    except ReferenceFileError as exc:
+        text = str(exc)
+        if 'odom-laser-calib bag' not in text:
+            text += f'; {WHAT_TO_GIVE}'
+        raise ValueError(f'monitor.reference {shown(path)}: {text}') from exc
+
+
+class MonitorNode(Node):
+    """``odom_laser_calib_monitor``: see the module docstring and the README's "The monitor
+    node" for the interface."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs['automatically_declare_parameters_from_overrides'] = True  # see NodeParameters
+        super().__init__(MONITOR_NODE_NAME, **kwargs)
+        self._params = NodeParameters(self, MONITOR_SPECS, results=(), ignored=CALIBRATION_ONLY,
+                                      hint='monitor_node --help lists them all')
+        configs, monitor = build_monitor_configs(self._params.values)
+        reference, document = load_reference(monitor.reference)
+        self._odom_cfg, self._node_cfg = configs['odometry'], configs['node']
+        self._session = MonitorSession(configs, monitor, reference, document, threaded=True,
+                                       log=self._log)
+        try:
+            self._check_accept_directory(bool(monitor.output_directory))
+        except ValueError:
+            self._session.stop()
+            raise
+        self._published: DriftState | None = None
+        self._alarms = AlarmLog()
+
+        self._inputs_group = MutuallyExclusiveCallbackGroup()
+        services = MutuallyExclusiveCallbackGroup()
+        self._scan_sub = self.create_subscription(LaserScan, 'scan', self._on_scan_bytes, SCAN_QOS,
+                                                  raw=True, callback_group=self._inputs_group)
+        self._inputs = InputMonitor(
+            self, source=self._odom_cfg.source, mode=self._node_cfg.odometry_reliability,
+            timeout_s=self._node_cfg.input_timeout_s, subscribe_odometry=self._subscribe_odometry,
+            scan_topic=lambda: self._scan_sub.topic_name,
+            received=self._session.received_counts)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._drift_pub = self.create_publisher(Float64MultiArray, '~/drift', DRIFT_QOS)
+        self.create_service(Trigger, '~/accept', self._on_accept, callback_group=services)
+        self.create_service(Trigger, '~/reset', self._on_reset, callback_group=services)
+        # Steady clock: the diagnostics go on (and say what is missing) when no data and no
+        # /clock arrive; they are stamped with the node's clock.
+        self.create_timer(PUBLISH_PERIOD_S, self._on_timer,
+                          callback_group=MutuallyExclusiveCallbackGroup(),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        ignored = self._params.given_ignored
+        if ignored:
+            more = ', …' if len(ignored) > SHOWN_IGNORED else ''
+            self.get_logger().info(
+                f'ignored {len(ignored)} parameters the calibration node uses and the monitor '
+                f'does not ({", ".join(ignored[:SHOWN_IGNORED])}{more})')
+        made = reference.made or 'at an unknown time'
+        self.get_logger().info(
+            f'monitoring against {reference.source} (made {made}) from {self._odom_cfg.source} '
+            f'on {self._odom_sub.topic_name} and scans on {self._scan_sub.topic_name}; '
+            f'~/accept writes into {self._session.output_directory()}')
+
+    @property
+    def session(self) -> MonitorSession:
+        """The monitor this node adapts (for tests and tools)."""
+        return self._session
+
+    _odom_sub = property(lambda self: self._inputs.odometry_subscription)
+
+    def _check_accept_directory(self, given: bool) -> None:
+        """Where ~/accept writes: a ``monitor.output_directory`` it cannot use is refused
+        (ValueError); the reference's directory, when unwritable, is a warning."""
+        directory = self._session.output_directory()
+        try:
+            check_file_set_targets(directory, ())
+        except CalibrationError as exc:  # OutputPathError: the reason, with the path
+            if given:
+                raise ValueError(f'monitor.output_directory {shown(str(directory))}: '
+                                 f'{exc}') from exc
+            self.get_logger().warning(f'~/accept could not write beside the reference: {exc}; '
+                                      'set monitor.output_directory')
+
+    def _subscribe_odometry(self, reliability: str):
+        return subscribe_odometry(self, source=self._odom_cfg.source, reliability=reliability,
+                                  on_odometry=self._on_odom_bytes,
+                                  on_joint_states=self._on_joint_states_bytes,
+                                  group=self._inputs_group)
+
+    def _log(self, level: str, message: str) -> None:
+        log_to(self, level, message)
+
+    def destroy_node(self) -> None:
+        self._session.stop()
+        super().destroy_node()
+
+    # -- inputs: as ros/node.py ------------------------------------------------------------
+    def _on_bytes(self, data: bytes, msg_type: type, stream: str,
+                  handle: Callable[[Any], str]) -> None:
+        msg = read_bytes(data, msg_type, stream=stream, count=self._session.count,
+                         warn=self._warn)
+        if msg is None:
+            return
+        self._inputs.arrived('scan' if stream == 'scan' else 'odometry')
+        self._warn(handle(msg))
+
+    def _on_odom_bytes(self, data: bytes) -> None:
+        self._on_bytes(data, Odometry, 'odom',
+                       lambda msg: self._session.add_odometry_message(msg)[0])
+
+    def _on_joint_states_bytes(self, data: bytes) -> None:
+        self._on_bytes(data, JointState, 'joint_states', self._session.add_joint_state_message)
+
+    def _on_scan_bytes(self, data: bytes) -> None:
+        self._on_bytes(data, LaserScan, 'scan', self._session.add_scan_message)
+
+    def _warn(self, problem: str) -> None:
+        if problem:
+            self.get_logger().warning(problem, throttle_duration_sec=LOG_THROTTLE_S)
+
+    # -- outputs ---------------------------------------------------------------------------
+    def _on_timer(self) -> None:
+        state = self._session.state()  # before the report: the report is of it or newer
+        inputs, problems = self._inputs.watch(frozen=False, throttle_s=LOG_THROTTLE_S)
+        report = self._session.report(inputs=inputs, problems=problems)
+        fqn = self.get_fully_qualified_name()
+        self._diagnostics_pub.publish(diagnostics_message(
+            name=f'{fqn}: drift monitor', hardware_id=fqn,
+            stamp=self.get_clock().now().to_msg(), report=report))
+        if state is not self._published:
+            self._published = state
+            self._drift_pub.publish(drift_array(state))
+        if self._alarms.new(state):
+            self.get_logger().warning(report.summary)
+
+    # -- services --------------------------------------------------------------------------
+    def _on_accept(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        """Write the reference moved by the drift as a new set; monitor against it."""
+        del request
+        result = self._session.accept()
+        response.success, response.message = result.success, result.message
+        if result.success:
+            self.get_logger().info(f'~/accept: {result.message}')
+        return response
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        """Start the test afresh (blocks, CUSUMs, alarms) against the current reference."""
+        del request
+        self._session.reset()
+        response.success = True
+        response.message = (f'the test starts afresh against '
+                            f'{self._session.reference.source}')
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run odom_laser_calib monitor_node``: spun as the calibration node is
+    (:func:`~odom_laser_calib.ros.util.run_node`: the ``executor`` parameter, SIGINT and
+    SIGTERM end it cleanly; bad parameters or a missing reference exit 2)."""
+    return run_node(MonitorNode, name=MONITOR_NODE_NAME, args=args, usage=monitor_usage)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

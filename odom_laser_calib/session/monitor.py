@@ -1,0 +1,202 @@
+"""The drift monitor as a running job, without ROS: what the monitor node and the
+``monitor`` command adapt.
+
+A :class:`MonitorSession` runs the node's pipeline (input checks, keyframes, deskew,
+PL-ICP) with the reference calibration as its prediction and the reference's time offset,
+collecting samples without estimating; each new sample goes to a
+:class:`~odom_laser_calib.core.drift.DriftMonitor`. Memory is bounded: the pipeline keeps
+:data:`MONITOR_MAX_SAMPLES` samples, the monitor its blocks' sums. ``~/accept`` writes the
+reference moved by the drift as a new calibration set (the old one stays) and monitors
+against it from then on.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from odom_laser_calib.config import MonitorConfig
+from odom_laser_calib.core.drift import DriftMonitor, DriftState, Reference
+from odom_laser_calib.core.samples import MotionSample
+from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.io.reference_file import made_from_save_id, write_accepted
+from odom_laser_calib.pipeline.calibrator import Calibrator
+from odom_laser_calib.pipeline.frontend import Logger, no_log
+from odom_laser_calib.session.monitor_status import monitor_status
+from odom_laser_calib.session.status import CalibrationStatus
+
+#: Samples the pipeline keeps: the monitor takes each as it comes, these only bound memory.
+MONITOR_MAX_SAMPLES = 200
+
+
+def monitor_configs(configs: dict[str, Any], reference: Reference,
+                    reference_doc: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """``configs`` (:func:`~odom_laser_calib.parameters.build_configs`) as the monitor runs
+    them: the reference's time offset applied, not estimated; few samples kept; the
+    nominal wheel radius and base of the reference (odometry poses are turned into wheel
+    rotations with them, so they must be those the reference was calibrated with)."""
+    offset = dataclasses.replace(configs['time_offset'], estimate=False,
+                                 initial_s=reference.time_offset_s)
+    node = dataclasses.replace(configs['node'], max_samples=MONITOR_MAX_SAMPLES)
+    odometry = configs['odometry']
+    nominal = (reference_doc or {}).get('nominal')
+    if isinstance(nominal, Mapping):
+        radius, base = nominal.get('wheel_radius'), nominal.get('wheel_base')
+        if isinstance(radius, (int, float)) and isinstance(base, (int, float)) and \
+                radius > 0 and base > 0:
+            odometry = dataclasses.replace(odometry, nominal_wheel_radius_m=float(radius),
+                                           nominal_wheel_base_m=float(base))
+    return {**configs, 'time_offset': offset, 'node': node, 'odometry': odometry}
+
+
+@dataclass(frozen=True)
+class AcceptResult:
+    """``success``, ``message`` (the calibration.yaml written, or why not) and its path."""
+
+    success: bool
+    message: str
+    path: Path | None = None
+
+
+class MonitorSession:
+    """See the module docstring. ``reference_doc`` is the reference's whole calibration.yaml
+    (frames, nominal values: the accepted set keeps them). ``on_state`` is called with each
+    new :class:`DriftState` (in the worker's thread when ``threaded``)."""
+
+    def __init__(self, configs: dict[str, Any], monitor: MonitorConfig, reference: Reference,
+                 reference_doc: Mapping[str, Any] | None = None, *, threaded: bool,
+                 log: Logger = no_log,
+                 on_state: Callable[[DriftState], None] | None = None) -> None:
+        self.config = monitor
+        self._lock = threading.Lock()        # the calibrator's input side
+        self._drift_lock = threading.Lock()  # the monitor and the reference
+        self._reference, self._reference_doc = reference, dict(reference_doc or {})
+        self._drift = DriftMonitor(reference, monitor)
+        self._on_state = on_state
+        self._log = log
+        self.accepted: list[Path] = []
+        #: The start of the first sample [ns] (data time; None before it).
+        self.first_sample_ns: int | None = None
+        self.calibrator = Calibrator(monitor_configs(configs, reference, reference_doc),
+                                     threaded=threaded,
+                                     log=log, initial_params=reference.params,
+                                     periodic_estimates=False, on_sample=self._on_sample)
+
+    def stop(self) -> None:
+        self.calibrator.stop()
+
+    # -- inputs (any thread) ----------------------------------------------------------------
+    def add_odometry_message(self, msg: Any) -> tuple[str, tuple | None]:
+        """A nav_msgs/Odometry: '' or why it was ignored, and the accepted base pose."""
+        with self._lock:
+            problem = self.calibrator.add_odometry_message(msg)
+            return problem, None if problem else self.calibrator.last_odometry_pose
+
+    def add_joint_state_message(self, msg: Any) -> str:
+        with self._lock:
+            return self.calibrator.add_joint_state_message(msg)
+
+    def add_scan_message(self, msg: Any) -> str:
+        with self._lock:
+            return self.calibrator.add_scan_message(msg)
+
+    def add_message(self, msg: Any) -> str:
+        """Any of the three (told apart by their fields, as ``Calibrator.add_message``)."""
+        with self._lock:
+            return self.calibrator.add_message(msg)
+
+    def count(self, reason: str) -> None:
+        with self._lock:
+            self.calibrator.counts[reason] += 1
+
+    def _on_sample(self, sample: MotionSample) -> None:
+        if self.first_sample_ns is None:
+            self.first_sample_ns = sample.start_ns
+        with self._drift_lock:
+            state = self._drift.add(sample)
+        if state is not None and self._on_state is not None:
+            self._on_state(state)
+
+    # -- queries ----------------------------------------------------------------------------
+    @property
+    def reference(self) -> Reference:
+        with self._drift_lock:
+            return self._reference
+
+    def state(self) -> DriftState | None:
+        with self._drift_lock:
+            return self._drift.state()
+
+    def pending_samples(self) -> int:
+        with self._drift_lock:
+            return self._drift.pending_samples
+
+    def received_counts(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self.calibrator.received)
+
+    def all_counts(self) -> dict[str, int]:
+        with self._lock:
+            return self.calibrator.all_counts()
+
+    @property
+    def laser_frame(self) -> str:
+        return self.calibrator.laser_frame
+
+    def wait_idle(self, timeout_s: float) -> bool:
+        """Wait until the queued keyframes are matched (scripts and tests, not executors)."""
+        return self.calibrator.worker.wait_idle(timeout_s)
+
+    def report(self, *, inputs: Mapping[str, str] | None = None,
+               problems: Sequence[str] = ()) -> CalibrationStatus:
+        """The status model (``/diagnostics``, the command's summary)."""
+        with self._drift_lock:
+            state, reference = self._drift.state(), self._reference
+            pending = self._drift.pending_samples
+        return monitor_status(state, reference, self.config, pending_samples=pending,
+                              counts=self.all_counts(), received=self.received_counts(),
+                              inputs=inputs, input_problems=problems,
+                              accepted=self.accepted[-1] if self.accepted else None)
+
+    # -- commands ---------------------------------------------------------------------------
+    def output_directory(self) -> Path:
+        """Where accepted sets go: ``monitor.output_directory``, else beside the reference."""
+        if self.config.output_directory:
+            return Path(os.path.expanduser(self.config.output_directory))
+        return Path(self._reference.source).parent if self._reference.source else Path('.')
+
+    def accept(self) -> AcceptResult:
+        """Write the reference moved by the current drift estimate as a new calibration set
+        and monitor against it from now on. Nothing is lost on failure: the monitor goes on
+        against the old reference."""
+        with self._drift_lock:
+            state, previous = self._drift.state(), self._reference
+            if state is None:
+                return AcceptResult(False, 'nothing to accept yet: no block of driving has '
+                                    f'been tested ({self._drift.pending_samples} samples '
+                                    f'pending, a block needs {self.config.block_s:g} s)')
+            accepted = self._drift.accepted()
+            directory = self.output_directory()
+            try:
+                path = write_accepted(directory, accepted, previous, state,
+                                      self._reference_doc)
+            except CalibrationError as exc:
+                return AcceptResult(False, f'not accepted: {exc}; still monitoring against '
+                                    f'{previous.source}')
+            accepted = dataclasses.replace(accepted, source=str(path),
+                                           save_id=path.parent.name,
+                                           made=made_from_save_id(path.parent.name))
+            self._reference = accepted
+            self._drift = DriftMonitor(accepted, self.config)
+            self.accepted.append(path)
+        return AcceptResult(True, f'wrote {path} (the previous calibration '
+                            f'{previous.source} is kept); monitoring against it now', path)
+
+    def reset(self) -> None:
+        """Start the test afresh against the current reference (blocks, CUSUMs, alarms)."""
+        with self._drift_lock:
+            self._drift = DriftMonitor(self._reference, self.config)
+

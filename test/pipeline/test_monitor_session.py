@@ -1,0 +1,172 @@
+"""The drift monitor's session (session/monitor.py) over a simulated navigation drive: its
+status against a right and a wrong reference, accepting a new calibration set, and the
+reference file's errors."""
+from __future__ import annotations
+
+import math
+import os
+import re
+
+import numpy as np
+import pytest
+import yaml
+
+from odom_laser_calib.config import MonitorConfig
+from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.io.reference_file import ReferenceFileError, read_reference
+from odom_laser_calib.parameters import build_configs
+from odom_laser_calib.session.monitor import MonitorSession, monitor_configs
+from odom_laser_calib.session.status import ERROR, OK
+from odom_laser_calib.sim.config import SimConfig
+from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, iter_events
+
+DRIVE_S = 240.0
+SIM = SimConfig(seed=4, driver='navigation')
+TRUTH = np.array([SIM.truth()[n] for n in PARAM_NAMES])
+#: The reference's σ per parameter [m, m, m, m, m, rad]: a good calibration.
+REFERENCE_STD = np.array([5e-5, 5e-5, 3e-4, 1e-3, 1e-3, math.radians(0.05)])
+#: Blocks short enough that a 4-minute drive has several.
+MONITOR = MonitorConfig(block_s=20.0, min_block_samples=5)
+#: The wrong reference's laser yaw error [rad].
+YAW_ERROR_RAD = math.radians(2.0)
+#: The drift estimate is within this many σ of the truth.
+Z_TOLERANCE = 4.0
+
+
+def _document(params: np.ndarray) -> dict:
+    doc = {n: float(v) for n, v in zip(PARAM_NAMES, params)}
+    doc['covariance'] = np.diag(REFERENCE_STD ** 2).tolist()
+    doc['save_id'] = '20261201T100000Z-abcdef'
+    doc['frames'] = {'base': 'base_link', 'laser': 'laser'}
+    doc['nominal'] = {'wheel_radius': SIM.nominal_wheel_radius_m,
+                      'wheel_base': SIM.nominal_wheel_base_m}
+    return doc
+
+
+def _write(path, params: np.ndarray):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(_document(params)))
+    return path
+
+
+@pytest.fixture(scope='module')
+def events():
+    return list(iter_events(DRIVE_S, SIM))
+
+
+def _monitor(events, path) -> MonitorSession:
+    reference, doc = read_reference(path)
+    session = MonitorSession(build_configs({}), MONITOR, reference, doc, threaded=False)
+    for ev in events:
+        if isinstance(ev, OdomEvent):
+            session.calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
+        elif isinstance(ev, ScanEvent):
+            session.calibrator.add_scan(ev.scan)
+    return session
+
+
+@pytest.fixture(scope='module')
+def right(events, tmp_path_factory):
+    path = _write(tmp_path_factory.mktemp('right') / 'calibration.yaml', TRUTH)
+    return _monitor(events, path)
+
+
+@pytest.fixture(scope='module')
+def wrong(events, tmp_path_factory):
+    params = TRUTH.copy()
+    params[5] += YAW_ERROR_RAD
+    path = _write(tmp_path_factory.mktemp('wrong') / 'cal' / 'calibration.yaml', params)
+    return _monitor(events, path)
+
+
+def test_the_right_reference_is_ok_and_the_drift_is_zero_within_sigma(right):
+    state = right.state()
+    assert state is not None and state.blocks >= 5 and not state.alarms
+    for p in state.parameters:
+        assert abs(p.change) < Z_TOLERANCE * p.std, (p.name, p.change / p.std)
+    report = right.report()
+    assert report.level == OK and report.state == 'monitoring'
+    assert '2026-12-01 10:00 UTC' in report.summary
+
+
+def test_a_wrong_laser_yaw_is_found_named_and_measured(wrong):
+    state = wrong.state()
+    assert [a.name for a in state.alarms] == ['laser_yaw']
+    yaw = state.parameters[5]
+    assert yaw.alarm.sign == -1
+    assert abs(yaw.change + YAW_ERROR_RAD) < Z_TOLERANCE * yaw.std
+    report = wrong.report()
+    # 2° is eight design sizes: beyond error_factor (4), an ERROR.
+    assert report.level == ERROR and report.state == 'drift'
+    said = re.search(r'laser yaw ([-+]\d+\.\d+)° since', report.summary)
+    assert said and abs(math.radians(float(said.group(1))) + YAW_ERROR_RAD) < \
+        Z_TOLERANCE * yaw.std, report.summary
+    assert 'mount' in report.summary
+    assert 'calibration of 2026-12-01 10:00 UTC' in report.summary
+
+
+def test_accepting_writes_a_new_set_and_keeps_the_old(wrong):
+    old = wrong.reference
+    before = open(old.source).read()
+    answer = wrong.accept()
+    assert answer.success, answer.message
+    assert open(old.source).read() == before
+    assert str(answer.path.parent.parent) == os.path.dirname(old.source)
+    new, doc = read_reference(answer.path)
+    assert abs(new.params[5] - TRUTH[5]) < Z_TOLERANCE * math.sqrt(new.covariance[5, 5])
+    assert doc['monitor']['previous']['file'] == old.source
+    assert wrong.reference.source == str(answer.path)
+    assert wrong.state() is None  # monitoring afresh against the new set
+    assert 'last_accepted' in dict(wrong.report().values)
+
+
+def test_accepting_before_a_block_or_into_an_unwritable_place_fails_and_goes_on(
+        right, tmp_path):
+    fresh = MonitorSession(build_configs({}), MONITOR, right.reference, threaded=False)
+    answer = fresh.accept()
+    assert not answer.success and 'no block' in answer.message
+    blocked = tmp_path / 'file'
+    blocked.write_text('x')
+    stuck = MonitorSession(build_configs({}), MonitorConfig(
+        block_s=20.0, min_block_samples=5, output_directory=str(blocked / 'sub')),
+        right.reference, threaded=False)
+    stuck._drift = right._drift  # the state of the drive, without driving it again
+    answer = stuck.accept()
+    assert not answer.success and 'still monitoring' in answer.message
+    assert stuck.state() is not None and stuck.reference is right.reference
+
+
+def test_the_monitor_takes_the_reference_s_time_offset_and_nominal_values(right):
+    reference, doc = right.reference, {'nominal': {'wheel_radius': 0.07, 'wheel_base': 0.5}}
+    configs = monitor_configs(build_configs({}), reference, doc)
+    assert configs['time_offset'].estimate is False
+    assert configs['time_offset'].initial_s == reference.time_offset_s
+    assert configs['odometry'].nominal_wheel_radius_m == 0.07
+    assert configs['odometry'].nominal_wheel_base_m == 0.5
+
+
+@pytest.mark.parametrize('content, words', [
+    (None, 'cannot read'),
+    ('a: [', 'not valid YAML'),
+    ('- 1\n- 2\n', 'not a calibration.yaml'),
+    ('wheel_radius_left: 0.05\n', 'wheel_radius_right'),
+])
+def test_a_bad_reference_file_says_what_is_wrong(tmp_path, content, words):
+    path = tmp_path / 'calibration.yaml'
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(ReferenceFileError, match=words):
+        read_reference(path)
+
+
+def test_a_reference_with_a_negative_radius_or_a_bad_covariance_is_refused(tmp_path):
+    doc = _document(TRUTH)
+    doc['wheel_radius_left'] = -0.05
+    (tmp_path / 'calibration.yaml').write_text(yaml.safe_dump(doc))
+    with pytest.raises(ReferenceFileError, match='positive'):
+        read_reference(tmp_path)  # a directory: its calibration.yaml
+    doc = _document(TRUTH)
+    doc['covariance'] = [[1.0, 2.0]]
+    (tmp_path / 'calibration.yaml').write_text(yaml.safe_dump(doc))
+    with pytest.raises(ReferenceFileError, match='6x6'):
+        read_reference(tmp_path)
