@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -27,7 +25,7 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_node import play_at_real_time, rss_mb  # noqa: E402
+from bench_node import rss_mb, run_and_play  # noqa: E402
 
 from odom_laser_calib.core.likelihood import PARAM_NAMES  # noqa: E402
 from odom_laser_calib.io.reference_file import read_reference  # noqa: E402
@@ -58,43 +56,16 @@ def _rss_of(pid: int) -> float:
 
 
 def cpu_end_to_end(seconds: float, domain_id: int) -> None:
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-
-    from odom_laser_calib.sim.node import StreamPublisher
-
     cfg = SimConfig(**LIDAR_270_40HZ, odom_rate_hz=100.0, driver='navigation', seed=5)
     events = [e for e in generate(seconds, cfg) if isinstance(e, (OdomEvent, ScanEvent))]
     reference = write_reference(cfg, Path(tempfile.mkdtemp(prefix='bench_monitor_')))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     exe = Path(sys.prefix) / 'lib' / 'odom_laser_calib' / 'monitor_node'
     cmd = [str(exe)] if exe.is_file() else [sys.executable, '-m',
                                             'odom_laser_calib.ros.monitor_node']
     cmd += ['--ros-args', '-p', f'monitor.reference:={reference}']
-    node = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    driver = Node('bench_driver', context=context)
-    publisher = StreamPublisher(driver, odometry_source='odom')
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(driver)
-    try:
-        rss: list[float] = []
-        cpu, wall = play_at_real_time(publisher, executor, events, node.pid,
-                                      started=lambda: rss.append(_rss_of(node.pid)))
-        rss0, rss1 = rss[0], _rss_of(node.pid)
-    finally:
-        node.terminate()
-        try:
-            node.wait(10)
-        except subprocess.TimeoutExpired:
-            node.kill()
-            node.wait()
-        driver.destroy_node()
-        rclpy.try_shutdown(context=context)
+    rss: list[float] = []  # after start-up, and at the end of the playback
+    cpu, wall = run_and_play(cmd, events, domain_id, observe=lambda pid: rss.append(_rss_of(pid)))
+    rss0, rss1 = rss
     print(f'end to end over DDS, monitor_node: {len(events)} messages ({seconds:.0f} s of '
           f'40 Hz x 1081-beam scans and 100 Hz odometry, navigation driving, at 1x)')
     print(f'  node process CPU {cpu:.2f} s in {wall:.1f} s: {100 * cpu / seconds:.2f} % of one '

@@ -156,20 +156,18 @@ def play_at_real_time(publisher, executor, events: list, pid: int, *,
     return _process_cpu_s(pid) - cpu0, time.monotonic() - wall0
 
 
-def cpu_end_to_end(events: list, seconds: float, domain_id: int, *, floor: str = '') -> None:
+def run_and_play(cmd: list[str], events: list, domain_id: int, *,
+                 observe=None) -> tuple[float, float]:
+    """Start the node ``cmd`` in a process of its own on ``domain_id``, play ``events`` to
+    it from a driver node in this process (:func:`play_at_real_time`), stop both; the node
+    process's CPU time [s] and the wall time [s] over the playback. ``observe(pid)`` runs
+    just before and just after the playback."""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
     from odom_laser_calib.sim.node import StreamPublisher
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    exe = Path(sys.prefix) / 'lib' / 'odom_laser_calib' / 'calibration_node'
-    cmd = [str(exe)] if exe.is_file() else [sys.executable, '-m', 'odom_laser_calib.ros.node']
-    if os.environ.get('OLC_BENCH_NODE'):
-        cmd = os.environ['OLC_BENCH_NODE'].split()
-    cmd += ['--ros-args', '-p', f'output.directory:={tempfile.mkdtemp(prefix="bench_node_")}']
-    if floor:
-        cmd = [sys.executable, __file__, '--serve-floor', floor]
     node = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
@@ -178,7 +176,12 @@ def cpu_end_to_end(events: list, seconds: float, domain_id: int, *, floor: str =
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(driver)
     try:
-        cpu, wall = play_at_real_time(publisher, executor, events, node.pid)
+        played = play_at_real_time(
+            publisher, executor, events, node.pid,
+            started=None if observe is None else lambda: observe(node.pid))
+        if observe is not None:
+            observe(node.pid)
+        return played
     finally:
         node.terminate()
         try:
@@ -188,6 +191,17 @@ def cpu_end_to_end(events: list, seconds: float, domain_id: int, *, floor: str =
             node.wait()
         driver.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def cpu_end_to_end(events: list, seconds: float, domain_id: int, *, floor: str = '') -> None:
+    exe = Path(sys.prefix) / 'lib' / 'odom_laser_calib' / 'calibration_node'
+    cmd = [str(exe)] if exe.is_file() else [sys.executable, '-m', 'odom_laser_calib.ros.node']
+    if os.environ.get('OLC_BENCH_NODE'):
+        cmd = os.environ['OLC_BENCH_NODE'].split()
+    cmd += ['--ros-args', '-p', f'output.directory:={tempfile.mkdtemp(prefix="bench_node_")}']
+    if floor:
+        cmd = [sys.executable, __file__, '--serve-floor', floor]
+    cpu, wall = run_and_play(cmd, events, domain_id)
     what = f'a node that only subscribes ({floor})' if floor else 'calibration_node'
     print(f'end to end over DDS, {what}: {len(events)} messages ({seconds:.0f} s of data at 1x)')
     print(f'  node process CPU {cpu:.2f} s in {wall:.1f} s: {cpu / seconds:.3f} s per second of '

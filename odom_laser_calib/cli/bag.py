@@ -20,13 +20,15 @@ import dataclasses
 import sys
 import time
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Callable, TextIO, TypeVar
 
 from odom_laser_calib.cli.args import add_bag_input_options, non_negative_int, positive_float
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.errors import CalibrationError, ImplausibleResultError
 from odom_laser_calib.io.report import format_result
 from odom_laser_calib.parameters import build_configs
+
+T = TypeVar('T')
 
 EXIT_OK = 0
 #: Least wall time between progress updates on a terminal [s].
@@ -68,6 +70,22 @@ class ProgressBar:
         self._stream.flush()
         self._text = ''
 
+
+
+def read_with_progress(args: argparse.Namespace, prog: str, read: Callable[[Any], T]) -> T:
+    """``read(progress)`` over ``args.path`` with a progress bar (unless
+    ``args.no_progress``); on a CalibrationError the notes it carries (what was read and
+    collected) go to stderr, named ``prog``, and it is raised on."""
+    bar = ProgressBar(f'reading {args.path}', enabled=not args.no_progress)
+    try:
+        result = read(bar.update)
+    except CalibrationError as exc:
+        bar.finish()
+        for note in getattr(exc, '__notes__', ()):
+            print(f'{prog}: {note}', file=sys.stderr)
+        raise
+    bar.finish()
+    return result
 
 def add_arguments(subparsers: Any) -> None:
     """Register ``bag`` and ``simulate-bag``."""
@@ -126,18 +144,9 @@ def run_bag(args: argparse.Namespace) -> int:
 
     configs = _configs(args)
     source = configs['odometry'].source
-    bar = ProgressBar(f'reading {args.path}', enabled=not args.no_progress)
-    try:
-        run = calibrate_bag(args.path, configs, odom_topic=args.odom_topic,
-                            scan_topic=args.scan_topic,
-                            joint_states_topic=args.joint_states_topic or '/joint_states',
-                            progress=bar.update)
-    except CalibrationError as exc:
-        bar.finish()
-        for note in getattr(exc, '__notes__', ()):  # what was read and collected
-            print(f'odom-laser-calib bag: {note}', file=sys.stderr)
-        raise
-    bar.finish()
+    run = read_with_progress(args, 'odom-laser-calib bag', lambda progress: calibrate_bag(
+        args.path, configs, odom_topic=args.odom_topic, scan_topic=args.scan_topic,
+        joint_states_topic=args.joint_states_topic or '/joint_states', progress=progress))
     truth = read_truth(args.path)
     truth_list = None if truth is None or any(n not in truth for n in PARAM_NAMES) \
         else [truth[n] for n in PARAM_NAMES]

@@ -22,10 +22,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from odom_laser_calib.cli.args import add_bag_input_options
-from odom_laser_calib.cli.bag import ProgressBar
+from odom_laser_calib.cli.bag import read_with_progress
 from odom_laser_calib.config import MonitorConfig
 from odom_laser_calib.core.drift import Alarm, DriftState, Reference, alarm_threshold
-from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.session.monitor_status import CAUSES, change_text
 
 EXIT_OK, EXIT_TOO_SHORT, EXIT_BAD_INPUT, EXIT_DRIFT = 0, 1, 2, 3
@@ -205,18 +204,10 @@ def run_monitor(args: argparse.Namespace) -> int:
                                  "calibration.yaml (a file that ~/save or 'odom-laser-calib "
                                  "bag' wrote), or monitor.reference in the params file")
     reference, reference_doc = read_reference(reference_path)
-    bar = ProgressBar(f'reading {args.path}', enabled=not args.no_progress)
-    try:
-        run = monitor_bag(args.path, configs, monitor, reference, reference_doc,
-                          odom_topic=args.odom_topic, scan_topic=args.scan_topic,
-                          joint_states_topic=args.joint_states_topic or '/joint_states',
-                          progress=bar.update)
-    except CalibrationError as exc:
-        bar.finish()
-        for note in getattr(exc, '__notes__', ()):  # what was read and collected
-            print(f'{PROG}: {note}', file=sys.stderr)
-        raise
-    bar.finish()
+    run = read_with_progress(args, PROG, lambda progress: monitor_bag(
+        args.path, configs, monitor, reference, reference_doc, odom_topic=args.odom_topic,
+        scan_topic=args.scan_topic,
+        joint_states_topic=args.joint_states_topic or '/joint_states', progress=progress))
     for line in design_lines(reference, monitor):
         print(line)
     read = ', '.join(f'{topic} {n}' for topic, n in run.messages.items())

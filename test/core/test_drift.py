@@ -43,6 +43,18 @@ def _reference(rng: np.random.Generator, *, std_design: float = REFERENCE_STD_DE
                      source='test', made='2026-12-01 10:00 UTC')
 
 
+def _feed(monitor: DriftMonitor, samples, start_s: int) -> list:
+    """``samples`` (a draw) into ``monitor``, shifted to start at ``start_s`` of data time;
+    the states of the blocks they closed."""
+    states = []
+    for s in samples.to_list():
+        state = monitor.add(MotionSample(s.wheel_steps, s.laser_motion,
+                                         start_ns=start_s * 1_000_000_000 + s.start_ns))
+        if state is not None:
+            states.append(state)
+    return states
+
+
 def _run(seed: int, duration_s: float, *, change: tuple[int, float] | None = None,
          at_s: float = 0.0, kinds: tuple[str, ...] = NAVIGATION,
          reference: Reference | None = None, config: MonitorConfig = CONFIG):
@@ -56,11 +68,7 @@ def _run(seed: int, duration_s: float, *, change: tuple[int, float] | None = Non
             params[change[0]] += change[1]
         chunk = draw(rng, CHUNK, params=params, kinds=kinds, noise_std=NOISE,
                      outlier_fraction=0.02)
-        for s in chunk.samples.to_list():
-            state = monitor.add(MotionSample(s.wheel_steps, s.laser_motion,
-                                             start_ns=t0 * 1_000_000_000 + s.start_ns))
-            if state is not None:
-                states.append(state)
+        states += _feed(monitor, chunk.samples, t0)
     return monitor, states
 
 
@@ -216,11 +224,7 @@ def test_samples_of_a_changed_robot_are_not_taken_for_outliers():
         params[0] *= 1.0 + size
         chunk = draw(rng, CHUNK, params=params, kinds=NAVIGATION, noise_std=quiet,
                      max_sub_steps=8)
-        for s in chunk.samples.to_list():
-            state = monitor.add(MotionSample(s.wheel_steps, s.laser_motion,
-                                             start_ns=t0 * 1_000_000_000 + s.start_ns))
-            if state is not None:
-                states.append(state)
+        states += _feed(monitor, chunk.samples, t0)
     before = next(s.outliers for s in states if s.stamp_ns * 1e-9 > CHUNK - CONFIG.block_s)
     assert states[-1].outliers - before < 0.02 * (states[-1].samples - CHUNK)
     assert [a.name for a in states[-1].alarms] == ['wheel_radius_left']
@@ -243,11 +247,7 @@ def test_a_slow_ramp_is_found_early_and_blamed_on_its_parameter_alone():
         params[0] *= 1.0 + rate_per_s * max(0.0, t0 - ramp_start_s)
         chunk = draw(rng, 60, params=params, kinds=NAVIGATION, noise_std=noise,
                      outlier_fraction=0.02)
-        for s in chunk.samples.to_list():
-            state = monitor.add(MotionSample(s.wheel_steps, s.laser_motion,
-                                             start_ns=t0 * 1_000_000_000 + s.start_ns))
-            if state is not None:
-                states.append(state)
+        states += _feed(monitor, chunk.samples, t0)
     alarms = {a.name: a for s in states for a in s.alarms}
     assert set(alarms) == {'wheel_radius_left'}
     reached = -rate_per_s * (alarms['wheel_radius_left'].detected_ns * 1e-9 - ramp_start_s)
