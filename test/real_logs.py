@@ -16,6 +16,7 @@ so far in the file, at least 1 ns after the previous message (see :func:`_record
 from __future__ import annotations
 
 import bz2
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -144,24 +145,146 @@ def _record_times(stamps_ns: np.ndarray) -> np.ndarray:
     return out
 
 
-def write_carmen_bag(clf_bz2_path: Path, bag_dir: Path, *, start_s: float | None = None,
-                     end_s: float | None = None, odometry: str = 'odom') -> Path:
-    """A Radish CARMEN log as a new bag ``bag_dir``: /odom (frame odom → base_link, the ODOM
-    pose) and /scan (frame laser, n beams from −90° to +90°, range_max 50 m), stamped with the
-    logger timestamp plus the log's constant ipc − logger difference (so that no stamp is 0,
-    which ROS reads as unset; both timestamps differ by a constant in these logs) and
-    recorded at :func:`_record_times`. ``start_s``/``end_s``: only messages stamped that long
-    after the first. ``odometry='flaser'``: /odom from the odometry pose each FLASER line
-    carries, at the scan's own stamp, instead of the ODOM lines: the pairing the robot made
-    when it logged the scan, whatever the stamps (the Intel log's are bursts of arrival
-    times)."""
+@dataclass(frozen=True)
+class CarmenRecord:
+    """One message of a CARMEN log: an odometry pose (``pose`` (x [m], y [m], θ [rad])) or a
+    scan (``ranges_m``, from ``angle_min_rad`` every ``angle_increment_rad``), stamped
+    ``stamp_ns`` (the logger timestamp plus the log's constant ipc − logger difference, so
+    that no stamp is 0, which ROS reads as unset)."""
+
+    stamp_ns: int
+    pose: tuple[float, float, float] | None = None
+    ranges_m: np.ndarray | None = None
+    angle_min_rad: float = -math.pi / 2
+    angle_increment_rad: float = 0.0
+
+    @property
+    def is_scan(self) -> bool:
+        return self.ranges_m is not None
+
+
+def carmen_records(clf_bz2_path: Path, *, odometry: str = 'odom') -> list[CarmenRecord]:
+    """The ODOM and FLASER lines as records, in file order. ``odometry='flaser'``: instead of
+    the ODOM lines, the odometry pose each FLASER line carries, at the scan's own stamp (the
+    pairing the robot made when it logged the scan), just before its scan."""
     lines = carmen_lines(clf_bz2_path)
-    if odometry == 'flaser':
-        lines = [w for w in lines if w[0] == 'FLASER']
-        lines = [w2 for w in lines for w2 in (['ODOM'] + w[5 + int(w[1]):8 + int(w[1])]
-                                              + w[-3:], w)]
     epoch_s = float(lines[0][-3]) - float(lines[0][-1])
-    stamps_ns = np.array([int(round((float(w[-1]) + epoch_s) * 1e9)) for w in lines])
+    out = []
+    for w in lines:
+        stamp = int(round((float(w[-1]) + epoch_s) * 1e9))
+        if w[0] == 'ODOM':
+            if odometry == 'odom':
+                out.append(CarmenRecord(stamp, pose=tuple(float(v) for v in w[1:4])))
+            continue
+        n = int(w[1])
+        if odometry == 'flaser':
+            out.append(CarmenRecord(stamp, pose=tuple(float(v) for v in w[5 + n:8 + n])))
+        out.append(CarmenRecord(stamp, ranges_m=np.array(w[2:2 + n], dtype=np.float64),
+                                angle_increment_rad=math.pi / (n - 1)))
+    return out
+
+
+#: Event-triggered logging: a FLASER line (with its odometry) is written once the robot moved
+#: this far or turned this much since the last line written [m, rad].
+EVENT_TRANSLATION_M, EVENT_ROTATION_RAD = 0.2, math.radians(5.0)
+
+
+def by_motion(records: list[CarmenRecord]) -> list[CarmenRecord]:
+    """Records with odometry of each scan (``odometry='flaser'``) as an event-triggered
+    logger writes them: a scan and its pose only once the pose moved
+    :data:`EVENT_TRANSLATION_M` or turned :data:`EVENT_ROTATION_RAD` since the last one
+    kept; nothing while the robot stands."""
+    out: list[CarmenRecord] = []
+    last = None
+    for odom, scan in zip(records[::2], records[1::2]):
+        x, y, th = odom.pose
+        if last is not None and math.hypot(x - last[0], y - last[1]) < EVENT_TRANSLATION_M \
+                and abs(math.remainder(th - last[2], 2 * math.pi)) < EVENT_ROTATION_RAD:
+            continue
+        last = odom.pose
+        out += [odom, scan]
+    return out
+
+
+#: An interlacing scanner (a SICK LMS at 0.25°): 1° between beams, four sweeps starting a
+#: quarter of a degree apart, the first of 181 beams, the others of 180 [rad].
+INTERLACE_STARTS_RAD = tuple(math.radians(-90.0 + 0.25 * k) for k in range(4))
+INTERLACE_INCREMENT_RAD = math.radians(1.0)
+#: Neighbouring readings farther apart than this are not one surface: no reading is
+#: interpolated between them (the nearer in angle is taken) [m].
+INTERLACE_SURFACE_M = 0.05
+
+
+def interlaced(records: list[CarmenRecord]) -> list[CarmenRecord]:
+    """Every scan resampled onto the grid of an interlacing scanner, the k-th scan onto
+    start angle ``INTERLACE_STARTS_RAD[k % 4]``: linearly between the two readings around a
+    beam where they lie on one surface, else the reading nearer in angle."""
+    out, k = [], 0
+    for r in records:
+        if not r.is_scan:
+            out.append(r)
+            continue
+        start = INTERLACE_STARTS_RAD[k % 4]
+        n = 181 if k % 4 == 0 else 180
+        k += 1
+        angles = start + INTERLACE_INCREMENT_RAD * np.arange(n)
+        u = (angles - r.angle_min_rad) / r.angle_increment_rad
+        i = np.clip(np.floor(u).astype(int), 0, r.ranges_m.size - 2)
+        w = u - i
+        a, b = r.ranges_m[i], r.ranges_m[i + 1]
+        ranges = np.where(np.abs(a - b) <= INTERLACE_SURFACE_M, a + w * (b - a),
+                          np.where(w < 0.5, a, b))
+        out.append(CarmenRecord(r.stamp_ns, ranges_m=ranges, angle_min_rad=start,
+                                angle_increment_rad=INTERLACE_INCREMENT_RAD))
+    return out
+
+
+#: A logger that writes each scan in the tick of an odometry message stamps it this long
+#: after that message's line [ns].
+LOGGER_TICK_NS = 200_000
+
+
+def logger_order(records: list[CarmenRecord]) -> list[CarmenRecord]:
+    """Each scan stamped :data:`LOGGER_TICK_NS` after the odometry message nearest its own
+    stamp (one more tick for each scan already written after that message), as one logger
+    that writes both streams in its ticks stamps them."""
+    odom = np.array([r.stamp_ns for r in records if not r.is_scan])
+    used: dict[int, int] = {}
+    out = []
+    for r in records:
+        if r.is_scan:
+            i = int(np.argmin(np.abs(odom - r.stamp_ns)))
+            used[i] = used.get(i, 0) + 1
+            r = dataclasses.replace(r, stamp_ns=int(odom[i]) + used[i] * LOGGER_TICK_NS)
+        out.append(r)
+    return sorted(out, key=lambda r: r.stamp_ns)
+
+
+def jittered(records: list[CarmenRecord], *, seed: int = 0) -> list[CarmenRecord]:
+    """Each scan's stamp moved by −1, 0 or +1 median odometry periods at random, as a
+    driver that pairs a scan with a neighbouring odometry message and takes its time; the
+    records in stamp order."""
+    odom = np.array([r.stamp_ns for r in records if not r.is_scan])
+    period = int(np.median(np.diff(odom)))
+    rng = np.random.default_rng(seed)
+    out = [dataclasses.replace(r, stamp_ns=r.stamp_ns + int(rng.integers(-1, 2)) * period)
+           if r.is_scan else r for r in records]
+    return sorted(out, key=lambda r: r.stamp_ns)
+
+
+def write_carmen_bag(clf_bz2_path: Path, bag_dir: Path, *, start_s: float | None = None,
+                     end_s: float | None = None, odometry: str = 'odom',
+                     derive: Callable[[list[CarmenRecord]], list[CarmenRecord]] | None = None
+                     ) -> Path:
+    """A Radish CARMEN log as a new bag ``bag_dir``: /odom (frame odom → base_link, the
+    records' poses) and /scan (frame laser, range_max 50 m) from :func:`carmen_records`
+    (``odometry``), changed by ``derive`` (e.g. :func:`by_motion`), recorded at
+    :func:`_record_times`. ``start_s``/``end_s``: only messages stamped that long after the
+    first."""
+    records = carmen_records(clf_bz2_path, odometry=odometry)
+    if derive is not None:
+        records = derive(records)
+    stamps_ns = np.array([r.stamp_ns for r in records])
     record_ns = _record_times(stamps_ns)
     keep = _window(stamps_ns, start_s, end_s)
     ts = _typestore()
@@ -170,29 +293,28 @@ def write_carmen_bag(clf_bz2_path: Path, bag_dir: Path, *, start_s: float | None
     vec = t['geometry_msgs/msg/Vector3']
 
     def messages() -> Iterator[tuple[str, int, Any]]:
-        for w, stamp, record, kept in zip(lines, stamps_ns, record_ns, keep):
+        for r, record, kept in zip(records, record_ns, keep):
             if not kept:
                 continue
-            if w[0] == 'ODOM':
-                x, y, th = (float(v) for v in w[1:4])
-                pose = t['geometry_msgs/msg/Pose'](
-                    position=t['geometry_msgs/msg/Point'](x=x, y=y, z=0.0),
-                    orientation=t['geometry_msgs/msg/Quaternion'](
-                        x=0.0, y=0.0, z=math.sin(0.5 * th), w=math.cos(0.5 * th)))
-                twist = t['geometry_msgs/msg/Twist'](linear=vec(x=0.0, y=0.0, z=0.0),
-                                                     angular=vec(x=0.0, y=0.0, z=0.0))
-                yield ODOM_TOPIC, record, t[ODOMETRY_TYPE](
-                    header=_stamp(ts, stamp, 'odom'), child_frame_id='base_link',
-                    pose=t['geometry_msgs/msg/PoseWithCovariance'](pose=pose, covariance=zeros36),
-                    twist=t['geometry_msgs/msg/TwistWithCovariance'](twist=twist,
-                                                                    covariance=zeros36))
-            else:
-                n = int(w[1])
+            if r.is_scan:
                 yield SCAN_TOPIC, record, _laser_scan(
-                    ts, stamp, np.array(w[2:2 + n], dtype=np.float64), angle_min=-math.pi / 2,
-                    angle_increment=math.pi / (n - 1), time_increment=0.0,
+                    ts, r.stamp_ns, r.ranges_m, angle_min=r.angle_min_rad,
+                    angle_increment=r.angle_increment_rad, time_increment=0.0,
                     scan_time=CARMEN_SCAN_TIME_S, range_min=CARMEN_RANGE_MIN_M,
                     range_max=CARMEN_RANGE_MAX_M)
+                continue
+            x, y, th = r.pose
+            pose = t['geometry_msgs/msg/Pose'](
+                position=t['geometry_msgs/msg/Point'](x=x, y=y, z=0.0),
+                orientation=t['geometry_msgs/msg/Quaternion'](
+                    x=0.0, y=0.0, z=math.sin(0.5 * th), w=math.cos(0.5 * th)))
+            twist = t['geometry_msgs/msg/Twist'](linear=vec(x=0.0, y=0.0, z=0.0),
+                                                 angular=vec(x=0.0, y=0.0, z=0.0))
+            yield ODOM_TOPIC, record, t[ODOMETRY_TYPE](
+                header=_stamp(ts, r.stamp_ns, 'odom'), child_frame_id='base_link',
+                pose=t['geometry_msgs/msg/PoseWithCovariance'](pose=pose, covariance=zeros36),
+                twist=t['geometry_msgs/msg/TwistWithCovariance'](twist=twist,
+                                                                covariance=zeros36))
 
     return _write(Path(bag_dir), {ODOM_TOPIC: ODOMETRY_TYPE, SCAN_TOPIC: LASER_SCAN_TYPE},
                   messages(), ts)
@@ -250,15 +372,29 @@ class RealLog:
         return self.writer(self.path, bag_dir, **window)
 
 
+def _carmen(**options: Any) -> Callable[..., Path]:
+    return functools.partial(write_carmen_bag, **options)
+
+
 REAL_LOGS: dict[str, RealLog] = {
     'rover1': RealLog('mines-rover-exp1.dat', write_rover_bag, 'rover'),
     'rover2': RealLog('mines-rover-exp2.dat', write_rover_bag, 'rover'),
     'aces': RealLog('aces-raw.clf.bz2', write_carmen_bag, 'carmen'),
     'intel': RealLog('intel-raw.clf.bz2', write_carmen_bag, 'carmen'),
-    'intel-flaser': RealLog('intel-raw.clf.bz2', functools.partial(write_carmen_bag,
-                                                                  odometry='flaser'),
-                            'carmen-flaser'),
+    'intel-flaser': RealLog('intel-raw.clf.bz2', _carmen(odometry='flaser'), 'carmen-flaser'),
 }
+#: Cases derived from the recordings for what real timing does (issue 24): odometry only in
+#: the scans' lines, event-triggered logging, an interlacing scanner, one logger's ticks,
+#: scans paired with a neighbouring odometry message.
+DERIVED_LOGS: dict[str, RealLog] = {
+    'aces-flaser': RealLog('aces-raw.clf.bz2', _carmen(odometry='flaser'), 'carmen'),
+    'intel-events': RealLog('intel-raw.clf.bz2', _carmen(odometry='flaser', derive=by_motion),
+                            'carmen'),
+    'aces-interlaced': RealLog('aces-raw.clf.bz2', _carmen(derive=interlaced), 'carmen'),
+    'aces-logger': RealLog('aces-raw.clf.bz2', _carmen(derive=logger_order), 'carmen'),
+    'aces-jitter': RealLog('aces-raw.clf.bz2', _carmen(derive=jittered), 'carmen'),
+}
+REAL_LOGS.update(DERIVED_LOGS)
 
 
 def skip_reason(name: str) -> str:
