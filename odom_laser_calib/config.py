@@ -269,7 +269,7 @@ class TimeOffsetConfig:
     #: Grid of the odometry kept around the ends of samples [s].
     edge_step_s: float = 0.005
     #: Grid of the profile search over the range [s] ...
-    search_step_s: float = 0.01
+    search_step_s: float = 0.02
     #: ... then Brent's method to this tolerance [s].
     tolerance_s: float = 1.0e-4
     #: A new estimate searches at least ±this around the previous δ [s].
@@ -292,6 +292,13 @@ class TimeOffsetConfig:
     #: Samples whose scans were deskewed with a δ farther than this from the estimate are
     #: left out of it (at 2 ms the deskew error of 0.6 m/s² is 0.1 mm over a 100 ms sweep) [s].
     deskew_tolerance_s: float = 0.002
+    #: δ is not estimated when the odometry's stamps are not the times of its readings: the
+    #: cubic through a message's neighbours misses it by more than this fraction of the step
+    #: (median; ``WheelOdometryBuffer.timing_miss``). Odometry stamped at its readings misses
+    #: by 0.1-2 %, ACES' FLASER poses by 13 %; the Intel log's arrival times by 28-47 %, where
+    #: δ came out +0.03 ± 0.01 ms "determined": where the scans and their odometry share a
+    #: stamp, whatever the motion [-].
+    max_timing_miss: float = 0.2
 
 
 @dataclass(frozen=True)

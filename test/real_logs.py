@@ -327,12 +327,6 @@ NOMINAL_PARAMETERS: dict[str, dict[str, Any]] = {
               'odometry.nominal_wheel_base': 0.330, 'initial.laser_x': 0.145},
     'carmen': {'odometry.source': 'odom', 'odometry.nominal_wheel_radius': 0.1,
                'odometry.nominal_wheel_base': 0.5},
-    # The odometry of each FLASER line at the scan's stamp: the pairing is the robot's own,
-    # but the stamps are bursts of arrival times (the Intel log), so gaps are long, the
-    # offset δ is zero by construction and the stamps cannot time a sweep.
-    'carmen-flaser': {'odometry.source': 'odom', 'odometry.nominal_wheel_radius': 0.1,
-                      'odometry.nominal_wheel_base': 0.5, 'odometry.max_gap': 5.0,
-                      'time_offset.estimate': False, 'scan.deskew': False},
 }
 
 
@@ -381,7 +375,7 @@ REAL_LOGS: dict[str, RealLog] = {
     'rover2': RealLog('mines-rover-exp2.dat', write_rover_bag, 'rover'),
     'aces': RealLog('aces-raw.clf.bz2', write_carmen_bag, 'carmen'),
     'intel': RealLog('intel-raw.clf.bz2', write_carmen_bag, 'carmen'),
-    'intel-flaser': RealLog('intel-raw.clf.bz2', _carmen(odometry='flaser'), 'carmen-flaser'),
+    'intel-flaser': RealLog('intel-raw.clf.bz2', _carmen(odometry='flaser'), 'carmen'),
 }
 #: Cases derived from the recordings for what real timing does (issue 24): odometry only in
 #: the scans' lines, event-triggered logging, an interlacing scanner, one logger's ticks,

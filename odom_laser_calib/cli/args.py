@@ -30,14 +30,16 @@ def positive_float(text: str) -> float:
 
 
 def add_outlier_options(parser: argparse.ArgumentParser) -> None:
-    """``--outlier-iterations`` and ``--outlier-fraction``, defaults from EstimatorConfig."""
+    """``--outlier-iterations`` and ``--outlier-fraction``: None unless given (then the
+    sample file's ``meta.settings``, else EstimatorConfig's, see ``inputs.solve_settings``)."""
     defaults = EstimatorConfig()
-    parser.add_argument('--outlier-iterations', type=non_negative_int,
-                        default=defaults.outlier_iterations,
-                        help=f'outlier rejection rounds (default {defaults.outlier_iterations})')
-    parser.add_argument('--outlier-fraction', type=fraction, default=defaults.outlier_fraction,
+    parser.add_argument('--outlier-iterations', type=non_negative_int, default=None,
+                        help='outlier rejection rounds (default: as the file was saved, its '
+                             f'meta.settings; else {defaults.outlier_iterations})')
+    parser.add_argument('--outlier-fraction', type=fraction, default=None,
                         help='fraction of the inliers dropped per round, by largest chi^2 '
-                             f'(default {defaults.outlier_fraction})')
+                             '(default: as the file was saved, its meta.settings; else '
+                             f'{defaults.outlier_fraction})')
 
 
 def fold_count(text: str) -> int:

@@ -11,7 +11,6 @@ of the reported σ against the spread of K subset estimates (:mod:`.folds`). Exi
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import importlib
 import importlib.util
 import json
@@ -20,7 +19,7 @@ from typing import Sequence
 
 from odom_laser_calib.cli.args import add_outlier_options, fold_count, positive_float
 from odom_laser_calib.cli.folds import format_folds, run_folds
-from odom_laser_calib.cli.inputs import PROG, load_samples, load_truth, note
+from odom_laser_calib.cli.inputs import PROG, load_samples, load_truth, note, solve_settings
 from odom_laser_calib.cli.report import nominal_values
 from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult
@@ -50,10 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
     solve = verbs.add_parser('solve', help='solve a motion sample file (JSON objects)')
     solve.add_argument('samples', help='sample file: reference format or this package\'s own')
     add_outlier_options(solve)
-    solve.add_argument('--refine', action=argparse.BooleanOptionalAction,
-                       default=defaults.refine,
-                       help='maximum-likelihood refinement after the closed form '
-                            f'(default {"on" if defaults.refine else "off"})')
+    solve.add_argument('--refine', action=argparse.BooleanOptionalAction, default=None,
+                       help='maximum-likelihood refinement after the closed form (default: '
+                            "as the file was saved, its meta.settings; else "
+                            f'{"on" if defaults.refine else "off"})')
     solve.add_argument('--both', action='store_true',
                        help='refine and report the closed-form estimate as well')
     solve.add_argument('--folds', type=fold_count, default=None, metavar='K',
@@ -73,11 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def solve_samples(samples: MotionSamples, config: EstimatorConfig) -> CalibrationResult:
+def solve_samples(samples: MotionSamples, config: EstimatorConfig,
+                  time_offset: TimeOffsetConfig = TimeOffsetConfig()) -> CalibrationResult:
     """The one solve of ``solve``, for all samples and for each fold: checks of the result
     belong here. The time offset is estimated when the samples carry the odometry around
     their ends (the node's and ``bag``'s do). Raises CalibrationError."""
-    return calibrate_with_time_offset(samples, config, TimeOffsetConfig())
+    return calibrate_with_time_offset(samples, config, time_offset)
 
 
 def _gate(result: CalibrationResult, meta: dict, args: argparse.Namespace) -> None:
@@ -106,13 +106,12 @@ def _solve(args: argparse.Namespace) -> int:
         note(text)
     sample_file = load_samples(args.samples)
     truth = load_truth(sample_file)
-    config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,
-                                 outlier_fraction=args.outlier_fraction,
-                                 refine=args.refine or args.both)
-    result = solve_samples(sample_file.samples, config)
+    config, time_offset = solve_settings(sample_file, args)
+    result = solve_samples(sample_file.samples, config, time_offset)
     _gate(result, sample_file.meta, args)
     folds = None if args.folds is None else run_folds(
-        sample_file.samples, args.folds, lambda subset: solve_samples(subset, config))
+        sample_file.samples, args.folds, lambda subset: solve_samples(subset, config,
+                                                                      time_offset))
     if args.json:
         out = result.to_dict(include_closed_form=args.both)
         if folds is not None:

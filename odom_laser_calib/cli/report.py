@@ -10,14 +10,12 @@ by the node), or from the options, which take precedence.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 from pathlib import Path
 from typing import Any
 
 from odom_laser_calib.cli.args import add_outlier_options, positive_float
-from odom_laser_calib.cli.inputs import load_samples, load_truth, note
-from odom_laser_calib.config import EstimatorConfig
+from odom_laser_calib.cli.inputs import load_samples, load_truth, note, solve_settings
 from odom_laser_calib.core.estimator import calibrate
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.outputs import PNG_SAVE_ID_KEYWORD, complete_saved_set
@@ -98,8 +96,7 @@ def run(args: argparse.Namespace) -> int:
     samples, meta = sample_file.samples, sample_file.meta
     radius, base = nominal_values(meta, wheel_radius_m=args.nominal_wheel_radius,
                                   wheel_base_m=args.nominal_wheel_base, source=args.samples)
-    config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,
-                                 outlier_fraction=args.outlier_fraction)
+    config, _ = solve_settings(sample_file, args)
     result = calibrate(samples, config)
     output = Path(args.output) if args.output else \
         Path(args.samples).parent / DEFAULT_PICTURE

@@ -12,6 +12,7 @@ odometry's clock) is known exactly, for :mod:`odom_laser_calib.core.time_offset`
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Iterable, Sequence
@@ -60,6 +61,12 @@ class MotionSample:
     #: The time offset [s] the scans of this sample were deskewed with (None: not deskewed,
     #: or unknown). A sample deskewed with another δ than the final one is excluded.
     deskew_offset_s: float | None = None
+    #: How consistent the odometry's stamps were when the sample was made: the median of
+    #: how far the cubic through its neighbours misses a message, relative to its step
+    #: (``odom_buffer.WheelOdometryBuffer.timing_miss``) [-]; None: unknown.
+    timing_miss: float | None = None
+    #: The odometry's median period when the sample was made [s]; None: unknown.
+    odometry_period_s: float | None = None
 
     @property
     def duration_s(self) -> float:
@@ -94,6 +101,10 @@ class MotionSamples:
     edge_grid: EdgeGrid | None = None
     #: ``(N,)`` the time offset each sample was deskewed with [s], NaN where unknown; or None.
     deskew_offset_s: NDArray[np.float64] | None = None
+    #: ``(N,)`` each sample's ``timing_miss`` [-] and ``odometry_period_s`` [s], NaN where
+    #: unknown; or None.
+    timing_miss: NDArray[np.float64] | None = None
+    odometry_period_s: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return int(self.laser_motion.shape[0])
@@ -136,6 +147,9 @@ class MotionSamples:
             edges=None if self.edges is None else self.edges[idx],
             edge_grid=self.edge_grid,
             deskew_offset_s=None if self.deskew_offset_s is None else self.deskew_offset_s[idx],
+            timing_miss=None if self.timing_miss is None else self.timing_miss[idx],
+            odometry_period_s=None if self.odometry_period_s is None else
+            self.odometry_period_s[idx],
         )
 
     def to_list(self) -> list[MotionSample]:
@@ -146,9 +160,12 @@ class MotionSamples:
             edges = None if self.edges is None else self.edges[k]
             deskew = None if self.deskew_offset_s is None or \
                 np.isnan(self.deskew_offset_s[k]) else float(self.deskew_offset_s[k])
+            miss, period = (None if a is None or np.isnan(a[k]) else float(a[k])
+                            for a in (self.timing_miss, self.odometry_period_s))
             out.append(MotionSample(self.steps[self.offsets[k]:self.offsets[k + 1]],
                                     self.laser_motion[k], cov, start, edges,
-                                    None if edges is None else self.edge_grid, deskew))
+                                    None if edges is None else self.edge_grid, deskew, miss,
+                                    period))
         return out
 
     @staticmethod
@@ -186,7 +203,16 @@ class MotionSamples:
             deskew_offset_s=(np.array([np.nan if s.deskew_offset_s is None else s.deskew_offset_s
                                        for s in items])
                              if any(s.deskew_offset_s is not None for s in items) else None),
+            timing_miss=_optional([s.timing_miss for s in items]),
+            odometry_period_s=_optional([s.odometry_period_s for s in items]),
         )
+
+
+def _optional(values: list[float | None]) -> NDArray[np.float64] | None:
+    """``(N,)`` of optional per-sample numbers, NaN where None; None when all are."""
+    if all(v is None for v in values):
+        return None
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
 
 
 def validate_sample(s: MotionSample, *, label: str = '') -> None:
@@ -206,6 +232,10 @@ def validate_sample(s: MotionSample, *, label: str = '') -> None:
         edges = np.asarray(s.edges)
         if grid is None or edges.shape != (2, grid.n, 2) or not np.all(np.isfinite(edges)):
             raise SampleFormatError(f'{label}edges must be finite, (2, n, 2) on an edge grid')
+    for value, name in ((s.timing_miss, 'odometry_timing'), (s.odometry_period_s,
+                                                              'odometry_period')):
+        if value is not None and not (math.isfinite(value) and value >= 0.0):
+            raise SampleFormatError(f'{label}{name} must be a number >= 0')
     if s.laser_covariance is not None:
         cov = np.asarray(s.laser_covariance)
         if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):

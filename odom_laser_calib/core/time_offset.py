@@ -45,6 +45,9 @@ from odom_laser_calib.core.provisional_deskew import deskewed_otherwise
 from odom_laser_calib.core.samples import EdgeGrid, MotionSamples
 from odom_laser_calib.errors import CalibrationError
 
+#: The wheel path over a shifted end is cut every this many steps of the edge grid (20 ms on
+#: the default 5 ms grid: the path the edges sample is cut no finer, odometry.max_substep) [-].
+_PIECE_GRID_STEPS = 4
 #: Central-difference step of ∂s/∂δ [s].
 _DIFF_STEP_S = 5.0e-4
 #: The alternation of the δ search and the full estimator stops when δ moves less [s].
@@ -54,6 +57,10 @@ _MAX_ROUNDS = 4
 _AT_LIMIT_S = 1.0e-3
 #: A quick step of δ below this many of its σ keeps the estimate at the previous δ.
 _NEGLIGIBLE_STEP = 0.25
+#: A block of the drive searches δ within this many of its expected σ (the whole drive's
+#: times √blocks) around the drive's δ, and at least ± the next [-, s].
+_BLOCK_SEARCH_SIGMA = 10.0
+_BLOCK_SEARCH_MIN_S = 0.05
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,13 +120,12 @@ def shifted(samples: MotionSamples, delta_s: float) -> MotionSamples:
 
 def _piece_boundaries(u_s: float, grid: EdgeGrid) -> NDArray[np.float64]:
     """Fractional grid indices from the time ``u_s`` to 0 (relative to an end), through the
-    grid points strictly between them."""
+    grid points strictly between them that are a multiple of :data:`_PIECE_GRID_STEPS` from
+    the end."""
     u = (u_s + grid.half_width_s) / grid.step_s
-    c = grid.centre
-    if u < c:
-        inner = np.arange(math.floor(u) + 1, c, dtype=float)
-    else:
-        inner = np.arange(math.ceil(u) - 1, c, -1, dtype=float)
+    c, k = grid.centre, _PIECE_GRID_STEPS
+    steps = k * np.arange(math.ceil(abs(c - u) / k) - 1, 0, -1, dtype=float)
+    inner = c - steps if u < c else c + steps
     return np.concatenate([[u], inner, [float(c)]])
 
 
@@ -179,20 +185,22 @@ def search_time_offset(samples: MotionSamples, result: CalibrationResult, config
                        estimator: EstimatorConfig, *, around_s: float | None = None,
                        width_s: float | None = None) -> float:
     """δ minimising :func:`profile_cost` with ``result``'s inliers and noise: a grid over the
-    range (``config.max_s``, or ``around_s ± width_s``), then Brent's method between the
-    best grid point's neighbours."""
+    range (``config.max_s``, or ``around_s ± width_s``) every ``config.search_step_s``, then
+    Brent's method between the best grid point's neighbours."""
     noise = _noise_of(result, samples)
     lo, hi = -config.max_s, config.max_s
     if around_s is not None and width_s is not None:
         lo, hi = max(lo, around_s - width_s), min(hi, around_s + width_s)
     n = max(3, int(math.ceil((hi - lo) / config.search_step_s)) + 1)
     grid = np.linspace(lo, hi, n)
-    costs = [profile_cost(samples, float(d), noise, result.inlier_mask, estimator) for d in grid]
+
+    def cost(d: float) -> float:
+        return profile_cost(samples, float(d), noise, result.inlier_mask, estimator)
+
+    costs = [cost(d) for d in grid]
     best = int(np.argmin(costs))
     a, b = grid[max(best - 1, 0)], grid[min(best + 1, n - 1)]
-    found = minimize_scalar(lambda d: profile_cost(samples, float(d), noise, result.inlier_mask,
-                                                   estimator),
-                            bounds=(a, b), method='bounded',
+    found = minimize_scalar(cost, bounds=(a, b), method='bounded',
                             options={'xatol': config.tolerance_s})
     return float(found.x) if found.fun <= costs[best] else float(grid[best])
 
@@ -232,41 +240,52 @@ def calibrate_with_time_offset(samples: MotionSamples, estimator: EstimatorConfi
                                previous_std_s: float | None = None,
                                quick: bool = False) -> CalibrationResult:
     """The estimator (:func:`~odom_laser_calib.core.estimator.calibrate`) with δ as a
-    seventh unknown (see the module docstring). ``previous_s`` / ``previous_std_s``, from the
-    last estimate of a growing sample set, narrow the search; with ``quick`` and a previous δ
-    that was determined, one parabola step of the profile around it replaces the search (the
-    live re-estimates). Samples without edges, or ``config.estimate`` off, give δ =
-    ``config.initial_s`` applied (edges needed unless 0). Raises CalibrationError as
-    ``calibrate`` does.
+    seventh unknown (see the module docstring).
+
+    Without ``previous_s`` (the final estimate: ``bag``, ``~/save``, ``solve``) the result is
+    a function of the samples and the settings alone: a search over the whole range, then δ
+    checked on blocks of the drive (:func:`_with_drift_check`). ``previous_s`` /
+    ``previous_std_s``, from the last estimate of a growing sample set, narrow the search of
+    the live re-estimates; with ``quick`` and a previous δ that was determined, one parabola
+    step of the profile around it replaces the search. Samples without edges, or
+    ``config.estimate`` off, give δ = ``config.initial_s`` applied (edges needed unless 0).
+    Odometry whose stamps are not the times of its readings (``time_offset.max_timing_miss``)
+    gives δ = ``config.initial_s``. Raises CalibrationError as ``calibrate`` does.
     """
     if not config.estimate or samples.edges is None:
-        delta = config.initial_s
-        result = calibrate(shifted(samples, delta) if delta else samples, estimator)
-        note = '' if config.estimate else 'not estimated (time_offset.estimate is off)'
-        if config.estimate and samples.edges is None:
-            note = 'not estimated: the samples carry no odometry around their ends'
-        return dataclasses.replace(result, time_offset=TimeOffsetEstimate(
-            delta, 0.0, estimated=False, determined=False, note=note))
+        return _not_estimated(samples, estimator, config,
+                              'not estimated (time_offset.estimate is off)' if not config.estimate
+                              else 'not estimated: the samples carry no odometry around their ends')
+    timing = None if samples.timing_miss is None else np.nanmedian(samples.timing_miss)
+    if timing is not None and timing > config.max_timing_miss:
+        return _not_estimated(samples, estimator, config, (
+            'not estimated: the odometry stamps are not the times of its readings (the cubic '
+            f'through a message\'s neighbours misses it by a median {timing:.0%} of the step, '
+            f'more than time_offset.max_timing_miss {config.max_timing_miss:.0%}: stamped on '
+            'receipt, or by a logger); a time offset read from them would be where the scans '
+            'and the odometry share their stamps, not the sensor\'s latency. Each scan is paired '
+            'with its odometry as logged (time_offset.initial); stamp the odometry at its source'))
     if samples.edge_grid is not None and samples.edge_grid.half_width_s < config.max_s:
         # Samples collected with a narrower range (an older file): search what they cover.
         config = dataclasses.replace(config, max_s=samples.edge_grid.half_width_s)
     known = previous_s is not None and previous_std_s is not None and \
         math.isfinite(previous_std_s)
+    search = dataclasses.replace(estimator, refine=False)  # refined once, at the end
+
+    def solve(d: float, refine: bool = False) -> CalibrationResult:
+        return _solve_at(samples, d, estimator if refine else search, config)
+
     delta = previous_s if known else config.initial_s
-
-    def solve(d: float) -> CalibrationResult:
-        return _solve_at(samples, d, estimator, config)
-
     result = solve(delta)
     if quick and known and previous_std_s <= config.target_std_s:
-        step = _parabola_step(samples, result, delta, previous_std_s, config, estimator) - delta
+        step = _parabola_step(samples, result, delta, previous_std_s, config, search) - delta
         if abs(step) > _NEGLIGIBLE_STEP * previous_std_s:  # else the result at δ stands
             delta += step
             result = solve(delta)
     else:
         width = max(3.0 * previous_std_s, config.min_search_width_s) if known else None
         for _ in range(_MAX_ROUNDS):
-            new = search_time_offset(samples, result, config, estimator, around_s=delta,
+            new = search_time_offset(samples, result, config, search, around_s=delta,
                                      width_s=width)
             moved = abs(new - delta)
             delta = new
@@ -274,8 +293,21 @@ def calibrate_with_time_offset(samples: MotionSamples, estimator: EstimatorConfi
             width = config.min_search_width_s
             if moved < _CONVERGED_S:
                 break
+    if estimator.refine:
+        result = solve(delta, refine=True)
     result = _with_offset_uncertainty(result, samples, delta, config, estimator)
-    return result if quick else _with_drift_check(result, samples, config, estimator)
+    if quick or known or not result.time_offset.estimated:
+        return result
+    return _with_drift_check(result, samples, config, search)
+
+
+def _not_estimated(samples: MotionSamples, estimator: EstimatorConfig, config: TimeOffsetConfig,
+                   note: str, *, std_s: float = 0.0) -> CalibrationResult:
+    """The estimate at δ = ``config.initial_s`` (applied when not 0), δ not estimated."""
+    delta = config.initial_s
+    result = calibrate(shifted(samples, delta) if delta else samples, estimator)
+    return dataclasses.replace(result, time_offset=TimeOffsetEstimate(
+        delta, std_s, estimated=False, determined=False, note=note))
 
 
 def _solve_at(samples: MotionSamples, delta_s: float, estimator: EstimatorConfig,
@@ -354,24 +386,28 @@ def offset_drift(samples: MotionSamples, result: CalibrationResult, config: Time
                  estimator: EstimatorConfig) -> OffsetDrift | None:
     """δ estimated again on ``config.drift_blocks`` consecutive blocks of the samples (in
     stamp order), each with the six parameters free (:func:`search_time_offset` on the
-    block's inliers, σ from :func:`joint_covariance` over them), and the χ² of the blocks
-    about ``result``'s δ. None when the blocks would have fewer than ``config.min_samples``
-    inliers each, or a block's δ is not determined by its data."""
+    block's samples and inliers, within :data:`_BLOCK_SEARCH_SIGMA` of their σ around
+    ``result``'s δ, at least ±:data:`_BLOCK_SEARCH_MIN_S`; σ from :func:`joint_covariance`
+    over them), and the χ² of the blocks about ``result``'s δ. None when the blocks would have
+    fewer than ``config.min_samples`` inliers each, or a block's δ is not determined by its
+    data."""
     k = config.drift_blocks
     inliers = result.inlier_mask
     if k < 2 or int(inliers.sum()) < k * config.min_samples or result.time_offset is None:
         return None
-    order = np.argsort(samples.start_ns) if samples.start_ns is not None else \
+    order = np.argsort(samples.start_ns, kind='stable') if samples.start_ns is not None else \
         np.arange(len(samples))
     delta = result.time_offset.value_s
+    width = max(_BLOCK_SEARCH_SIGMA * result.time_offset.std_s * math.sqrt(k),
+                _BLOCK_SEARCH_MIN_S)
     values, stds, times = [], [], []
     t0 = None if samples.start_ns is None else int(np.min(samples.start_ns))
     for block in np.array_split(order, k):
-        mask = np.zeros(len(samples), dtype=bool)
-        mask[block] = True
-        part = dataclasses.replace(result, inlier_mask=inliers & mask)
-        value = search_time_offset(samples, part, config, estimator)
-        variance = joint_covariance(part, samples, value)[-1, -1]
+        block = np.sort(block)
+        sub = samples.subset(block)
+        part = dataclasses.replace(result, inlier_mask=inliers[block])
+        value = search_time_offset(sub, part, config, estimator, around_s=delta, width_s=width)
+        variance = joint_covariance(part, sub, value)[-1, -1]
         if not (np.isfinite(variance) and variance > 0.0):
             return None
         values.append(value)
@@ -387,28 +423,52 @@ def offset_drift(samples: MotionSamples, result: CalibrationResult, config: Time
 def _with_drift_check(result: CalibrationResult, samples: MotionSamples,
                       config: TimeOffsetConfig, estimator: EstimatorConfig
                       ) -> CalibrationResult:
-    """``result`` with δ's blocks checked (:func:`offset_drift`): σ_δ is widened by their
-    Birge ratio when they scatter beyond their σ (so that it stays honest), and a δ that
-    drifts is said so, with the blocks' values, instead of claimed constant."""
+    """``result`` with δ's blocks checked (:func:`offset_drift`). When they scatter beyond
+    their σ, σ_δ is widened by their Birge ratio, and so is what δ's uncertainty costs the six
+    (:func:`widened_for_offset`): their σ covers the δ of every block. A δ that drifts is said
+    so, with the blocks' values, and is not determined: no single δ describes the drive."""
     offset = result.time_offset
-    if offset is None or not offset.estimated:
-        return result
     drift = offset_drift(samples, result, config, estimator)
     if drift is None:
         return result
     std = offset.std_s * max(drift.birge_ratio, 1.0)
-    note = offset.note
+    note, determined = offset.note, offset.determined
+    if std > offset.std_s:
+        covariance, growth = widened_for_offset(result, samples, offset.value_s, offset.std_s,
+                                                std, estimator)
+        result = dataclasses.replace(result, estimate=Estimate(result.estimate.params,
+                                                               covariance))
     if drift.drifting:
         blocks = ', '.join(f'{v * 1e3:+.1f}' for v in drift.values_s)
         span = drift.times_s[-1] - drift.times_s[0]
-        note = (f'the time offset varies along the drive: {blocks} ms in {len(drift.values_s)} '
-                f'blocks over {span / 60.0:.0f} min (χ² {drift.chi2:.1f}, '
-                f'{len(drift.values_s) - 1} dof): a drifting clock or stamps that lag more at '
-                'times; σ is widened to cover it; set the driver to stamp at capture, or sync '
-                'the clocks')
+        note = (f'not determined: the time offset varies along the drive: {blocks} ms in '
+                f'{len(drift.values_s)} blocks over {span / 60.0:.0f} min (χ² '
+                f'{drift.chi2:.1f}, {len(drift.values_s) - 1} dof): a drifting clock, or stamps '
+                'that lag more at times; its σ and the six\'s are widened to cover it (the six '
+                f'by up to {growth:.0%}); set the driver to stamp at capture, or sync the clocks')
+        determined = False
     return dataclasses.replace(result, time_offset=dataclasses.replace(
-        offset, std_s=std, note=note, drifting=drift.drifting,
+        offset, std_s=std, note=note, drifting=drift.drifting, determined=determined,
         blocks_s=drift.values_s))
+
+
+def widened_for_offset(result: CalibrationResult, samples: MotionSamples, delta_s: float,
+                       std_s: float, widened_std_s: float, estimator: EstimatorConfig
+                       ) -> tuple[NDArray[np.float64], float]:
+    """The six's covariance with δ's variance grown from ``std_s²`` to ``widened_std_s²``:
+    ``C + g gᵀ (σ'² − σ²)``, g = dp/dδ the secant of the closed form (inliers and noise
+    fixed) over δ ± σ', so that it holds where the six are not linear in δ; and the largest
+    relative growth of a σ [-]."""
+    noise = _noise_of(result, samples)
+    limit = samples.edge_grid.half_width_s
+    lo, hi = max(delta_s - widened_std_s, -limit), min(delta_s + widened_std_s, limit)
+    p_lo, p_hi = (solve_closed_form(shifted(samples, d), noise, result.inlier_mask,
+                                    config=estimator).params for d in (lo, hi))
+    g = (p_hi - p_lo) / (hi - lo)
+    g[5] = math.remainder(p_hi[5] - p_lo[5], 2.0 * math.pi) / (hi - lo)
+    covariance = result.estimate.covariance + np.outer(g, g) * (widened_std_s ** 2 - std_s ** 2)
+    growth = float(np.max(np.sqrt(np.diag(covariance) / np.diag(result.estimate.covariance))) - 1)
+    return covariance, growth
 
 
 def std_inflation(with_offset: NDArray[np.float64], known_offset: NDArray[np.float64]) -> float:

@@ -17,7 +17,7 @@ from typing import Any, Mapping, Protocol, Sequence
 
 import yaml
 
-from odom_laser_calib.config import OutputConfig
+from odom_laser_calib.config import EstimatorConfig, OutputConfig, TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
 from odom_laser_calib.io.atomic import (
@@ -33,7 +33,7 @@ from odom_laser_calib.io.atomic import (
 from odom_laser_calib.io.calibration_file import calibration_document, calibration_yaml
 from odom_laser_calib.io.picture import render_report, write_report
 from odom_laser_calib.io.png_text import png_text
-from odom_laser_calib.io.samples_file import header_save_id, write_samples
+from odom_laser_calib.io.samples_file import header_save_id, settings_meta, write_samples
 
 CALIBRATION_FILE = 'calibration.yaml'
 SAMPLES_FILE = 'samples.jsonl'
@@ -53,7 +53,8 @@ class FileContext(Protocol):
     """What the files record besides the result, as plain values (e.g. the pipeline's
     ``CalibrationContext``): nominal values [m], frames, rejected intervals, the source, the
     initial laser pose (x [m], y [m], yaw [rad]), the ground truth of a simulated drive (the
-    six parameter names; None for real data) and whether the laser is upside down."""
+    six parameter names; None for real data), whether the laser is upside down, and the
+    settings of the estimate (estimator, time offset; None: not recorded)."""
 
     @property
     def nominal_wheel_radius_m(self) -> float: ...
@@ -73,6 +74,8 @@ class FileContext(Protocol):
     def truth(self) -> Mapping[str, float] | None: ...
     @property
     def upside_down(self) -> bool: ...
+    @property
+    def settings(self) -> tuple[EstimatorConfig, TimeOffsetConfig] | None: ...
 
 
 def check_output_directory(directory: str | os.PathLike[str], *,
@@ -108,6 +111,8 @@ def save_outputs(directory: str | os.PathLike[str], result: CalibrationResult,
                             'source': context.source}
     if context.truth is not None:
         meta['truth'] = {k: float(v) for k, v in context.truth.items()}
+    if context.settings is not None:
+        meta['settings'] = settings_meta(*context.settings)
     items = list(samples)
     image = render_report(MotionSamples.pack(items), result,
                           nominal_wheel_radius_m=context.nominal_wheel_radius_m,

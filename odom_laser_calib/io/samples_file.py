@@ -28,6 +28,7 @@ Writes are atomic (:mod:`odom_laser_calib.io.atomic`).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -40,6 +41,7 @@ from typing import Any, Iterable, Iterator
 import numpy as np
 from numpy.typing import NDArray
 
+from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.core.samples import (
     EdgeGrid,
@@ -311,6 +313,49 @@ def truth_from_meta(meta: dict[str, Any]) -> tuple[dict[str, float] | None, str]
     return out, ''
 
 
+#: The settings of the estimate that a sample file's ``meta.settings`` records: estimator
+#: fields, and the time offset's (:func:`settings_meta`).
+_ESTIMATOR_SETTINGS = ('refine', 'outlier_iterations', 'outlier_fraction',
+                       'inlier_chi2_quantile', 'min_samples')
+
+
+def settings_meta(estimator: EstimatorConfig, time_offset: TimeOffsetConfig) -> dict[str, Any]:
+    """``meta.settings``: what ``solve`` needs to give the saved estimate again from the
+    saved samples (the estimator's outlier and refinement settings, the time offset's)."""
+    return {'estimator': {k: getattr(estimator, k) for k in _ESTIMATOR_SETTINGS},
+            'time_offset': dataclasses.asdict(time_offset)}
+
+
+def settings_from_meta(meta: dict[str, Any]) -> tuple[EstimatorConfig, TimeOffsetConfig, str]:
+    """The settings ``meta.settings`` records (:func:`settings_meta`), the defaults for what
+    it lacks; and what was unusable ('' when nothing)."""
+    settings = meta.get('settings')
+    configs = {'estimator': EstimatorConfig(), 'time_offset': TimeOffsetConfig()}
+    if settings is None:
+        return configs['estimator'], configs['time_offset'], ''
+    if not isinstance(settings, dict):
+        return (configs['estimator'], configs['time_offset'],
+                f'meta.settings is {_kind(settings)}, not a mapping: default settings used')
+    problems = []
+    for section, default in list(configs.items()):
+        values = settings.get(section, {})
+        if not isinstance(values, dict):
+            problems.append(f'meta.settings.{section}')
+            continue
+        given, bad = {}, []
+        for key, value in values.items():
+            want = type(getattr(default, key, None))
+            if hasattr(default, key) and (type(value) is want or want is float
+                                          and type(value) is int):
+                given[key] = want(value)
+            else:
+                bad.append(f'meta.settings.{section}.{key}')
+        problems += bad
+        configs[section] = dataclasses.replace(default, **given)
+    note = '' if not problems else f'{"; ".join(problems)} unusable: defaults used for them'
+    return configs['estimator'], configs['time_offset'], note
+
+
 def sample_from_record(record: dict[str, Any]) -> MotionSample:
     """One sample from either record form (see the module docstring). Raises
     SampleFormatError (or KeyError for a missing field)."""
@@ -321,9 +366,11 @@ def sample_from_record(record: dict[str, Any]) -> MotionSample:
         if steps.shape[0] == 0:
             raise SampleFormatError('"steps" must be a non-empty list of [dphi_l, dphi_r, dt]')
         edges, grid = _edges(record.get('edges'))
-        deskew = record.get('deskew_offset')
+        deskew, timing, period = (None if record.get(k) is None else _number(record[k], k)
+                                  for k in ('deskew_offset', 'odometry_timing',
+                                            'odometry_period'))
         sample = MotionSample(steps, sm, cov, _stamp(record.get('start_ns')), edges, grid,
-                              None if deskew is None else _number(deskew, 'deskew_offset'))
+                              deskew, timing, period)
     else:
         duration = _number(record['T'], 'T')
         if not duration > 0.0:
@@ -431,6 +478,10 @@ def sample_to_record(sample: MotionSample) -> dict[str, Any]:
                            'end': edges[1].tolist()}
     if sample.deskew_offset_s is not None:
         record['deskew_offset'] = float(sample.deskew_offset_s)
+    if sample.timing_miss is not None:
+        record['odometry_timing'] = float(f'{sample.timing_miss:.4g}')
+    if sample.odometry_period_s is not None:
+        record['odometry_period'] = float(f'{sample.odometry_period_s:.6g}')
     return record
 
 

@@ -22,7 +22,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from odom_laser_calib.config import TimeOffsetConfig
+from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.plausibility import Plausibility, assess_plausibility
 from odom_laser_calib.core.samples import EdgeGrid, MotionSample
@@ -57,6 +57,9 @@ class CalibrationContext:
     truth: dict[str, float] | None = None
     #: The laser is mounted upside down (``scan.upside_down``): its transform adds roll π.
     upside_down: bool = False
+    #: The settings of the final estimate, kept in the sample file's meta so that ``solve``
+    #: gives the saved estimate again; None: not recorded.
+    settings: tuple[EstimatorConfig, TimeOffsetConfig] | None = None
 
 
 def edge_grid(config: TimeOffsetConfig) -> EdgeGrid | None:
@@ -237,7 +240,8 @@ class Calibrator:
     def _new_frontend(self) -> Frontend:
         """The front end, reading the wheel parameters of the worker's current estimate."""
         return Frontend(self.odometry_config, self._keyframe_config, self.input_config,
-                        margin_s=self._margin_s, wheel_params=self._wheel_params, log=self._log)
+                        margin_s=self._margin_s, wheel_params=self._wheel_params, log=self._log,
+                        max_timing_miss=self.time_offset_config.max_timing_miss)
 
     def _wheel_params(self) -> tuple[float, float, float]:
         """(r_L, r_R, b) [m] of the current plausible estimate, else the initial guess."""
@@ -296,7 +300,9 @@ class Calibrator:
             laser_frame=self.laser_frame, samples_rejected=self.rejected_intervals(),
             source=source, initial_laser_pose=(node.initial_laser_x_m, node.initial_laser_y_m,
                                                node.initial_laser_yaw_rad),
-            upside_down=node.upside_down)
+            upside_down=node.upside_down,
+            settings=(dataclasses.replace(self.estimator_config, refine=node.refine_on_save),
+                      self.time_offset_config))
 
     def plausibility(self, result: CalibrationResult) -> Plausibility:
         """The plausibility gate (:mod:`odom_laser_calib.core.plausibility`) for ``result``."""

@@ -202,7 +202,9 @@ class SampleCollector:
         self.samples.append(MotionSample(job.steps.copy(), np.array(result.pose), cov,
                                          start_ns=previous_stamp, edges=both,
                                          edge_grid=None if both is None else self.edge_grid,
-                                         deskew_offset_s=previous_offset))
+                                         deskew_offset_s=previous_offset,
+                                         timing_miss=job.timing_miss,
+                                         odometry_period_s=job.odometry_period_s))
         self._covered.add(previous_stamp, end_ns)
         if len(self.samples) > self.max_samples:
             self._covered.remove(self.samples.popleft().start_ns)

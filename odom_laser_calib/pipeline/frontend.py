@@ -30,7 +30,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from odom_laser_calib.config import InputConfig, KeyframeConfig, OdometryConfig
+from odom_laser_calib.config import InputConfig, KeyframeConfig, OdometryConfig, TimeOffsetConfig
 from odom_laser_calib.core.odometry import merge_similar_steps
 from odom_laser_calib.matching.scan import LaserScanData, scan_problem
 from odom_laser_calib.pipeline.keyframes import (
@@ -49,6 +49,10 @@ from odom_laser_calib.pipeline.odom_buffer import (
 
 #: Scans dropped for too slow odometry are logged the first time and every this many.
 SLOW_LOG_EVERY = 1000
+#: An odometry message within this of a scan's stamp comes with the scan (a driver or logger
+#: that pairs each scan with the robot's pose): the wheels are read there, not interpolated,
+#: so the scan needs no ``odometry.max_period`` [ns].
+PAIRED_NS = 1_000
 
 #: Log callback: (severity 'info' | 'warn', message).
 Logger = Callable[[str, str], None]
@@ -82,6 +86,10 @@ class KeyframeJob:
     #: The chain's reference before this job (None: no chain), where
     #: :meth:`Frontend.take_back` returns it.
     previous_reference: Reference | None = None
+    #: How consistent the odometry's stamps are (``WheelOdometryBuffer.timing_miss``) [-],
+    #: and its median period [s].
+    timing_miss: float | None = None
+    odometry_period_s: float | None = None
 
 
 def sweep_end_ns(scan: LaserScanData) -> int:
@@ -238,10 +246,13 @@ class RateMonitor:
         period = self._median_ns
         return floor_ns if period is None else max(floor_ns, JUMP_AHEAD_PERIODS * period)
 
-    def add(self, stamp_ns: int) -> None:
-        """A message stamped ``stamp_ns`` arrived."""
+    def add(self, stamp_ns: int, *, pause: bool = False) -> None:
+        """A message stamped ``stamp_ns`` arrived; ``pause``: whatever the gap since the last
+        one, no message is missing in it (the robot stood, or its odometry moved no more than
+        between two messages: an event-triggered stream)."""
         last = self._last_ns
-        if last is not None and not 0 < stamp_ns - last <= self.jump_ahead_ns:
+        if last is not None and not 0 < stamp_ns - last <= (math.inf if pause
+                                                            else self.jump_ahead_ns):
             self.late()
             return
         self._last_ns = stamp_ns
@@ -249,7 +260,7 @@ class RateMonitor:
         if last is not None and period is not None:
             self._expire(stamp_ns, period)
             gaps = (stamp_ns - last) / period
-            if gaps > GAP_PERIODS:
+            if gaps > GAP_PERIODS and not pause:
                 self._shortfall(stamp_ns, min(int(round(gaps)) - 1, MAX_MISSING_PER_GAP))
             elif gaps < BURST_PERIODS:
                 self._surplus(stamp_ns)
@@ -323,8 +334,10 @@ class Frontend:
 
     def __init__(self, odometry: OdometryConfig, keyframes: KeyframeConfig,
                  inputs: InputConfig = InputConfig(), *, margin_s: float = 0.0,
-                 wheel_params: WheelParams | None = None, log: Logger = no_log) -> None:
+                 wheel_params: WheelParams | None = None, log: Logger = no_log,
+                 max_timing_miss: float = TimeOffsetConfig.max_timing_miss) -> None:
         self._odometry = odometry
+        self._max_timing_miss = max_timing_miss
         nominal = (odometry.nominal_wheel_radius_m, odometry.nominal_wheel_radius_m,
                    odometry.nominal_wheel_base_m)
         self._read_wheel_params: WheelParams = wheel_params or (lambda: nominal)
@@ -402,9 +415,9 @@ class Frontend:
     def add_pose(self, stamp_ns: int, pose: tuple[float, float, float]) -> list[KeyframeJob]:
         """A base pose (x [m], y [m], yaw [rad]) of the robot's own odometry, integrated with
         the nominal values: turned into wheel angles once its stamp is accepted."""
-        if not self._accept('odometry', stamp_ns):
-            return []
         wheels = self._poses.angles_at(pose)
+        if not self._accept_odometry(stamp_ns, wheels):
+            return []
         verdict = self._check_step(stamp_ns, wheels)
         if verdict == 'jump':
             return []
@@ -416,7 +429,7 @@ class Frontend:
 
     def add_wheels(self, stamp_ns: int, left_rad: float, right_rad: float) -> list[KeyframeJob]:
         """Cumulative wheel angles [rad] (e.g. sensor_msgs/JointState positions)."""
-        if not self._accept('odometry', stamp_ns):
+        if not self._accept_odometry(stamp_ns, (left_rad, right_rad)):
             return []
         if self._check_step(stamp_ns, (left_rad, right_rad)) == 'jump':
             return []
@@ -469,7 +482,8 @@ class Frontend:
                       'ignored. Odometry stopped, or the two are stamped on different clocks '
                       '(use_sim_time on one of them?)')
             return []
-        if not self._accept('scan', scan.stamp_ns):
+        paused = self._scans_paused(scan.stamp_ns)
+        if not self._accept('scan', scan.stamp_ns, pause=paused, leap=paused):
             return []
         if self._beams is not None and scan.n_beams != self._beams:
             self.counts['scan_beam_count_changed'] += 1
@@ -480,12 +494,37 @@ class Frontend:
         self._pending.append(scan)
         return self._drain()
 
-    def _accept(self, stream: str, stamp_ns: int) -> bool:
-        """The stamp check of one stream; a confirmed time jump resets everything."""
+    def _scans_paused(self, stamp_ns: int) -> bool:
+        """Whether the scans paused since the last one, rather than lost some: the odometry
+        already reached this far-ahead scan (both streams paused), or the scan comes with its
+        odometry (:data:`PAIRED_NS`) and the odometry has no gap since the last scan (an
+        event-triggered logger writes both or neither)."""
+        last, latest = self._guards['scan'].last_ns, self._buffer.latest_ns
+        if last is None or latest is None or stamp_ns > latest:
+            return False
+        if stamp_ns - last > self._rates['scan'].jump_ahead_ns:
+            return True
+        return self._buffer.message_distance_ns(stamp_ns) <= PAIRED_NS and \
+            self._buffer.no_gap_between(last, stamp_ns)
+
+    def _accept_odometry(self, stamp_ns: int, wheels_rad: tuple[float, float]) -> bool:
+        """The odometry's stamp check: a message far ahead whose wheels stood since the last
+        is a pause (an event-triggered logger writes nothing while the robot stands, and the
+        poses either side agree); one whose wheels moved no more than between two messages
+        missed none in its gap."""
+        usual = self._buffer.usual_step(wheels_rad)
+        return self._accept('odometry', stamp_ns, pause=usual,
+                            leap=usual and self._buffer.usual_step(wheels_rad, still=True))
+
+    def _accept(self, stream: str, stamp_ns: int, *, pause: bool = False,
+                leap: bool = False) -> bool:
+        """The stamp check of one stream; a confirmed time jump resets everything. ``pause``:
+        the stream paused since its last message, nothing is missing in between (see
+        :meth:`RateMonitor.add`); ``leap``: a stamp far ahead is no other clock either."""
         guard, rate = self._guards[stream], self._rates[stream]
-        reason = guard.check(stamp_ns, rate.jump_ahead_ns)
+        reason = guard.check(stamp_ns, math.inf if leap else rate.jump_ahead_ns)
         if not reason:
-            rate.add(stamp_ns)
+            rate.add(stamp_ns, pause=pause)
             return True
         self.counts[f'{stream}_{reason}'] += 1
         if reason in ('time_backwards', 'time_far_ahead'):
@@ -530,15 +569,18 @@ class Frontend:
         jobs = []
         wait_ns = int(self._odometry.max_wait_s * 1e9)
         newest = self._pending[-1].stamp_ns if self._pending else 0
+        latest = self._buffer.latest_ns
         while self._pending:
-            if self._odometry_too_slow():
+            scan = self._pending[0]
+            if latest is not None and latest >= scan.stamp_ns and self._odometry_unusable(scan):
                 self._pending.popleft()
                 continue
-            scan = self._pending[0]
             end = sweep_end_ns(scan)
             settled = self._buffer.settled_ns  # the interpolant is final up to here
             if settled is None or settled < end + self._margin_ns:
-                if newest - scan.stamp_ns > wait_ns:
+                # Waited that long, and the odometry lags the scans that much (it stopped, or
+                # is late): dropped. Slow odometry that keeps coming is waited for.
+                if newest - max(scan.stamp_ns, latest or 0) > wait_ns:
                     self._pending.popleft()
                     self.counts['scan_odometry_timeout'] += 1
                     continue
@@ -592,21 +634,41 @@ class Frontend:
             else:
                 steps, reference_ns = interval, reference.stamp_ns
         return KeyframeJob(decision, scan, reference_ns, steps, times, wheels_path, wheels,
-                           self._margin_ns * 1e-9, previous_reference=reference)
+                           self._margin_ns * 1e-9, previous_reference=reference,
+                           timing_miss=self._buffer.timing_miss,
+                           odometry_period_s=None if self._buffer.median_period_ns is None
+                           else self._buffer.median_period_ns * 1e-9)
 
-    def _odometry_too_slow(self) -> bool:
+    def _odometry_unusable(self, scan: LaserScanData) -> bool:
         """True (the scan is counted and dropped, with a warning now and then) while the
-        odometry's median period exceeds ``odometry.max_period``."""
+        odometry cannot be interpolated at the scan: its median period exceeds
+        ``odometry.max_period`` (``scan_odometry_too_slow``), or its stamps are not the times
+        of its readings (``scan_odometry_untimed``: they miss the wheel angles by more than
+        ``time_offset.max_timing_miss``). Not when an odometry message comes with the scan
+        (:data:`PAIRED_NS`): then its wheels are read, not interpolated."""
+        if self._buffer.message_distance_ns(scan.stamp_ns) <= PAIRED_NS:
+            return False
         period_ns = self._buffer.median_period_ns
         limit_s = self._odometry.max_period_s
-        if period_ns is None or period_ns * 1e-9 <= limit_s:
+        miss = self._buffer.timing_miss
+        if period_ns is not None and period_ns * 1e-9 > limit_s:
+            reason = 'scan_odometry_too_slow'
+            why = (f'odometry at {1e9 / period_ns:.3g} Hz (median period {period_ns * 1e-9:.3f} '
+                   f's, more than odometry.max_period {limit_s} s): the wheel speeds change too '
+                   'much between its messages to be interpolated, so scans are dropped. Publish '
+                   f'odometry at {1.0 / limit_s:.3g} Hz or faster')
+        elif miss is not None and miss > self._max_timing_miss:
+            reason = 'scan_odometry_untimed'
+            why = (f'odometry stamps are not the times of its readings: the cubic through a '
+                   f'message\'s neighbours misses it by a median {miss:.0%} of the step (more '
+                   f'than time_offset.max_timing_miss {self._max_timing_miss:.0%}: stamped on '
+                   'receipt, or by a logger), so it cannot be interpolated at the scans, which '
+                   'are dropped. Stamp the odometry at its source, or pair each scan with it')
+        else:
             return False
-        self.counts['scan_odometry_too_slow'] += 1
-        if self.counts['scan_odometry_too_slow'] % SLOW_LOG_EVERY == 1:
-            self._log('warn', f'odometry at {1e9 / period_ns:.3g} Hz (median period '
-                      f'{period_ns * 1e-9:.3f} s, more than odometry.max_period {limit_s} s): the '
-                      'wheel speeds change too much between its messages to be interpolated, so '
-                      f'scans are dropped. Publish odometry at {1.0 / limit_s:.3g} Hz or faster')
+        self.counts[reason] += 1
+        if self.counts[reason] % SLOW_LOG_EVERY == 1:
+            self._log('warn', why)
         return True
 
     def _interval_steps(self, start_ns: int, end_ns: int) -> NDArray[np.float64] | None:

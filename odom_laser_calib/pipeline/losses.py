@@ -24,6 +24,9 @@ _FIXES: dict[str, str] = {
     'scan_odometry_too_slow': 'odometry slower than odometry.max_period: its wheel speeds '
                               'change too much between messages to be interpolated (publish '
                               'odometry at 4 Hz or faster)',
+    'scan_odometry_untimed': 'odometry stamps that are not the times of its readings (stamped '
+                             'on receipt, or by a logger): stamp the odometry at its source, or '
+                             'pair each scan with its odometry',
     'scan_odometry_timeout': 'odometry never covered these scans within odometry.max_wait: '
                              'the odometry stops, or its stamps lag the scans\' (another clock?)',
     'scan_older_than_odometry': 'scans older than the odometry kept (odometry.buffer): the '
@@ -43,8 +46,8 @@ _STAMP_COUNTS = {stream: tuple(f'{stream}_{k}' for k in ('time_backwards', 'time
                                                          'time_far_ahead', 'time_jump_forward'))
                  for stream in ('odometry', 'scan')}
 #: Losses that more driving does not fix (stamps, clocks, publishers, the machine).
-_NOT_DRIVING = {'scan_odometry_gap', 'scan_odometry_too_slow', 'interval_odometry_gap',
-                'scan_odometry_timeout', 'scan_older_than_odometry', 'scan_ahead_of_odometry',
+_NOT_DRIVING = {'scan_odometry_gap', 'scan_odometry_too_slow', 'scan_odometry_untimed',
+                'interval_odometry_gap', 'scan_odometry_timeout', 'scan_older_than_odometry', 'scan_ahead_of_odometry',
                 'keyframe_queue_full', 'scan_stamp_negative'}
 #: Count names that are not losses of scans or intervals.
 _NOT_LOSSES = ('samples_', 'beams_', 'interval_chain_mismatch')
@@ -72,29 +75,36 @@ def explain_losses(counts: Mapping[str, int], *, scans_received: int) -> LossRep
     if scans_received <= 0 or lost < LOSS_FRACTION * scans_received:
         return LossReport(())
     ranked = sorted(losses.items(), key=lambda kv: -kv[1])
-    stamps = _stamp_sentence(counts)
-    sentences = [stamps] if stamps else []  # the cause first, then what it cost
+    clocks, leaps = _stamp_sentences(counts)
+    # Stamps that go back are the cause of what follows: named first. Leaps ahead alone are
+    # no evidence of another clock (a pause, a standstill): named after the losses.
+    sentences = [clocks] if clocks else []
     for reason, n in ranked[:2]:
         fix = _FIXES.get(reason, '')
         sentences.append(f'{n} of {scans_received} scans lost as {reason}'
                          + (f': {fix}' if fix else ''))
+    if leaps:
+        sentences.append(leaps)
     return LossReport(tuple(sentences), driving_helps=ranked[0][0] not in _NOT_DRIVING)
 
 
-def _stamp_sentence(counts: Mapping[str, int]) -> str:
-    """'odometry stamps go back N times and jump M times ...' for the streams whose stamps
-    are not monotone (or leap far ahead), with the likely cause; '' when they are."""
-    parts = []
+def _stamp_sentences(counts: Mapping[str, int]) -> tuple[str, str]:
+    """('odometry stamps go back N times and jump M times ...' with the likely cause, for
+    the streams whose stamps go back; 'scan stamps leap far ahead ...' for those that leap
+    ahead), each '' when there is none."""
+    back, ahead = [], []
     for stream, names in _STAMP_COUNTS.items():
         n_back, n_jump, n_ahead, n_forward = (counts.get(k, 0) for k in names)
         if n_back or n_jump:
-            parts.append(f'{stream} stamps go back {n_back} times and jump to a new timeline '
-                         f'{n_jump} times')
+            back.append(f'{stream} stamps go back {n_back} times and jump to a new timeline '
+                        f'{n_jump} times')
         if n_ahead or n_forward:
-            parts.append(f'{stream} stamps leap far ahead {n_ahead} times and jump forward to a '
+            ahead.append(f'{stream} stamps leap far ahead {n_ahead} times and jump forward to a '
                          f'new timeline {n_forward} times')
-    if not parts:
-        return ''
-    return (' and '.join(parts) + ': stamped on receipt by a logger, or several clocks? '
-            'Stamp at the source (the driver\'s own clock), or record with one clock; no '
-            'amount of driving fixes the stamps')
+    clocks = '' if not back else (
+        ' and '.join(back) + ': stamped on receipt by a logger, or several clocks? Stamp at '
+        'the source (the driver\'s own clock), or record with one clock; no amount of driving '
+        'fixes the stamps')
+    leaps = '' if not ahead else (' and '.join(ahead) + ' (a clock step, or a pause of the '
+                                  'recording while the robot moved)')
+    return clocks, leaps

@@ -33,6 +33,16 @@ PERIOD_RENEW = 10
 #: The spline's slope at a message is solved over this many intervals on either side: the
 #: influence of the far ends falls by 2 − √3 ≈ 0.27 per interval.
 SPLINE_REACH = 3
+#: The stamps' consistency is judged over this many of the last messages [messages] ...
+INTERPOLATION_WINDOW = 200
+#: ... that moved at least this much from their neighbour before to the one after [rad].
+MIN_MISS_STEP_RAD = 0.01
+#: The buffer keeps at least this many messages, however old [messages].
+MIN_KEPT = 2 * (SPLINE_REACH + 2)
+#: Over an interval where neither wheel turned more than this the robot stood still: however
+#: long, it is no gap (event-triggered odometry writes nothing while the robot stands, and
+#: the poses either side agree) [rad].
+STANDSTILL_WHEEL_RAD = 1.0e-4
 
 
 class OdometryCoverageError(CalibrationError):
@@ -123,7 +133,9 @@ class WheelOdometryBuffer:
     :attr:`settled_ns`, provisional after it (Bessel's slopes).
 
     A gap is an interval longer than ``max_gap_s`` and than ``max_gap_periods`` of the median
-    of the last :data:`PERIOD_WINDOW` periods (the stream's own rate).
+    of the last :data:`PERIOD_WINDOW` periods (the stream's own rate) over which the wheels
+    also travelled more than ``max_gap_periods`` times the median of the intervals that moved
+    (:meth:`_is_gap`): a standstill is none, nor a long interval of event-triggered odometry.
     """
 
     def __init__(self, *, max_gap_s: float, buffer_s: float,
@@ -141,6 +153,12 @@ class WheelOdometryBuffer:
         self._periods: deque[int] = deque(maxlen=PERIOD_WINDOW)
         self._since_median = 0
         self._median_period_ns: float | None = None
+        #: How far the interpolant through its neighbours misses each message that moved,
+        #: relative to its step (:meth:`_leave_one_out`) [-].
+        self._misses: deque[float] = deque(maxlen=INTERPOLATION_WINDOW)
+        #: Wheel travel |Δφ_L| + |Δφ_R| of the last intervals that moved, and its median [rad].
+        self._travels: deque[float] = deque(maxlen=PERIOD_WINDOW)
+        self._median_travel_rad: float | None = None
 
     def __len__(self) -> int:
         return len(self._t)
@@ -162,7 +180,7 @@ class WheelOdometryBuffer:
         return self._t[-lag] if len(self._t) >= lag else None
 
     def clear(self) -> None:
-        """Forget the readings (not the stream's period)."""
+        """Forget the readings (not the stream's period, nor its interpolation error)."""
         self._t.clear()
         self._phi.clear()
         self._slopes.clear()
@@ -174,15 +192,19 @@ class WheelOdometryBuffer:
                 return AppendResult(False, 'duplicate_stamp')
             return AppendResult(False, 'time_backwards', (self._t[-1] - stamp_ns) * 1e-9)
         if self._t:
-            self._add_period(stamp_ns - self._t[-1])
+            self._add_period(stamp_ns - self._t[-1], _travel(self._phi[-1], (left_rad, right_rad)))
         self._t.append(int(stamp_ns))
         self._phi.append((float(left_rad), float(right_rad)))
         self._slopes.append(None)
+        self._leave_one_out(len(self._t) - 3)
         settled = len(self._t) - SPLINE_REACH - 2  # now has every message its slope needs
         if settled >= 0 and not self._fast():
             self._slopes[settled] = (self._spline_slope(settled, 0),
                                      self._spline_slope(settled, 1))
-        cut = bisect.bisect_left(self._t, stamp_ns - self._horizon_ns)
+        # Messages older than the buffer go, but never the last few: across a standstill the
+        # spline and the keyframe before it still need them.
+        cut = min(bisect.bisect_left(self._t, stamp_ns - self._horizon_ns),
+                  len(self._t) - MIN_KEPT)
         if cut > 0:
             del self._t[:cut]
             del self._phi[:cut]
@@ -194,15 +216,87 @@ class WheelOdometryBuffer:
         their angles by less than an encoder tick, at ten times the cost per message."""
         return self._median_period_ns is not None and self._median_period_ns <= self._substep_ns
 
-    def _add_period(self, period_ns: int) -> None:
-        """Track the median period and the gap it makes (renewed every PERIOD_RENEW)."""
+    def _add_period(self, period_ns: int, travel_rad: float) -> None:
+        """Track the median period and the gap it makes, and the median travel of the
+        intervals that moved (renewed every PERIOD_RENEW)."""
         self._periods.append(period_ns)
+        if travel_rad > STANDSTILL_WHEEL_RAD:
+            self._travels.append(travel_rad)
         self._since_median += 1
         n = len(self._periods)
         if n >= MIN_PERIODS and (n <= PERIOD_RENEW or self._since_median >= PERIOD_RENEW):
             self._median_period_ns = median_ns = float(statistics.median(self._periods))
             self._gap_ns = max(self._max_gap_ns, int(self._gap_periods * median_ns))
+            if len(self._travels) >= MIN_PERIODS:
+                self._median_travel_rad = float(statistics.median(self._travels))
             self._since_median = 0
+
+    @property
+    def timing_miss(self) -> float | None:
+        """How consistent the stamps are with the wheel angles: the median, over the last
+        :data:`INTERPOLATION_WINDOW` messages that moved, of how far the cubic through a
+        message's neighbours misses it, relative to the step over the two (:meth:`_leave_one_out`).
+        A few percent for odometry stamped at its readings (ACES 1.9 %, the Mines rover 1.5 %,
+        the simulator 0.1-0.6 %); stamps that jitter by a fraction of the period miss by about
+        that fraction (ACES' FLASER poses 13 %, the Intel log's 28-47 %). None before any."""
+        if len(self._misses) < MIN_PERIODS:
+            return None
+        return float(statistics.median(self._misses))
+
+    def _leave_one_out(self, j: int) -> None:
+        """The interpolant's miss of message j, relative to the step from j − 1 to j + 1:
+        the cubic between its neighbours with Bessel's slopes of their own neighbours
+        (messages j − 2 .. j + 2, no gap among them); where the wheels (nearly) stood it is
+        left out."""
+        if j < 2 or j + 2 >= len(self._t) or any(self._is_gap(i) for i in range(j - 2, j + 2)):
+            return
+        t, phi = self._t, self._phi
+        step2 = (phi[j + 1][0] - phi[j - 1][0]) ** 2 + (phi[j + 1][1] - phi[j - 1][1]) ** 2
+        if step2 <= MIN_MISS_STEP_RAD ** 2:
+            return
+        h_a, h = (t[j] - t[j - 1]) * 1e-9, (t[j + 1] - t[j - 1]) * 1e-9
+        miss = 0.0
+        for w in (0, 1):
+            s_before = (phi[j - 1][w] - phi[j - 2][w]) / ((t[j - 1] - t[j - 2]) * 1e-9)
+            s_over = (phi[j + 1][w] - phi[j - 1][w]) / h
+            s_after = (phi[j + 2][w] - phi[j + 1][w]) / ((t[j + 2] - t[j + 1]) * 1e-9)
+            m0 = bessel_slope((t[j - 1] - t[j - 2]) * 1e-9, s_before, h, s_over)
+            m1 = bessel_slope(h, s_over, (t[j + 2] - t[j + 1]) * 1e-9, s_after)
+            guess = hermite(h_a / h, h, phi[j - 1][w], phi[j + 1][w], m0, m1)
+            miss += (phi[j][w] - guess) ** 2
+        self._misses.append(math.sqrt(miss / step2))
+
+    def usual_step(self, wheels_rad: tuple[float, float], *, still: bool = False) -> bool:
+        """Whether the wheels moved from the last message to ``wheels_rad`` no more than the
+        stream's messages usually show (:meth:`_usual`): however long it took, no motion was
+        missed; with ``still``, whether they stood."""
+        if not self._phi:
+            return False
+        travel = _travel(self._phi[-1], wheels_rad)
+        return travel <= STANDSTILL_WHEEL_RAD if still else self._usual(travel)
+
+    def _usual(self, travel_rad: float) -> bool:
+        """A standstill, or at most ``max_gap_periods`` times the median travel between
+        messages that moved."""
+        median = self._median_travel_rad
+        return travel_rad <= STANDSTILL_WHEEL_RAD or \
+            (median is not None and travel_rad <= self._gap_periods * median)
+
+    def _is_gap(self, j: int) -> bool:
+        """Whether the interval from message j to j + 1 is a gap: longer than the stream's
+        messages are apart, and the wheels moved more than they do between two messages (so
+        a standstill is none, nor an interval of event-triggered odometry, a message per
+        distance moved, however long it took)."""
+        return self._t[j + 1] - self._t[j] > self._gap_ns and \
+            not self._usual(_travel(self._phi[j], self._phi[j + 1]))
+
+    def no_gap_between(self, start_ns: int, end_ns: int) -> bool:
+        """Whether the odometry covers ``start_ns`` to ``end_ns`` without a gap."""
+        if not self.covers(start_ns, end_ns):
+            return False
+        i0 = bisect.bisect_right(self._t, start_ns) - 1
+        i1 = bisect.bisect_left(self._t, end_ns)
+        return not any(self._is_gap(j) for j in range(i0, i1))
 
     def message_distance_ns(self, stamp_ns: int) -> int:
         """How far ``stamp_ns`` is from the nearest message [ns] (the buffer is not empty)."""
@@ -252,8 +346,9 @@ class WheelOdometryBuffer:
             raise OdometryCoverageError(f'odometry covers {have} ns, need [{start_ns}, {end_ns}]')
         i0 = bisect.bisect_right(self._t, start_ns) - 1
         i1 = bisect.bisect_left(self._t, end_ns)
-        widest = max((self._t[i + 1] - self._t[i] for i in range(i0, i1)), default=0)
-        if widest > self._gap_ns:
+        gaps = [self._t[i + 1] - self._t[i] for i in range(i0, i1) if self._is_gap(i)]
+        if gaps:
+            widest = max(gaps)
             raise OdometryGapError(
                 f'odometry has a gap of {widest * 1e-9:.3f} s (more than {self._gap_cause()}) '
                 f'between {start_ns} and {end_ns} ns')
@@ -279,7 +374,7 @@ class WheelOdometryBuffer:
         if not 0 <= j < len(self._t) - 1:
             return None
         h = self._t[j + 1] - self._t[j]
-        return None if h > self._gap_ns else (self._phi[j + 1][wheel] - self._phi[j][wheel]) / h
+        return None if self._is_gap(j) else (self._phi[j + 1][wheel] - self._phi[j][wheel]) / h
 
     def _local_slope(self, i: int, wheel: int) -> float:
         """Bessel's slope at message i from the intervals beside it; the slope of the one
@@ -320,6 +415,11 @@ class WheelOdometryBuffer:
         h = (knots[j + 1] - knots[j]).astype(float)[:, None]
         u = ((t - knots[j]).astype(float))[:, None] / h
         return hermite(u, h, phi[j], phi[j + 1], slope[j], slope[j + 1])
+
+
+def _travel(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """|Δφ_L| + |Δφ_R| from wheel angles ``a`` to ``b`` [rad]."""
+    return abs(b[0] - a[0]) + abs(b[1] - a[1])
 
 
 def cut_pieces(times_ns: NDArray[np.int64], max_step_ns: int) -> NDArray[np.int64]:

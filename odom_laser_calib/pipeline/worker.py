@@ -148,12 +148,13 @@ class CalibrationWorker:
         return None if self._check is None else self._check(result)
 
     def _calibrate(self, samples: list[MotionSample], config: EstimatorConfig, *,
-                   quick: bool = False) -> CalibrationResult:
-        """The estimator with the time offset (the last estimate's δ narrows the search;
-        ``quick``: one step from it, for the periodic re-estimates)."""
+                   quick: bool = False, final: bool = False) -> CalibrationResult:
+        """The estimator with the time offset: for the periodic re-estimates the last
+        estimate's δ narrows the search (``quick``: one step from it); the ``final`` one
+        depends on the samples and the settings alone, as ``solve`` on the saved samples."""
         with self._state_lock:
             last = None if self._result is None else self._result.time_offset
-        known = last is not None and last.estimated
+        known = not final and last is not None and last.estimated
         return calibrate_with_time_offset(
             MotionSamples.pack(samples, validate=False), config, self._time_offset,
             previous_s=last.value_s if known else None,
@@ -200,7 +201,7 @@ class CalibrationWorker:
         """Estimate now (in the caller's thread) on ``samples``, by default all collected.
         Raises CalibrationError."""
         samples = self.samples() if samples is None else samples
-        result = self._calibrate(samples, config or self._estimator)
+        result = self._calibrate(samples, config or self._estimator, final=True)
         plausibility = self._verdict(result)
         with self._state_lock:
             self._result, self._plausibility, self._error = result, plausibility, ''
