@@ -142,7 +142,15 @@ def chain_covariance(jw: NDArray[np.float64], ew: NDArray[np.float64],
     the whitened residuals ``ew`` (N, 3) of the pairs (``chained[k]``: sample k continues
     k − 1, both inliers), shrunk towards 0 when the pairs are few. For a scale, errors telescope and F⁻¹ is pessimistic; for a time
     offset, seen in differences of consecutive samples, optimistic. Without enough pairs,
-    ``F⁻¹``. Raises numpy.linalg.LinAlgError when F is singular.
+    ``F⁻¹``.
+
+    No parameter's variance is reported below its heteroscedasticity-consistent one (the
+    same sandwich with each sample's own score ``g_k = J̃_kᵀ ẽ_k`` in the meat, and its lag
+    one, Newey–West): errors that grow with the motion (stamps that jitter, scans paired with
+    a neighbouring odometry message) weigh most on the samples that inform the wheel base
+    most, which the common noise level does not see. Where it is larger, the row and column
+    are scaled up to it (:func:`_at_least_consistent`). Raises numpy.linalg.LinAlgError when
+    F is singular.
     """
     p = jw.shape[2]
     flat = jw.reshape(-1, p)
@@ -150,7 +158,7 @@ def chain_covariance(jw: NDArray[np.float64], ew: NDArray[np.float64],
     f_inv = np.linalg.inv(fisher)
     k = np.flatnonzero(chained)
     if k.size < MIN_CHAIN_PAIRS:
-        return f_inv
+        return _at_least_consistent(f_inv, f_inv, jw, ew, k)
     used = np.any(jw != 0.0, axis=(1, 2))
     rms = np.sqrt(np.mean(ew[used] ** 2, axis=0))
     e = ew / np.maximum(rms, 1e-300)
@@ -159,9 +167,28 @@ def chain_covariance(jw: NDArray[np.float64], ew: NDArray[np.float64],
     for _ in range(4):
         meat = fisher + cross + cross.T
         if np.linalg.eigvalsh(0.5 * (meat + meat.T))[0] > 0.0:
-            return f_inv @ meat @ f_inv
+            return _at_least_consistent(f_inv @ meat @ f_inv, f_inv, jw, ew, k)
         cross = 0.5 * cross  # an estimated R beyond what a chain allows: shrink it
-    return f_inv
+    return _at_least_consistent(f_inv, f_inv, jw, ew, k)
+
+
+def _at_least_consistent(covariance: NDArray[np.float64], f_inv: NDArray[np.float64],
+                         jw: NDArray[np.float64], ew: NDArray[np.float64],
+                         chained: NDArray[np.intp]) -> NDArray[np.float64]:
+    """``covariance`` with each row and column scaled so that no variance is below the
+    heteroscedasticity-consistent sandwich ``F⁻¹ (Σ g_k g_kᵀ + Σ_pairs g_{k−1} g_kᵀ + g_k
+    g_{k−1}ᵀ) F⁻¹``, ``g_k = J̃_kᵀ ẽ_k`` (``chained``: the indices k of the pairs), with the
+    whitened residuals ``ẽ`` of the samples used scaled to unit RMS per component: it weighs
+    how the errors are spread over the samples, not their level (the callers scale that)."""
+    used = np.any(jw != 0.0, axis=(1, 2))
+    if not used.any():
+        return covariance
+    rms = np.sqrt(np.mean(ew[used] ** 2, axis=0))
+    g = np.einsum('nip,ni->np', jw, ew / np.maximum(rms, 1e-300))
+    meat = g.T @ g + g[chained - 1].T @ g[chained] + g[chained].T @ g[chained - 1]
+    consistent = np.diag(f_inv @ meat @ f_inv)
+    scale = np.sqrt(np.maximum(1.0, consistent / np.maximum(np.diag(covariance), 1e-300)))
+    return covariance * np.outer(scale, scale)
 
 
 #: ``Refinement.status`` (and ``CalibrationResult.refinement``) when it converged.

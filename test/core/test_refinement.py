@@ -21,11 +21,13 @@ from odom_laser_calib.io.report import format_result
 #: scipy's message when Levenberg–Marquardt stops at ``max_nfev``.
 MAX_NFEV_MESSAGE = 'The maximum number of function evaluations is exceeded.'
 #: The refined estimate and its 1σ on the draw below, from the code before the convergence
-#: check (main at be58913): (r_L, r_R, b, ℓ_x, ℓ_y [m], ℓ_θ [rad]).
+#: check (main at be58913): (r_L, r_R, b, ℓ_x, ℓ_y [m], ℓ_θ [rad]); the σ of r_R and ℓ_y
+#: since no σ is below the heteroscedasticity-consistent one (these samples' covariances
+#: are heteroscedastic: +2.6 % and +1.3 %).
 REFINED_PARAMS = np.array([0.04855426765730553, 0.05100182541053937, 0.3312734180208595,
                            0.12422402522390937, -0.04081671144965967, 0.05020409165992253])
-REFINED_STD = np.array([8.1875073483705907e-05, 8.4892311314061349e-05, 5.6439160244678790e-04,
-                        4.2221764984016460e-04, 4.6864158437181006e-04, 1.6622187152388326e-03])
+REFINED_STD = np.array([8.187507348370591e-05, 8.712362797129264e-05, 5.643916024467879e-04,
+                        4.222176498401646e-04, 4.7452677437655183e-04, 1.6622187152388326e-03])
 #: Relative agreement with those numbers (floating-point reordering across BLAS builds only).
 REGRESSION_RTOL = 1e-9
 #: The refinement moves the closed form by at least this many of its σ on that draw (so the
