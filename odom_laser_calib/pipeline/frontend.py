@@ -347,7 +347,8 @@ class Frontend:
         self._pending: deque[LaserScanData] = deque()
         self._guards = {k: StampGuard(inputs.time_jump_messages) for k in ('odometry', 'scan')}
         self._rates = {k: RateMonitor() for k in ('odometry', 'scan')}
-        self._beams: int | None = None
+        #: (beam count, angle_min [rad], angle_increment [rad]) of the last scan accepted.
+        self._grid: tuple[int, float, float] | None = None
         self._log = log
         self.counts: Counter[str] = Counter()
 
@@ -471,12 +472,21 @@ class Frontend:
             return []
         if not self._accept('scan', scan.stamp_ns):
             return []
-        if self._beams is not None and scan.n_beams != self._beams:
-            self.counts['scan_beam_count_changed'] += 1
-            self._log('warn', f'LaserScan beam count changed from {self._beams} to '
-                      f'{scan.n_beams}: the keyframe chain restarts with the new scans')
-            self._new_chain()
-        self._beams = scan.n_beams
+        # PL-ICP pairs points by bearing, not by beam index: a scan on another angle grid
+        # is matched as any other; the change is counted (not a loss) and logged once.
+        grid = (scan.n_beams, scan.angle_min_rad, scan.angle_increment_rad)
+        if self._grid is not None and grid != self._grid:
+            self.counts['scan_grid_changed'] += 1
+            if scan.n_beams != self._grid[0]:
+                self.counts['scan_beam_count_changed'] += 1
+            if self.counts['scan_grid_changed'] == 1:
+                old, new = (f'{n} beams from {math.degrees(a):.6g}° every {math.degrees(d):.6g}°'
+                            for n, a, d in (self._grid, grid))
+                self._log('info', f'LaserScan angle grid changed from {old} to {new}: fine, '
+                          'scans on different grids are matched (an interlacing scanner, or '
+                          'a beam count that varies); further changes are counted '
+                          '(scan_grid_changed), not logged')
+        self._grid = grid
         self._pending.append(scan)
         return self._drain()
 

@@ -1,15 +1,21 @@
 """The keyframe chain has one owner, the front end: a job the worker has no room for is handed
 back and the chain goes on from the last one taken; a freeze starts a new chain with no
-restart on the worker's side; and the front end reads the current estimate's wheel
-parameters itself when it takes a keyframe."""
+restart on the worker's side; the front end reads the current estimate's wheel parameters
+itself when it takes a keyframe; and scans on alternating angle grids keep the chain."""
 from __future__ import annotations
 
-import pytest
+import dataclasses
 
+import numpy as np
+import pytest
+from sim_feed import laser_motion_errors_m
+
+from odom_laser_calib.matching.scan import LaserScanData
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Frontend
 from odom_laser_calib.pipeline.keyframes import Decision
+from odom_laser_calib.pipeline.losses import explain_losses
 from odom_laser_calib.sim.config import SimConfig
 from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, generate
 
@@ -19,6 +25,13 @@ REFUSE_EVERY = 4
 #: With the wheel radii doubled the predicted motion doubles, and so does the keyframe rate,
 #: within this fraction (thresholds are crossed between scans).
 RATE_TOLERANCE = 0.2
+#: Scan k keeps the beams ``first::step`` of GRIDS[k % 3] (first, step) of the simulated
+#: 360 at 1°: the even ones, the odd ones (1° later), all: the start angle changes, then all
+#: three of beam count, start angle and increment, then count and increment.
+GRIDS = ((0, 2), (1, 2), (0, 1))
+#: Median distance of those samples' laser motions from the true ones [m] (measured 2.3 mm;
+#: 1.9 mm with every scan on the full grid).
+GRIDS_MOTION_TOL_M = 0.004
 
 
 @pytest.fixture(scope='module')
@@ -154,3 +167,44 @@ def _feed_calibrator(calibrator: Calibrator, events) -> None:
             calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
         elif isinstance(ev, ScanEvent):
             calibrator.add_scan(ev.scan)
+
+
+def _on_grid(scan: LaserScanData, k: int) -> LaserScanData:
+    """``scan`` with only the beams ``first::step`` of ``GRIDS[k % 3]``, stamped at the first
+    one kept (each beam keeps its angle and its time)."""
+    first, step = GRIDS[k % len(GRIDS)]
+    return dataclasses.replace(
+        scan, stamp_ns=scan.stamp_ns + int(round(first * scan.time_increment_s * 1e9)),
+        angle_min_rad=scan.angle_min_rad + first * scan.angle_increment_rad,
+        angle_increment_rad=step * scan.angle_increment_rad,
+        time_increment_s=step * scan.time_increment_s, ranges_m=scan.ranges_m[first::step])
+
+
+def test_scans_on_alternating_grids_make_a_sample_per_keyframe(stream):
+    events, beams = [], []
+    for ev in stream:
+        if isinstance(ev, ScanEvent):
+            ev = dataclasses.replace(ev, scan=_on_grid(ev.scan, len(beams)))
+            beams.append(ev.scan.n_beams)
+        events.append(ev)
+    calibrator = Calibrator(_configs(stream))
+    jobs, process = [], calibrator.worker.process
+
+    def process_and_keep(job):
+        jobs.append(job)
+        return process(job)
+
+    calibrator.worker.process = process_and_keep
+    try:
+        _feed_calibrator(calibrator, events)
+        counts = calibrator.all_counts()
+        samples = calibrator.worker.samples()
+    finally:
+        calibrator.stop()
+    keyframes = sum(job.decision is Decision.KEYFRAME for job in jobs)
+    assert [job.decision for job in jobs].count(Decision.FIRST) == 1
+    assert len(samples) == counts['samples_collected'] == keyframes > 20
+    assert counts['scan_grid_changed'] == len(beams) - 1
+    assert counts['scan_beam_count_changed'] == sum(a != b for a, b in zip(beams, beams[1:]))
+    assert explain_losses(counts, scans_received=len(beams)).sentences == ()
+    assert np.median(laser_motion_errors_m(samples, stream)) <= GRIDS_MOTION_TOL_M

@@ -10,6 +10,7 @@ from odom_laser_calib.core.odometry import arc_motion
 from odom_laser_calib.matching.scan import LaserScanData
 from odom_laser_calib.pipeline.frontend import Frontend
 from odom_laser_calib.pipeline.keyframes import Decision, KeyframeSelector
+from odom_laser_calib.pipeline.losses import explain_losses
 from odom_laser_calib.pipeline.odom_buffer import (
     OdometryCoverageError,
     OdometryGapError,
@@ -21,8 +22,10 @@ MS = 1_000_000
 T0 = 1_700_000_000_000_000_000
 
 
-def _scan(stamp_ns: int, n: int = 360, time_increment_s: float = 0.1 / 360) -> LaserScanData:
-    return LaserScanData(stamp_ns=stamp_ns, angle_min_rad=-np.pi, angle_increment_rad=2 * np.pi / max(n, 1),
+def _scan(stamp_ns: int, n: int = 360, time_increment_s: float = 0.1 / 360,
+          angle_min_rad: float = -np.pi) -> LaserScanData:
+    return LaserScanData(stamp_ns=stamp_ns, angle_min_rad=angle_min_rad,
+                         angle_increment_rad=2 * np.pi / max(n, 1),
                          time_increment_s=time_increment_s, scan_time_s=0.1, range_min_m=0.1,
                          range_max_m=30.0, ranges_m=np.full(n, 3.0))
 
@@ -96,9 +99,11 @@ def _frontend(**odometry) -> tuple[Frontend, list[str]]:
 
 
 def _drive(fe: Frontend, start_ns: int, seconds: float, speed_rad_s: float = 10.0,
-           scan_hz: float = 10.0, odom_hz: float = 50.0, phi0: float = 0.0) -> list:
-    """Straight driving: odometry at odom_hz, scans at scan_hz; returns the jobs."""
-    jobs = []
+           scan_hz: float = 10.0, odom_hz: float = 50.0, phi0: float = 0.0,
+           grids: tuple[tuple[int, float], ...] = ((360, -np.pi),)) -> list:
+    """Straight driving: odometry at odom_hz, scans at scan_hz, the k-th on the grid
+    ``grids[k % len(grids)]`` (beams, angle_min [rad]); returns the jobs."""
+    jobs, scans = [], 0
     events = [(start_ns + int(k * 1e9 / odom_hz), 'odom') for k in range(int(seconds * odom_hz))]
     events += [(start_ns + int(k * 1e9 / scan_hz), 'scan') for k in range(int(seconds * scan_hz))]
     for stamp, kind in sorted(events):
@@ -106,7 +111,9 @@ def _drive(fe: Frontend, start_ns: int, seconds: float, speed_rad_s: float = 10.
             phi = phi0 + speed_rad_s * (stamp - start_ns) * 1e-9
             jobs += fe.add_wheels(stamp, phi, phi)
         else:
-            jobs += fe.add_scan(_scan(stamp))
+            n, angle_min_rad = grids[scans % len(grids)]
+            jobs += fe.add_scan(_scan(stamp, n, angle_min_rad=angle_min_rad))
+            scans += 1
     return jobs
 
 
@@ -141,13 +148,25 @@ def test_frontend_time_jump_back_resets_and_says_so():
     assert jobs and jobs[0].decision is Decision.FIRST
 
 
-def test_frontend_beam_count_change_restarts_the_chain():
+def test_frontend_keeps_the_chain_across_angle_grids_and_counts_the_changes():
+    """An interlacing scanner's grids: the start angle changes, then the beam count and
+    increment too: the same keyframes as on one grid, the changes counted (not as losses)
+    and logged once."""
     fe, logs = _frontend()
-    _drive(fe, T0, 1.0)
-    fe.add_wheels(T0 + 1200 * MS, 11.0, 11.0)
-    fe.add_scan(_scan(T0 + 1010 * MS, n=720))
-    assert fe.counts['scan_beam_count_changed'] == 1
-    assert any('beam count changed from 360 to 720' in m for m in logs)
+    grids = ((360, -np.pi), (360, -np.pi + np.pi / 360), (720, -np.pi))
+    jobs = _drive(fe, T0, 3.0, grids=grids)
+    plain = _drive(_frontend()[0], T0, 3.0)
+    assert [(j.decision, j.scan.stamp_ns) for j in jobs] == \
+        [(j.decision, j.scan.stamp_ns) for j in plain]
+    assert [j.decision for j in jobs].count(Decision.FIRST) == 1
+    scans = 30
+    assert fe.counts['scan_grid_changed'] == scans - 1
+    assert fe.counts['scan_beam_count_changed'] == sum(
+        grids[k % 3][0] != grids[(k - 1) % 3][0] for k in range(1, scans))
+    assert explain_losses(fe.counts, scans_received=scans).sentences == ()
+    changed = [m for m in logs if 'angle grid changed' in m]
+    assert len(changed) == 1 and changed[0].startswith('info: ') and \
+        'from 360 beams from -180° every 1° to 360 beams from -179.5° every 1°' in changed[0]
 
 
 def test_frontend_interval_over_an_odometry_gap_gives_no_sample():
