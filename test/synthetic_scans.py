@@ -77,10 +77,12 @@ class Scanner:
     invalid_fraction: float = 0.03
     #: Duration of one sweep [s]; the beams are spread over it.
     sweep_time_s: float = 0.1
+    #: The beams turned by this from the centred grid (an interlacing scanner's sweeps) [rad].
+    angle_offset_rad: float = 0.0
 
     @property
     def angle_min_rad(self) -> float:
-        return -np.pi if self.full_circle else -self.fov_rad / 2.0
+        return (-np.pi if self.full_circle else -self.fov_rad / 2.0) + self.angle_offset_rad
 
     @property
     def full_circle(self) -> bool:

@@ -335,6 +335,38 @@ def test_different_beam_counts_match_correctly():
     assert e_m < 2 * MEDIAN_ERR_TOL_M and e_rad < 2 * MEDIAN_ERR_TOL_RAD
 
 
+#: An interlacing scanner (a SICK LMS at 0.25°): sweeps of 181 beams from −90° and of 180
+#: from −89.75°, 1° apart; pairs across the two grids match within these (a 181-beam 180°
+#: scan is sparser than SCANNER_360: medians 1.5–2.1 mm and 0.011–0.016° over four seeds,
+#: 1.7–2.4 mm and 0.017–0.032° with both scans on the first grid).
+INTERLACED_SCANNERS = (Scanner(n_beams=181, fov_rad=np.pi),
+                       Scanner(n_beams=180, fov_rad=np.deg2rad(179.0),
+                               angle_offset_rad=np.deg2rad(-0.25)))
+INTERLACED_MEDIAN_ERR_TOL_M = 0.003
+INTERLACED_MEDIAN_ERR_TOL_RAD = math.radians(0.03)
+
+
+def test_scans_on_an_interlacing_scanners_grids_match_the_true_motion():
+    first, later = INTERLACED_SCANNERS
+    assert math.degrees(later.angle_min_rad) == pytest.approx(-89.75)
+    rng = np.random.default_rng(31)
+    world = room_world()
+    errors, rotations = [], []
+    for p0 in random_poses_in_room(rng, PAIRS):
+        motion = rng.normal(0.0, 0.2, 3)
+        ref = preprocess(make_scan(world, p0, rng, scanner=first))
+        cur = preprocess(make_scan(world, se2.compose(p0, motion), rng, scanner=later))
+        guess = motion + rng.uniform(-1.0, 1.0, 3) * [BASIN_XY_M, BASIN_XY_M, BASIN_THETA_RAD]
+        result = plicp.match(ref, cur, guess, CONFIG)
+        assert result.ok, result.message
+        e_m, e_rad = _error(motion, result.pose)
+        errors.append(e_m)
+        rotations.append(e_rad)
+    assert np.median(errors) <= INTERLACED_MEDIAN_ERR_TOL_M
+    assert np.median(rotations) <= INTERLACED_MEDIAN_ERR_TOL_RAD
+    assert max(errors) <= MAX_ERR_TOL_M and max(rotations) <= MAX_ERR_TOL_RAD
+
+
 def _empty_like(scan: PreparedScan) -> PreparedScan:
     from dataclasses import replace
     return replace(scan, points_xy_m=np.zeros((0, 2)), beam_index=np.zeros(0, int),
