@@ -30,6 +30,11 @@ BASE_TOLERANCE = 0.15
 #: The folds check needs folds large enough for their own σ to mean something: at most 10
 #: folds, each of at least this many samples (a 150-sample drive gets 3).
 MIN_FOLD_SAMPLES = 40
+#: ACES on an interlacing scanner's grids keeps at least this fraction of the plain log's
+#: samples (measured 1147 of 1149; 1154 and 1144 with every scan resampled onto one grid).
+INTERLACED_SAMPLES_FRACTION = 0.95
+
+
 def _skip_without(name: str) -> None:
     reason = skip_reason(name)
     if reason:
@@ -84,7 +89,7 @@ def _agreement(a: BagCalibration, b: BagCalibration) -> np.ndarray:
     return (va - vb) / np.hypot(sa, sb)
 
 
-@pytest.mark.parametrize('name', ['rover1', 'rover2', 'aces'])
+@pytest.mark.parametrize('name', ['rover1', 'rover2', 'aces', 'aces-interlaced'])
 def test_a_real_drive_calibrates_with_default_settings(runs, tmp_path, name):
     run = runs.get(name)
     assert run.plausibility.ok, run.plausibility.summary()
@@ -119,6 +124,17 @@ def test_the_reported_sigma_is_honest_by_folds(runs, name):
     folds = run_folds(samples, k, lambda subset: solve_samples(subset, EstimatorConfig()))
     verdict = overall_verdict(folds.dispersion)
     assert verdict == 'honest', verdict
+
+
+def test_an_interlacing_scanners_log_calibrates_as_the_plain_one(runs):
+    """ACES on an interlacing scanner's four grids (181 or 180 beams, each scan starting a
+    quarter degree after the one before, over four): no scan lost to the grid changes, and
+    the estimate is the plain log's."""
+    plain, interlaced = runs.get('aces'), runs.get('aces-interlaced')
+    assert len(interlaced.samples) >= INTERLACED_SAMPLES_FRACTION * len(plain.samples)
+    assert interlaced.counts['scan_grid_changed'] > 0.99 * interlaced.messages['/scan']
+    z = _agreement(interlaced, plain)
+    assert np.all(np.abs(z) < REPEAT_SIGMA), dict(zip(PARAM_NAMES + ('delta',), z.round(2)))
 
 
 def test_the_intel_odometry_stamps_are_named_as_the_cause(runs):
