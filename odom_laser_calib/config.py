@@ -394,6 +394,29 @@ class ConvergenceConfig:
 
 
 @dataclass(frozen=True)
+class PrecisionConfig:
+    """The 1σ a user needs of each parameter (``core.observability``): a parameter above its
+    target is weak, and the result says what to drive (for a recording: what to record next
+    time) for it; with every 1σ below its target it says so, without driving advice.
+
+    What the robot's users need, not what the data could give: 0.1 % of a wheel radius is
+    1 mm per metre of odometry, and a 0.1 % left/right difference turns the heading by 0.2°
+    per metre on a 0.3 m base; 0.5 % of the base is 0.5 % of every turn's angle (1.8° per
+    full turn); 5 mm of laser position is a tenth of a typical 5 cm map or costmap cell, and
+    0.2° of yaw moves a wall 10 m away by 3.5 cm, within such a cell.
+    """
+
+    #: Target 1σ of each wheel radius, as a fraction of the radius [-] (0.1 %).
+    wheel_radius_std_fraction: float = 0.001
+    #: Target 1σ of the wheel base, as a fraction of the base [-] (0.5 %).
+    wheel_base_std_fraction: float = 0.005
+    #: Target 1σ of the laser's x and of its y [m].
+    laser_position_std_m: float = 0.005
+    #: Target 1σ of the laser's yaw [rad] (0.2°).
+    laser_yaw_std_rad: float = 0.0034907
+
+
+@dataclass(frozen=True)
 class OutputConfig:
     """How the files of ``~/save`` and ``bag`` are written as one set (``io.atomic``)."""
 

@@ -4,10 +4,13 @@ Sec. V of Censi et al. (2013): the parameters are observable when the samples co
 least two different left/right wheel speed ratios, with both rotation and translation. Here the
 check is quantitative. A parameter is *weak* when it lies in a direction of the Fisher
 information (normalised to a correlation matrix) that is much weaker than the strongest, or
-when its 1σ exceeds the bound of a usable calibration. The advice is then an experiment
-design: for each candidate motion — straight runs, turns in place, arcs of two curvatures — the
-Fisher information of a batch of such keyframes (predicted at the current estimate and noise)
-is added, and the motions that shrink the weak parameters' σ the most are recommended.
+when its 1σ exceeds the precision a user needs (:class:`~odom_laser_calib.config.PrecisionConfig`).
+The advice is then an experiment design: for each candidate motion — straight runs, turns in
+place, arcs of two curvatures — the Fisher information of a batch of such keyframes (predicted
+at the current estimate and noise) is added, and the motions that shrink the weak parameters' σ
+the most are recommended. With nothing weak there is no advice: the report says that every
+parameter is better than its target. A report of a recording (``recorded``), which cannot be
+driven again, words the same advice as what to record next time.
 """
 
 from __future__ import annotations
@@ -18,15 +21,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from odom_laser_calib.config import PrecisionConfig
 from odom_laser_calib.core.likelihood import PARAM_NAMES, jacobian
 from odom_laser_calib.core.samples import MotionSamples
 
 #: A normalised Fisher eigenvalue below this fraction of the largest marks a weak direction.
 WEAK_EIGENVALUE_RATIO = 1.0e-3
-#: 1σ bounds of a usable calibration: radii and base as relative error, laser pose absolute.
-GOOD_RELATIVE_STD = {'wheel_radius_left': 0.005, 'wheel_radius_right': 0.005,
-                     'wheel_base': 0.005}
-GOOD_ABSOLUTE_STD = {'laser_x': 0.005, 'laser_y': 0.005, 'laser_yaw': np.deg2rad(0.5)}
 #: Wheel-space direction tolerance [rad] for calling a sample straight or a turn in place.
 _MOTION_CLASS_TOL_RAD = 0.1
 
@@ -51,9 +51,12 @@ class ObservabilityReport:
 
     ``linear_condition``: condition number of step 1 (J21, J22); ``fisher_condition``:
     condition number of the Fisher information normalised to a correlation matrix;
-    ``weak_parameters``: parameters in a weak direction or above their 1σ bound;
-    ``advice``: actions for the driver, empty when the data is sufficient;
-    ``motion``: counts of straight, in-place and arc samples, and distinct curvatures.
+    ``weak_parameters``: parameters in a weak direction or above their ``precision`` target
+    (others, such as ``'time_offset'``, may be appended with their advice);
+    ``advice``: actions for the driver, each an imperative ('turn in place, …'), empty when
+    the data is sufficient; ``motion``: counts of straight, in-place and arc samples, and
+    distinct curvatures; ``precision``: the targets; ``recorded``: the samples are a
+    recording, and :meth:`summary` words the advice as what to record next time.
     """
 
     linear_condition: float
@@ -61,21 +64,51 @@ class ObservabilityReport:
     weak_parameters: tuple[str, ...]
     advice: tuple[str, ...]
     motion: dict[str, int]
+    precision: PrecisionConfig = PrecisionConfig()
+    recorded: bool = False
 
     @property
     def sufficient(self) -> bool:
         return not self.advice
 
     def summary(self) -> str:
+        """'all parameters determined to better than the targets (…)', or the weak
+        parameters and what to drive for them ('to improve laser x (1σ targets: …): turn in
+        place, …'); for a recording '…, in the next recording: turn in place, …'."""
+        targets = target_summary(self.precision)
         if self.sufficient:
-            return 'all parameters well determined'
-        return 'to improve: ' + '; '.join(self.advice)
+            return f'all parameters determined to better than the targets ({targets})'
+        weak = ', '.join(name.replace('_', ' ') for name in self.weak_parameters)
+        if set(self.weak_parameters) & set(PARAM_NAMES):
+            weak += f' (1σ targets: {targets})'
+        lead = f'to improve {weak}'.rstrip()
+        if self.recorded:
+            lead += ', in the next recording'
+        return f'{lead}: ' + '; '.join(self.advice)
 
     def to_dict(self) -> dict[str, Any]:
         return {'linear_condition': self.linear_condition,
                 'fisher_condition': self.fisher_condition,
                 'weak_parameters': list(self.weak_parameters), 'advice': list(self.advice),
                 'summary': self.summary(), 'motion': dict(self.motion)}
+
+
+def target_summary(precision: PrecisionConfig) -> str:
+    """The targets in display units: 'radius 0.1 %, base 0.5 %, laser 5 mm and 0.2°'."""
+    return (f'radius {precision.wheel_radius_std_fraction * 100:.3g} %, base '
+            f'{precision.wheel_base_std_fraction * 100:.3g} %, laser '
+            f'{precision.laser_position_std_m * 1e3:.3g} mm and '
+            f'{np.rad2deg(precision.laser_yaw_std_rad):.3g}°')
+
+
+def target_std(params: NDArray[np.float64], precision: PrecisionConfig) -> NDArray[np.float64]:
+    """The target 1σ of the six parameters at ``params``, PARAM_NAMES order [m ×5, rad]:
+    the radii and the base relative to their estimate, the laser pose absolute."""
+    r_l, r_r, b = np.abs(params[:3])
+    return np.array([precision.wheel_radius_std_fraction * r_l,
+                     precision.wheel_radius_std_fraction * r_r,
+                     precision.wheel_base_std_fraction * b, precision.laser_position_std_m,
+                     precision.laser_position_std_m, precision.laser_yaw_std_rad])
 
 
 def classify_motions(samples: MotionSamples,
@@ -127,18 +160,19 @@ def advise(params: NDArray[np.float64], covariance: NDArray[np.float64],
 
 def assess_observability(samples: MotionSamples, inliers: NDArray[np.bool_],
                          params: NDArray[np.float64], covariance: NDArray[np.float64], *,
-                         linear_condition: float,
-                         noise_std: NDArray[np.float64]) -> ObservabilityReport:
+                         linear_condition: float, noise_std: NDArray[np.float64],
+                         precision: PrecisionConfig = PrecisionConfig()
+                         ) -> ObservabilityReport:
     """Build the report from the inlier samples, the estimate and its covariance (6×6), and
-    the per-sample scan-matching noise (σ_x [m], σ_y [m], σ_θ [rad])."""
+    the per-sample scan-matching noise (σ_x [m], σ_y [m], σ_θ [rad]); a parameter is weak
+    above its ``precision`` target or in a weak direction."""
     std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
     fisher = np.linalg.pinv(covariance)
     d = np.sqrt(np.maximum(np.diag(fisher), np.finfo(float).tiny))
     evals, evecs = np.linalg.eigh(fisher / np.outer(d, d))
     evals = np.maximum(evals, 0.0)
     fisher_condition = float(evals[-1] / evals[0]) if evals[0] > 0 else float('inf')
-    bounds = np.array([GOOD_RELATIVE_STD[n] * abs(params[i]) if n in GOOD_RELATIVE_STD
-                       else GOOD_ABSOLUTE_STD[n] for i, n in enumerate(PARAM_NAMES)])
+    bounds = target_std(params, precision)
     weak = std > bounds
     for lam, vec in zip(evals, evecs.T):
         if lam < WEAK_EIGENVALUE_RATIO * evals[-1]:
@@ -151,4 +185,5 @@ def assess_observability(samples: MotionSamples, inliers: NDArray[np.bool_],
                                fisher_condition=fisher_condition,
                                weak_parameters=tuple(PARAM_NAMES[i] for i in weak_idx),
                                advice=tuple(ADVICE[k] for k in needs),
-                               motion=classify_motions(samples, inliers))
+                               motion=classify_motions(samples, inliers),
+                               precision=precision)

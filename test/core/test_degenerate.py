@@ -19,6 +19,11 @@ from odom_laser_calib.errors import (
 )
 
 
+#: Scan-matching noise low enough for every 1σ to reach its PrecisionConfig target from a few
+#: hundred samples [m, m, rad].
+LOW_NOISE_STD = np.array([0.0005, 0.0005, 0.0005])
+
+
 def _fixed_ratio_samples(ratio: float, n: int = 60) -> MotionSamples:
     """n samples whose right/left wheel rotation ratio is always ``ratio``."""
     rng = np.random.default_rng(3)
@@ -95,25 +100,26 @@ def test_weak_translation_is_reported_as_drive_straight():
     assert 'drive straight' in r.observability.advice[0], r.observability.advice
 
 
-def test_weak_rotation_is_reported_as_turn_in_place():
-    """Straight runs and gentle arcs only: the laser position is weak."""
+def test_weak_rotation_is_reported_as_arcs_of_different_curvature():
+    """Straight runs and gentle arcs only: the laser position (and the radii) weak; arcs of
+    different curvature shrink all of them the most (laser x by 92 %, turns in place 86 %)."""
     d = draw(np.random.default_rng(8), 80, kinds=('straight',) * 8 + ('arc',),
              noise_std=np.array([0.004, 0.004, 0.004]))
     r = calibrate(d.samples)
     assert 'laser_x' in r.observability.weak_parameters
-    assert any('turn in place' in a for a in r.observability.advice), r.observability.to_dict()
+    assert 'arcs of different curvature' in r.observability.advice[0], r.observability.to_dict()
 
 
 def test_straight_runs_and_turns_in_place_suffice():
     """The classic calibration drive (Sec. V): two wheel-speed ratios, rotation and translation."""
-    d = draw(np.random.default_rng(10), 200, kinds=('straight', 'spin'))
+    d = draw(np.random.default_rng(10), 200, kinds=('straight', 'spin'), noise_std=LOW_NOISE_STD)
     r = calibrate(d.samples)
     assert r.observability.sufficient, r.observability.to_dict()
     assert np.all(np.abs(r.estimate.params - TRUE_PARAMS) < 4 * r.estimate.std)
 
 
 def test_rich_data_needs_no_advice():
-    d = draw(np.random.default_rng(9), 400)
+    d = draw(np.random.default_rng(9), 400, noise_std=LOW_NOISE_STD)
     r = calibrate(d.samples)
     assert r.observability.sufficient, r.observability.to_dict()
     assert r.observability.motion['arc_curvature_classes'] >= 3

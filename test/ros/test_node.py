@@ -98,7 +98,9 @@ def test_live_calibration_over_dds_then_save(tmp_path, stream):
         assert values['state'] == 'frozen'
         assert int(values['samples_used']) == doc['samples_used']
         assert values['wheel_base'].endswith(' mm') and '±' in values['wheel_base']
-        assert values['advice'] == f'saved {response.message}; all parameters well determined'
+        assert values['advice'] == f'saved {response.message}; {doc["observability"]}'
+        assert doc['observability'].startswith('all parameters determined to better than the '
+                                               'targets'), doc['observability']
         assert values['worker'] == 'running'
 
         samples, meta = read_samples(tmp_path / 'out' / 'samples.jsonl')
