@@ -109,7 +109,7 @@ def _solve(args: argparse.Namespace) -> int:
     config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,
                                  outlier_fraction=args.outlier_fraction,
                                  refine=args.refine or args.both)
-    result = solve_samples(sample_file.samples, config)
+    result = solve_samples(sample_file.samples, config).recorded()  # a drive that is over
     _gate(result, sample_file.meta, args)
     folds = None if args.folds is None else run_folds(
         sample_file.samples, args.folds, lambda subset: solve_samples(subset, config))

@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
                                   wheel_base_m=args.nominal_wheel_base, source=args.samples)
     config = dataclasses.replace(EstimatorConfig(), outlier_iterations=args.outlier_iterations,
                                  outlier_fraction=args.outlier_fraction)
-    result = calibrate(samples, config)
+    result = calibrate(samples, config).recorded()  # a drive that is over
     output = Path(args.output) if args.output else \
         Path(args.samples).parent / DEFAULT_PICTURE
     image = render_report(samples, result, nominal_wheel_radius_m=radius,

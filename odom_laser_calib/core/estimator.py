@@ -12,7 +12,7 @@ inlier residuals, corrected for the trimming.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -124,6 +124,11 @@ class CalibrationResult:
     def n_excluded(self) -> int:
         """Samples left out before the solve (not outliers)."""
         return 0 if self.excluded_mask is None else int(self.excluded_mask.sum())
+
+    def recorded(self) -> CalibrationResult:
+        """This result of a recording, which cannot be driven again: its observability
+        advice says what to record next time instead of what to drive now."""
+        return replace(self, observability=replace(self.observability, recorded=True))
 
     def to_dict(self, *, include_closed_form: bool = False) -> dict[str, Any]:
         """JSON-ready: SI units and radians; covariance rows/columns in PARAM_NAMES order."""

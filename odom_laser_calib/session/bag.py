@@ -156,7 +156,7 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
     samples = calibrator.worker.samples()
     losses = explain_losses(calibrator.all_counts(), scans_received=calibrator.received['scan'])
     try:
-        result = calibrator.final_estimate(samples, refine=node.refine_on_save)
+        result = calibrator.final_estimate(samples, refine=node.refine_on_save).recorded()
     except TooFewSamplesError as exc:
         if losses.driving_helps:
             exc.add_note(_summary(feed, calibrator))

@@ -50,6 +50,17 @@ def test_solve_table_shows_units_truth_and_both_estimates(sample_file, capsys):
     assert 'deg' in text and 'observability:' in text
 
 
+def test_solve_words_the_advice_as_what_to_record_next_time(capsys):
+    """A sample file is a drive that is over: the demo file's radii (1σ 0.16 %) are above
+    their 0.1 % target, and the advice is for the next recording."""
+    assert main(['solve', str(ROOT / 'data' / 'demo_samples.jsonl')]) == EXIT_OK
+    line = next(line for line in capsys.readouterr().out.splitlines()
+                if line.startswith('observability:'))
+    assert line.startswith('observability: to improve wheel radius left, wheel radius right '
+                           '(1σ targets: radius 0.1 %, base 0.5 %, laser 5 mm and 0.2°), in the '
+                           'next recording: drive '), line
+
+
 def test_degenerate_file_exits_1_with_the_driving_advice(tmp_path, capsys):
     d = draw(np.random.default_rng(1), 50, kinds=('spin',))
     path = write_samples(tmp_path / 'spin.jsonl', d.samples.to_list())

@@ -103,3 +103,12 @@ def test_appended_advice_keeps_its_place_and_the_recording_wording(precise):
     assert dataclasses.replace(report, recorded=True).summary() == \
         'to improve time offset, in the next recording: drive starts and stops'
 
+
+def test_a_recording_is_told_what_to_record_next_time(radii_above_target):
+    live = radii_above_target.observability
+    recorded = radii_above_target.recorded().observability
+    assert recorded.recorded and not live.recorded
+    assert recorded.advice == live.advice and recorded.weak_parameters == live.weak_parameters
+    assert recorded.summary() == (f'to improve wheel radius left, wheel radius right (1σ '
+                                  f'targets: {TARGETS_TEXT}), in the next recording: '
+                                  + '; '.join(live.advice))

@@ -82,6 +82,7 @@ def test_bag_calibrates_to_the_ground_truth(bags, stream, fmt):
     assert run.messages == {'/odom': n_odom, '/scan': n_scan}
     assert run.counts['samples_collected'] == run.result.n_samples == len(run.samples)
     assert run.context.laser_frame == SimConfig().laser_frame_id
+    assert run.result.observability.recorded  # its advice: what to record next time
     assert read_truth(bags[fmt]) == pytest.approx(dict(stream.truth))
 
 
