@@ -107,7 +107,8 @@ def _solve(args: argparse.Namespace) -> int:
     sample_file = load_samples(args.samples)
     truth = load_truth(sample_file)
     config, time_offset = solve_settings(sample_file, args)
-    result = solve_samples(sample_file.samples, config, time_offset)
+    # A drive that is over: advice says what to record next time.
+    result = solve_samples(sample_file.samples, config, time_offset).recorded()
     _gate(result, sample_file.meta, args)
     folds = None if args.folds is None else run_folds(
         sample_file.samples, args.folds, lambda subset: solve_samples(subset, config,

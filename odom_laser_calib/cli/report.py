@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     radius, base = nominal_values(meta, wheel_radius_m=args.nominal_wheel_radius,
                                   wheel_base_m=args.nominal_wheel_base, source=args.samples)
     config, _ = solve_settings(sample_file, args)
-    result = calibrate(samples, config)
+    result = calibrate(samples, config).recorded()  # a drive that is over
     output = Path(args.output) if args.output else \
         Path(args.samples).parent / DEFAULT_PICTURE
     image = render_report(samples, result, nominal_wheel_radius_m=radius,
