@@ -396,3 +396,57 @@ def skip_reason(name: str) -> str:
     path = REAL_LOGS[name].path
     return '' if path.is_file() else \
         f'{path} not found: the real-data logs live in ../shared/data beside the project'
+
+
+class Runs:
+    """Each recording (or half of one) converted and calibrated once per test session, in
+    ``folder`` (tests are skipped, with the reason, without ../shared/data)."""
+
+    def __init__(self, folder: Path) -> None:
+        self._folder = folder
+        self._runs: dict[str, Any] = {}
+
+    def get(self, name: str, *, half: int | None = None) -> Any:
+        """The BagCalibration of recording ``name`` (``half`` 0 or 1: that half of it), or
+        the TooFewSamplesError it raised."""
+        import pytest
+
+        from odom_laser_calib.errors import TooFewSamplesError
+        from odom_laser_calib.parameters import build_configs
+        from odom_laser_calib.session.bag import calibrate_bag
+
+        key = f'{name}-{half}'
+        if key not in self._runs:
+            reason = skip_reason(name)
+            if reason:
+                pytest.skip(reason)
+            log = REAL_LOGS[name]
+            window: dict[str, float | None] = {}
+            if half is not None:
+                middle_s = log.duration_s / 2
+                window = {'end_s': middle_s} if half == 0 else {'start_s': middle_s}
+            bag = log.write_bag(self._folder / key, **window)
+            topics = {'joint_states_topic': '/joint_states'} if log.robot == 'rover' else {}
+            configs = build_configs(dict(NOMINAL_PARAMETERS[log.robot]))
+            try:
+                self._runs[key] = calibrate_bag(bag, configs, **topics)
+            except TooFewSamplesError as exc:
+                self._runs[key] = exc
+        return self._runs[key]
+
+
+def estimate_values(run: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The six parameters and δ of a BagCalibration, and their σ (NaN where δ is not
+    estimated)."""
+    result = run.result
+    t = result.time_offset
+    values = np.append(result.estimate.params, t.value_s if t.estimated else np.nan)
+    std = np.append(result.estimate.std, t.std_s if t.estimated else np.nan)
+    return values, std
+
+
+def agreement(a: Any, b: Any) -> np.ndarray:
+    """(a − b) / combined σ per parameter and δ of two BagCalibrations (NaN where δ is not
+    estimated)."""
+    (va, sa), (vb, sb) = estimate_values(a), estimate_values(b)
+    return (va - vb) / np.hypot(sa, sb)

@@ -7,11 +7,9 @@ The halves of the long logs run only with ``scripts/test --long`` (marker ``long
 """
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
-from real_logs import NOMINAL_PARAMETERS, REAL_LOGS, skip_reason
+from real_logs import NOMINAL_PARAMETERS, REAL_LOGS, Runs, agreement
 
 from odom_laser_calib.cli.folds import overall_verdict, run_folds
 from odom_laser_calib.cli.main import solve_samples
@@ -19,8 +17,7 @@ from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.core.samples import MotionSamples
 from odom_laser_calib.errors import TooFewSamplesError
-from odom_laser_calib.session.bag import BagCalibration, calibrate_bag, save_bag_outputs
-from odom_laser_calib.parameters import build_configs
+from odom_laser_calib.session.bag import save_bag_outputs
 
 #: Two drives, or two halves of one, agree within this many combined σ, per parameter and δ.
 REPEAT_SIGMA = 3.0
@@ -35,58 +32,9 @@ MIN_FOLD_SAMPLES = 40
 INTERLACED_SAMPLES_FRACTION = 0.95
 
 
-def _skip_without(name: str) -> None:
-    reason = skip_reason(name)
-    if reason:
-        pytest.skip(reason)
-
-
-class Runs:
-    """Each recording (or half of one) converted and calibrated once per test session."""
-
-    def __init__(self, folder) -> None:
-        self._folder = folder
-        self._runs: dict[str, Any] = {}
-
-    def get(self, name: str, *, half: int | None = None):
-        """The BagCalibration of recording ``name`` (``half`` 0 or 1: that half of it), or
-        the TooFewSamplesError it raised."""
-        key = f'{name}-{half}'
-        if key not in self._runs:
-            _skip_without(name)
-            log = REAL_LOGS[name]
-            window: dict[str, float | None] = {}
-            if half is not None:
-                middle_s = log.duration_s / 2
-                window = {'end_s': middle_s} if half == 0 else {'start_s': middle_s}
-            bag = log.write_bag(self._folder / key, **window)
-            topics = {'joint_states_topic': '/joint_states'} if log.robot == 'rover' else {}
-            configs = build_configs(dict(NOMINAL_PARAMETERS[log.robot]))
-            try:
-                self._runs[key] = calibrate_bag(bag, configs, **topics)
-            except TooFewSamplesError as exc:
-                self._runs[key] = exc
-        return self._runs[key]
-
-
 @pytest.fixture(scope='session')
 def runs(tmp_path_factory) -> Runs:
     return Runs(tmp_path_factory.mktemp('real_logs'))
-
-
-def _values(run: BagCalibration) -> tuple[np.ndarray, np.ndarray]:
-    """The six parameters and δ, and their σ."""
-    result = run.result
-    t = result.time_offset
-    values = np.append(result.estimate.params, t.value_s if t.estimated else np.nan)
-    std = np.append(result.estimate.std, t.std_s if t.estimated else np.nan)
-    return values, std
-
-
-def _agreement(a: BagCalibration, b: BagCalibration) -> np.ndarray:
-    """(a − b) / combined σ per parameter and δ (NaN where δ is not estimated)."""
-    (va, sa), (vb, sb) = _values(a), _values(b)
-    return (va - vb) / np.hypot(sa, sb)
 
 
 @pytest.mark.parametrize('name', ['rover1', 'rover2', 'aces', 'aces-interlaced'])
@@ -104,7 +52,7 @@ def test_a_real_drive_calibrates_with_default_settings(runs, tmp_path, name):
 
 
 def test_the_two_rover_drives_agree(runs):
-    z = _agreement(runs.get('rover1'), runs.get('rover2'))
+    z = agreement(runs.get('rover1'), runs.get('rover2'))
     assert np.all(np.abs(z) < REPEAT_SIGMA), dict(zip(PARAM_NAMES + ('delta',), z.round(2)))
 
 
@@ -112,7 +60,7 @@ def test_the_two_rover_drives_agree(runs):
 @pytest.mark.parametrize('name', ['aces', 'intel-flaser'])
 def test_the_halves_of_a_long_log_agree(runs, name):
     first, second = runs.get(name, half=0), runs.get(name, half=1)
-    z = _agreement(first, second)
+    z = agreement(first, second)
     z = z[np.isfinite(z)]
     assert np.all(np.abs(z) < REPEAT_SIGMA), z.round(2)
 
@@ -133,7 +81,7 @@ def test_an_interlacing_scanners_log_calibrates_as_the_plain_one(runs):
     plain, interlaced = runs.get('aces'), runs.get('aces-interlaced')
     assert len(interlaced.samples) >= INTERLACED_SAMPLES_FRACTION * len(plain.samples)
     assert interlaced.counts['scan_grid_changed'] > 0.99 * interlaced.messages['/scan']
-    z = _agreement(interlaced, plain)
+    z = agreement(interlaced, plain)
     assert np.all(np.abs(z) < REPEAT_SIGMA), dict(zip(PARAM_NAMES + ('delta',), z.round(2)))
 
 

@@ -483,10 +483,13 @@ def _advised(result: CalibrationResult) -> CalibrationResult:
     """The observability report with δ among the weak parameters and its advice."""
     report = result.observability
     report = dataclasses.replace(report, weak_parameters=report.weak_parameters + ('time_offset',),
-                                 advice=report.advice + (_ADVICE,))
+                                 advice=report.advice + (_DRIVE,))
     return dataclasses.replace(result, observability=report)
 
 
 #: What to drive when δ is not determined.
-_ADVICE = ('the laser-odometry time offset is not determined yet: drive starts and stops, and '
-           'turns that begin and end (it shows only while the wheel speeds change)')
+_DRIVE = ('drive starts and stops, and turns that begin and end (the time offset shows only '
+          'while the wheel speeds change)')
+#: The time offset's note while it is not determined.
+_ADVICE = f'the laser-odometry time offset is not determined yet: {_DRIVE}'
+

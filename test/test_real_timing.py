@@ -1,0 +1,104 @@
+"""Real recordings' timing (issue 24), on cases derived from ../shared/data
+(``real_logs.DERIVED_LOGS``): ACES with the odometry of its FLASER lines only, the Intel
+FLASER odometry logged by event (a line per 0.2 m or 5°), ACES scans stamped in the tick
+of the nearest odometry message, and moved by ±1 odometry period (scans paired with a
+neighbouring message). Each calibrates with default settings and the nominal values, with
+σ honest by folds and halves within 3σ, or says what its stamps do; and ``solve`` on the
+saved samples gives the saved calibration. The whole logs run with ``--long``.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from real_logs import DERIVED_LOGS, Runs, agreement, estimate_values
+
+from odom_laser_calib.cli.folds import overall_verdict, run_folds
+from odom_laser_calib.cli.main import main as cli_main
+from odom_laser_calib.cli.main import solve_samples
+from odom_laser_calib.config import EstimatorConfig
+from odom_laser_calib.core.fit_quality import noise_causes
+from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.core.samples import MotionSamples
+from odom_laser_calib.session.bag import save_bag_outputs
+
+#: Two halves agree within this many combined σ, per parameter and δ.
+REPEAT_SIGMA = 3.0
+#: ``solve`` on a saved samples.jsonl gives the saved six and δ within this many σ.
+REPRODUCE_SIGMA = 0.1
+#: The folds check: at most 10 folds, each of at least this many samples.
+MIN_FOLD_SAMPLES = 40
+#: The cases of this module (the interlaced scanner's is in test_real_robots).
+TIMING_CASES = tuple(name for name in DERIVED_LOGS if name != 'aces-interlaced')
+#: Scans moved by ±1 odometry period: their σ of the wheel base is not honest by folds
+#: (ratio 1.95 with K = 10 on the whole log): the result says why instead.
+MISPAIRED = 'aces-jitter'
+
+
+@pytest.fixture(scope='module')
+def runs(tmp_path_factory) -> Runs:
+    return Runs(tmp_path_factory.mktemp('real_timing'))
+
+
+@pytest.mark.long
+@pytest.mark.parametrize('name', TIMING_CASES)
+def test_a_derived_case_calibrates_with_default_settings(runs, name):
+    run = runs.get(name)
+    assert run.plausibility.ok, run.plausibility.summary()
+    samples = MotionSamples.pack(run.samples)
+    k = min(10, len(samples) // MIN_FOLD_SAMPLES)
+    verdict = overall_verdict(run_folds(
+        samples, k, lambda subset: solve_samples(subset, EstimatorConfig())).dispersion)
+    if name == MISPAIRED:
+        assert run.result.fit.mispaired
+        return
+    assert verdict == 'honest', verdict
+    assert not run.result.fit.mispaired
+
+
+@pytest.mark.long
+@pytest.mark.parametrize('name', TIMING_CASES)
+def test_the_halves_of_a_derived_case_agree(runs, name):
+    z = agreement(runs.get(name, half=0), runs.get(name, half=1))
+    z = z[np.isfinite(z)]
+    assert np.all(np.abs(z) < REPEAT_SIGMA), z.round(2)
+
+
+@pytest.mark.long
+def test_event_triggered_odometry_with_each_scan_needs_no_settings(runs):
+    """One line per 0.2 m or 5°, 1.7 Hz median, standstills of seconds: nothing refused for
+    the rate or the pauses, and δ is not read from stamps that are no times (the Intel
+    log's are arrival times, in bursts)."""
+    run = runs.get('intel-events')
+    counts = run.counts
+    assert not counts.get('scan_odometry_too_slow') and not counts.get('odometry_time_jump_forward')
+    offset = run.result.time_offset
+    assert not offset.estimated and 'not the times of its readings' in offset.note
+
+
+@pytest.mark.long
+def test_scans_paired_with_a_neighbouring_odometry_message_are_told(runs):
+    causes = ' '.join(noise_causes(runs.get(MISPAIRED).result.fit))
+    assert 'paired with a neighbouring odometry message' in causes
+    assert not runs.get('aces-logger').result.fit.mispaired
+
+
+@pytest.mark.long
+def test_a_time_offset_that_varies_along_the_drive_is_not_determined(runs):
+    """ACES's FLASER poses: δ's blocks along the drive scatter beyond their σ; it is not
+    determined, and the six's σ grow with its widened σ."""
+    offset = runs.get('aces-flaser').result.time_offset
+    assert offset.drifting and not offset.determined and 'varies along the drive' in offset.note
+
+
+@pytest.mark.parametrize('name', ['rover1'])
+def test_solve_on_the_saved_samples_gives_the_saved_calibration(runs, tmp_path, capsys, name):
+    run = runs.get(name)
+    paths = save_bag_outputs(tmp_path, run)
+    capsys.readouterr()
+    assert cli_main(['solve', str(paths['samples']), '--json']) == 0
+    solved = json.loads(capsys.readouterr().out)
+    values, std = estimate_values(run)
+    again = np.array([solved[n] for n in PARAM_NAMES] + [solved['time_offset']['value']])
+    assert np.all(np.abs(again - values) <= REPRODUCE_SIGMA * std), (again - values) / std
