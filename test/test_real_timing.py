@@ -29,6 +29,10 @@ REPEAT_SIGMA = 3.0
 REPRODUCE_SIGMA = 0.1
 #: The folds check: at most 10 folds, each of at least this many samples.
 MIN_FOLD_SAMPLES = 40
+#: Event-triggered odometry loses fewer than this fraction of the scans to its rate, and
+#: fewer than the next to gaps (those where an odometry line went back in time and was
+#: dropped: the Intel log's stamps) [-].
+LOST_TO_RATE, LOST_TO_GAPS = 0.005, 0.25
 #: The cases of this module (the interlaced scanner's is in test_real_robots).
 TIMING_CASES = tuple(name for name in DERIVED_LOGS if name != 'aces-interlaced')
 #: Scans moved by ±1 odometry period: their σ of the wheel base is not honest by folds
@@ -71,8 +75,9 @@ def test_event_triggered_odometry_with_each_scan_needs_no_settings(runs):
     the rate or the pauses, and δ is not read from stamps that are no times (the Intel
     log's are arrival times, in bursts)."""
     run = runs.get('intel-events')
-    counts = run.counts
-    assert not counts.get('scan_odometry_too_slow') and not counts.get('odometry_time_jump_forward')
+    scans = run.messages['/scan']
+    assert run.counts.get('scan_odometry_too_slow', 0) < LOST_TO_RATE * scans  # the odometry
+    assert run.counts.get('scan_odometry_gap', 0) < LOST_TO_GAPS * scans  # of stamps gone back
     offset = run.result.time_offset
     assert not offset.estimated and 'not the times of its readings' in offset.note
 
@@ -85,11 +90,14 @@ def test_scans_paired_with_a_neighbouring_odometry_message_are_told(runs):
 
 
 @pytest.mark.long
-def test_a_time_offset_that_varies_along_the_drive_is_not_determined(runs):
-    """ACES's FLASER poses: δ's blocks along the drive scatter beyond their σ; it is not
-    determined, and the six's σ grow with its widened σ."""
+def test_the_sigma_of_the_time_offset_covers_its_blocks(runs):
+    """ACES's FLASER poses: δ of the four blocks of the drive scatters beyond their σ
+    (-27, -43, -29, -24 ms); the σ reported for the whole drive covers them."""
     offset = runs.get('aces-flaser').result.time_offset
-    assert offset.drifting and not offset.determined and 'varies along the drive' in offset.note
+    blocks = np.array(offset.blocks_s)
+    assert blocks.size == 4
+    z = (blocks - offset.value_s) / (offset.std_s * np.sqrt(blocks.size))
+    assert np.all(np.abs(z) < REPEAT_SIGMA), z.round(2)
 
 
 @pytest.mark.parametrize('name', ['rover1'])

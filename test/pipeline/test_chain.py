@@ -99,12 +99,7 @@ def test_a_full_queue_loses_only_the_dropped_intervals(stream):
         return True
 
     calibrator.worker.submit = submit
-    try:
-        _feed_calibrator(calibrator, stream)
-        counts = calibrator.all_counts()
-        samples = calibrator.worker.samples()
-    finally:
-        calibrator.stop()
+    counts, samples = _feed_and_stop(calibrator, stream)
     refused = len(offered) // REFUSE_EVERY
     assert counts['keyframe_queue_full'] == refused > 0
     assert counts.get('interval_chain_mismatch', 0) == 0
@@ -169,6 +164,15 @@ def _feed_calibrator(calibrator: Calibrator, events) -> None:
             calibrator.add_scan(ev.scan)
 
 
+def _feed_and_stop(calibrator: Calibrator, events) -> tuple[dict, list]:
+    """Feed ``events``, then the counts and the samples; the worker stopped either way."""
+    try:
+        _feed_calibrator(calibrator, events)
+        return calibrator.all_counts(), calibrator.worker.samples()
+    finally:
+        calibrator.stop()
+
+
 def _on_grid(scan: LaserScanData, k: int) -> LaserScanData:
     """``scan`` with only the beams ``first::step`` of ``GRIDS[k % 3]``, stamped at the first
     one kept (each beam keeps its angle and its time)."""
@@ -195,12 +199,7 @@ def test_scans_on_alternating_grids_make_a_sample_per_keyframe(stream):
         return process(job)
 
     calibrator.worker.process = process_and_keep
-    try:
-        _feed_calibrator(calibrator, events)
-        counts = calibrator.all_counts()
-        samples = calibrator.worker.samples()
-    finally:
-        calibrator.stop()
+    counts, samples = _feed_and_stop(calibrator, events)
     keyframes = sum(job.decision is Decision.KEYFRAME for job in jobs)
     assert [job.decision for job in jobs].count(Decision.FIRST) == 1
     assert len(samples) == counts['samples_collected'] == keyframes > 20
