@@ -67,6 +67,9 @@ class MotionSample:
     timing_miss: float | None = None
     #: The odometry's median period when the sample was made [s]; None: unknown.
     odometry_period_s: float | None = None
+    #: The stamp of the odometry message nearest the end of the interval minus the end's [s]
+    #: (0: the odometry comes with the scan); None: unknown.
+    odometry_offset_s: float | None = None
 
     @property
     def duration_s(self) -> float:
@@ -105,6 +108,8 @@ class MotionSamples:
     #: unknown; or None.
     timing_miss: NDArray[np.float64] | None = None
     odometry_period_s: NDArray[np.float64] | None = None
+    #: ``(N,)`` each sample's ``odometry_offset_s`` [s], NaN where unknown; or None.
+    odometry_offset_s: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return int(self.laser_motion.shape[0])
@@ -150,6 +155,8 @@ class MotionSamples:
             timing_miss=None if self.timing_miss is None else self.timing_miss[idx],
             odometry_period_s=None if self.odometry_period_s is None else
             self.odometry_period_s[idx],
+            odometry_offset_s=None if self.odometry_offset_s is None else
+            self.odometry_offset_s[idx],
         )
 
     def to_list(self) -> list[MotionSample]:
@@ -160,12 +167,13 @@ class MotionSamples:
             edges = None if self.edges is None else self.edges[k]
             deskew = None if self.deskew_offset_s is None or \
                 np.isnan(self.deskew_offset_s[k]) else float(self.deskew_offset_s[k])
-            miss, period = (None if a is None or np.isnan(a[k]) else float(a[k])
-                            for a in (self.timing_miss, self.odometry_period_s))
+            miss, period, offset = (None if a is None or np.isnan(a[k]) else float(a[k])
+                                    for a in (self.timing_miss, self.odometry_period_s,
+                                              self.odometry_offset_s))
             out.append(MotionSample(self.steps[self.offsets[k]:self.offsets[k + 1]],
                                     self.laser_motion[k], cov, start, edges,
                                     None if edges is None else self.edge_grid, deskew, miss,
-                                    period))
+                                    period, offset))
         return out
 
     @staticmethod
@@ -205,6 +213,7 @@ class MotionSamples:
                              if any(s.deskew_offset_s is not None for s in items) else None),
             timing_miss=_optional([s.timing_miss for s in items]),
             odometry_period_s=_optional([s.odometry_period_s for s in items]),
+            odometry_offset_s=_optional([s.odometry_offset_s for s in items]),
         )
 
 
@@ -236,6 +245,8 @@ def validate_sample(s: MotionSample, *, label: str = '') -> None:
                                                               'odometry_period')):
         if value is not None and not (math.isfinite(value) and value >= 0.0):
             raise SampleFormatError(f'{label}{name} must be a number >= 0')
+    if s.odometry_offset_s is not None and not math.isfinite(s.odometry_offset_s):
+        raise SampleFormatError(f'{label}odometry_offset must be a finite number')
     if s.laser_covariance is not None:
         cov = np.asarray(s.laser_covariance)
         if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):

@@ -57,6 +57,10 @@ _MAX_ROUNDS = 4
 _AT_LIMIT_S = 1.0e-3
 #: A quick step of δ below this many of its σ keeps the estimate at the previous δ.
 _NEGLIGIBLE_STEP = 0.25
+#: δ within this of where most samples' ends fall on an odometry message is at their
+#: coincidence (:func:`_at_coincidence`) [s, -].
+COINCIDENCE_S = 1.0e-3
+COINCIDENT_FRACTION = 0.5
 #: A block of the drive searches δ within this many of its expected σ (the whole drive's
 #: times √blocks) around the drive's δ, and at least ± the next [-, s].
 _BLOCK_SEARCH_SIGMA = 10.0
@@ -296,9 +300,33 @@ def calibrate_with_time_offset(samples: MotionSamples, estimator: EstimatorConfi
     if estimator.refine:
         result = solve(delta, refine=True)
     result = _with_offset_uncertainty(result, samples, delta, config, estimator)
+    coincidence = _at_coincidence(samples, result.time_offset)
+    if coincidence:
+        return _not_estimated(samples, estimator, config, coincidence)
     if quick or known or not result.time_offset.estimated:
         return result
     return _with_drift_check(result, samples, config, search)
+
+
+def _at_coincidence(samples: MotionSamples, offset: TimeOffsetEstimate) -> str:
+    """Why the estimated δ is where the samples' ends share their stamps with odometry
+    messages rather than where the motion puts it ('' when it is not): at δ̂ most ends fall
+    within :data:`COINCIDENCE_S` (or 3 σ_δ) of the message nearest their stamp
+    (``odometry_offset_s``). There the wheel angles are read and everywhere else
+    interpolated, so the profile dips there whatever the motion when the interpolation is
+    poor (stamps taken on receipt); the six then keep the pairing as logged."""
+    if samples.odometry_offset_s is None or not offset.estimated:
+        return ''
+    at = samples.odometry_offset_s + offset.value_s
+    at = at[np.isfinite(at)]
+    near = np.abs(at) <= max(COINCIDENCE_S, 3.0 * offset.std_s)
+    if at.size == 0 or near.mean() < COINCIDENT_FRACTION:
+        return ''
+    return (f'not estimated: its minimum, {offset.value_s * 1e3:+.2f} ± {offset.std_s * 1e3:.2f} '
+            f'ms, is where {near.sum()} of {at.size} samples end on an odometry message\'s '
+            'stamp (the odometry comes with the scans, or one logger stamps both): there the '
+            'wheels are read and elsewhere interpolated, so the stamps make that minimum, not '
+            'the motion. Each scan is paired with its odometry as logged (time_offset.initial)')
 
 
 def _not_estimated(samples: MotionSamples, estimator: EstimatorConfig, config: TimeOffsetConfig,

@@ -366,11 +366,11 @@ def sample_from_record(record: dict[str, Any]) -> MotionSample:
         if steps.shape[0] == 0:
             raise SampleFormatError('"steps" must be a non-empty list of [dphi_l, dphi_r, dt]')
         edges, grid = _edges(record.get('edges'))
-        deskew, timing, period = (None if record.get(k) is None else _number(record[k], k)
-                                  for k in ('deskew_offset', 'odometry_timing',
-                                            'odometry_period'))
+        deskew, timing, period, offset = (
+            None if record.get(k) is None else _number(record[k], k)
+            for k in ('deskew_offset', 'odometry_timing', 'odometry_period', 'odometry_offset'))
         sample = MotionSample(steps, sm, cov, _stamp(record.get('start_ns')), edges, grid,
-                              deskew, timing, period)
+                              deskew, timing, period, offset)
     else:
         duration = _number(record['T'], 'T')
         if not duration > 0.0:
@@ -482,6 +482,8 @@ def sample_to_record(sample: MotionSample) -> dict[str, Any]:
         record['odometry_timing'] = float(f'{sample.timing_miss:.4g}')
     if sample.odometry_period_s is not None:
         record['odometry_period'] = float(f'{sample.odometry_period_s:.6g}')
+    if sample.odometry_offset_s is not None:
+        record['odometry_offset'] = float(f'{sample.odometry_offset_s:.6g}')
     return record
 
 

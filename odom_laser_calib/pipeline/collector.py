@@ -204,7 +204,8 @@ class SampleCollector:
                                          edge_grid=None if both is None else self.edge_grid,
                                          deskew_offset_s=previous_offset,
                                          timing_miss=job.timing_miss,
-                                         odometry_period_s=job.odometry_period_s))
+                                         odometry_period_s=job.odometry_period_s,
+                                         odometry_offset_s=job.odometry_offset_s))
         self._covered.add(previous_stamp, end_ns)
         if len(self.samples) > self.max_samples:
             self._covered.remove(self.samples.popleft().start_ns)

@@ -87,9 +87,10 @@ class KeyframeJob:
     #: :meth:`Frontend.take_back` returns it.
     previous_reference: Reference | None = None
     #: How consistent the odometry's stamps are (``WheelOdometryBuffer.timing_miss``) [-],
-    #: and its median period [s].
+    #: its median period [s], and the nearest message's stamp minus the scan's [s].
     timing_miss: float | None = None
     odometry_period_s: float | None = None
+    odometry_offset_s: float = 0.0
 
 
 def sweep_end_ns(scan: LaserScanData) -> int:
@@ -514,7 +515,7 @@ class Frontend:
             return False
         if stamp_ns - last > self._rates['scan'].jump_ahead_ns:
             return True
-        return self._buffer.message_distance_ns(stamp_ns) <= PAIRED_NS and \
+        return abs(self._buffer.message_offset_ns(stamp_ns)) <= PAIRED_NS and \
             self._buffer.no_gap_between(last, stamp_ns)
 
     def _accept_odometry(self, stamp_ns: int, wheels_rad: tuple[float, float]) -> bool:
@@ -610,7 +611,7 @@ class Frontend:
                 period_ns * 1e-9 <= self._odometry.keyframe_alignment_period_s:
             return True
         return self._alignment.allows(
-            stamp_ns, message_distance_ns=self._buffer.message_distance_ns(stamp_ns),
+            stamp_ns, message_distance_ns=abs(self._buffer.message_offset_ns(stamp_ns)),
             scan_period_ns=self._rates['scan'].period_ns, odometry_period_ns=period_ns)
 
     def _select(self, scan: LaserScanData, end_ns: int) -> KeyframeJob | None:
@@ -647,7 +648,8 @@ class Frontend:
                            self._margin_ns * 1e-9, previous_reference=reference,
                            timing_miss=self._buffer.timing_miss,
                            odometry_period_s=None if self._buffer.median_period_ns is None
-                           else self._buffer.median_period_ns * 1e-9)
+                           else self._buffer.median_period_ns * 1e-9,
+                           odometry_offset_s=self._buffer.message_offset_ns(scan.stamp_ns) * 1e-9)
 
     def _odometry_unusable(self, scan: LaserScanData) -> bool:
         """True (the scan is counted and dropped, with a warning now and then) while the
@@ -656,7 +658,7 @@ class Frontend:
         of its readings (``scan_odometry_untimed``: they miss the wheel angles by more than
         ``time_offset.max_timing_miss``). Not when an odometry message comes with the scan
         (:data:`PAIRED_NS`): then its wheels are read, not interpolated."""
-        if self._buffer.message_distance_ns(scan.stamp_ns) <= PAIRED_NS:
+        if abs(self._buffer.message_offset_ns(scan.stamp_ns)) <= PAIRED_NS:
             return False
         period_ns = self._buffer.median_period_ns
         limit_s = self._odometry.max_period_s

@@ -298,10 +298,10 @@ class WheelOdometryBuffer:
         i1 = bisect.bisect_left(self._t, end_ns)
         return not any(self._is_gap(j) for j in range(i0, i1))
 
-    def message_distance_ns(self, stamp_ns: int) -> int:
-        """How far ``stamp_ns`` is from the nearest message [ns] (the buffer is not empty)."""
+    def message_offset_ns(self, stamp_ns: int) -> int:
+        """The nearest message's stamp minus ``stamp_ns`` [ns] (the buffer is not empty)."""
         i = bisect.bisect_left(self._t, stamp_ns)
-        return min(abs(self._t[k] - stamp_ns) for k in (i - 1, i) if 0 <= k < len(self._t))
+        return min((self._t[k] - stamp_ns for k in (i - 1, i) if 0 <= k < len(self._t)), key=abs)
 
     def covers(self, start_ns: int, end_ns: int) -> bool:
         return bool(self._t) and self._t[0] <= start_ns and end_ns <= self._t[-1]
