@@ -51,6 +51,24 @@ class EstimatorConfig:
     #: Floor on the estimated scan-matching noise, per component [m, m, rad].
     min_noise_std_m: float = 1.0e-5
     min_noise_std_rad: float = 1.0e-6
+    #: The scan matcher's floor (``core.systematic``): prior 1σ of a bias that every sample's
+    #: laser motion shares, whose effect on the estimate is added to the covariance (it does
+    #: not average out, and after hours it exceeds the random error's σ). Measured against
+    #: the simulator's truth (``benchmarks/matching_floor.py``: 6 × 40 min of teleop per
+    #: scanner, 270° × 1081 beams at 20 and 40 Hz and 360° × 360 at 10 Hz, all sweeping and
+    #: deskewed; per keyframe pair, ± the seeds' standard error): constant x -0.007 ± 0.003,
+    #: -0.002 ± 0.003, -0.021 ± 0.008 mm; y within ±0.008 mm; θ +0.05 to +0.13 ± 0.07 to
+    #: 0.18 millidegrees; a scale of the translation -0.39 ± 0.34, -0.60 ± 0.18,
+    #: +0.90 ± 0.16 (× 1e-4: the matches stop short or overshoot), its turn within ±0.9e-4;
+    #: a scale of the rotation +0.04 ± 0.07, -0.01 ± 0.05, +0.10 ± 0.03 (× 1e-4). Each σ is
+    #: the RMS over the scanners (and over x and y, scale and turn) of √(β² + se²), so the
+    #: measured terms are about 1σ draws of it: along x and y [m], of θ [rad], ...
+    matching_floor_translation_m: float = 1.0e-5
+    matching_floor_rotation_rad: float = 3.0e-6
+    #: ... in proportion to each sample's translation (scale and turn, each) [-] and to its
+    #: rotation [-].
+    matching_floor_translation_fraction: float = 6.0e-5
+    matching_floor_rotation_fraction: float = 1.0e-5
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,12 @@ def _yaml_value(v: object) -> str:
     if isinstance(v, bool):
         return 'true' if v else 'false'
     if isinstance(v, float):
-        return '.inf' if math.isinf(v) else repr(v)
+        if math.isinf(v):
+            return '.inf'
+        text = repr(v)
+        mantissa, e, exponent = text.partition('e')
+        # YAML 1.1 (PyYAML) reads 1e-05 as a string: a float needs a dot before its exponent.
+        return f'{mantissa}.0e{exponent}' if e and '.' not in mantissa else text
     if isinstance(v, str):
         return f"'{v}'"
     return str(v)

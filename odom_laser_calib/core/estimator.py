@@ -5,9 +5,11 @@
 drop a fixed fraction (Sec. V-C), followed by one reweighting step that re-admits the trimmed
 samples that are not outliers; an optional maximum-likelihood refinement (kept only when it
 converges; else the closed form stands, and the result says why); and the covariance as
-the inverse Fisher information over the inliers — the Cramér–Rao bound (Sec. VI). When the
-samples carry no covariance, the scan-matching noise (σ_x, σ_y, σ_θ) is estimated from the
-inlier residuals, corrected for the trimming.
+the inverse Fisher information over the inliers — the Cramér–Rao bound (Sec. VI) — plus
+what the scan matcher's systematic error, common to all samples, does to the estimate
+(:mod:`systematic`: it does not shrink with more samples). When the samples carry no
+covariance, the scan-matching noise (σ_x, σ_y, σ_θ) is estimated from the inlier residuals,
+corrected for the trimming.
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ from odom_laser_calib.core.likelihood import (
 from odom_laser_calib.core.noise import SampleNoise
 from odom_laser_calib.core.observability import ObservabilityReport, assess_observability
 from odom_laser_calib.core.samples import MotionSamples
+from odom_laser_calib.core.systematic import MatchingFloor, systematic_covariance
 from odom_laser_calib.errors import (
     ImplausibleResultError,
     SingularLinearStepError,
@@ -106,6 +109,8 @@ class CalibrationResult:
     excluded_mask: NDArray[np.bool_] | None = None
     #: How well the wheel motions explain the laser motions (``core.fit_quality``).
     fit: FitQuality | None = None
+    #: The matching floor whose share ``estimate.covariance`` includes (``core.systematic``).
+    matching_floor: MatchingFloor = MatchingFloor()
 
     @property
     def refined(self) -> bool:
@@ -202,7 +207,7 @@ def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(
         chi2=noise.chi2(e), noise=summary, observability=report,
         diagnostics={'j21': sol.j21, 'j22': sol.j22, 'step2_cost': sol.step2_cost},
         excluded_mask=None if exclude is None else ~allowed,
-        fit=assess_fit(samples, e, inliers, allowed))
+        fit=assess_fit(samples, e, inliers, allowed), matching_floor=MatchingFloor.of(config))
 
 
 def _check_motion_content(samples: MotionSamples, config: EstimatorConfig) -> None:
@@ -266,8 +271,9 @@ def _with_uncertainty(params: NDArray, samples: MotionSamples, inliers: NDArray[
                       given: SampleNoise | None, kept_fraction: float, config: EstimatorConfig,
                       robot_motion: NDArray | None = None
                       ) -> tuple[Estimate, SampleNoise, NoiseEstimate, NDArray[np.float64]]:
-    """Noise (given or estimated at ``params``), the Cramér–Rao covariance over the inliers,
-    and the residuals of all samples."""
+    """Noise (given or estimated at ``params``), the covariance over the inliers (the
+    Cramér–Rao bound plus the matching floor's share, :mod:`systematic`), and the residuals
+    of all samples."""
     e = residuals(params, samples, robot_motion)
     if given is None:
         noise = SampleNoise.diagonal(_noise_std(e[inliers], kept_fraction, config), len(samples))
@@ -288,6 +294,9 @@ def _with_uncertainty(params: NDArray, samples: MotionSamples, inliers: NDArray[
         # Scan matchers' covariances are often optimistic: the residuals say by how much
         # (the a-posteriori variance factor); never shrink the given ones.
         covariance = covariance * chi2_per_dof
+    # The floor's share is not scaled: it does not depend on the noise level.
+    covariance = covariance + systematic_covariance(jw, noise, samples.laser_motion,
+                                                    MatchingFloor.of(config))
     estimate = Estimate(np.asarray(params, dtype=float), 0.5 * (covariance + covariance.T))
     return estimate, noise, summary, e
 

@@ -98,7 +98,12 @@ def test_converged_refinement_gives_the_numbers_it_gave_before(samples, closed_f
     result = calibrate(samples, EstimatorConfig(refine=True))
     assert result.refinement == 'converged' and result.refined
     np.testing.assert_allclose(result.estimate.params, REFINED_PARAMS, rtol=REGRESSION_RTOL)
-    np.testing.assert_allclose(result.estimate.std, REFINED_STD, rtol=REGRESSION_RTOL)
+    # The numbers were taken before the matching floor (core.systematic) joined σ.
+    no_floor = calibrate(samples, EstimatorConfig(
+        refine=True, matching_floor_translation_m=0.0, matching_floor_rotation_rad=0.0,
+        matching_floor_translation_fraction=0.0, matching_floor_rotation_fraction=0.0))
+    np.testing.assert_allclose(no_floor.estimate.std, REFINED_STD, rtol=REGRESSION_RTOL)
+    assert np.all(result.estimate.std > no_floor.estimate.std)
     step = np.abs(result.estimate.params - closed_form.estimate.params) \
         / closed_form.estimate.std
     assert step.max() > MIN_REFINEMENT_STEP_SIGMA
