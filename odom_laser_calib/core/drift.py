@@ -22,6 +22,21 @@ is zero there): no false alarm, and :attr:`ParameterDrift.observable` says so.
 Estimate. The drift over the last ``window_s`` (or since the change, once found) is
 ``Δ̂ = (Σ F + Λ₀)⁻¹ Σ g`` with a weak prior ``Λ₀`` (what is not determined stays at the
 reference), its covariance the sandwich ``(ΣF + Λ₀)⁻¹ (Σ M) (ΣF + Λ₀)⁻¹``.
+
+The matching floor (:mod:`~odom_laser_calib.core.systematic`). The scan matcher's bias β,
+common to all samples, does not average out over hours of blocks: it adds ``G_n β`` to
+every block's score, ``G_n = Σ J̃ᵀ D̃`` (D the bias design, β a priori ``N(0, Σ_β)``). The
+reference's own share of it is in ``C_ref`` (the estimator adds it; the time offset's joint
+covariance, which a reference with an estimated δ carries, does not yet). The monitoring's
+share is the reference's only when the driving is alike, which navigation and a calibration
+drive are not: it is taken as independent of it (not as cancelling it). So β joins the
+anchor's state, ``(Δ, β)`` with the prior ``N(0, diag(C_ref, Σ_β))`` and
+``g_n = F_n Δ + G_n β + w_n``: the filter learns the common bias as it learns the
+reference's error, and the innovations stay independent ``N(0, S_n)``,
+``S_n = M_n + H_n P H_nᵀ``, ``H_n = [F_n, G_n]``, as the CUSUM's false-alarm rate needs
+(a bias left out is a constant mean in every innovation once ``P`` has shrunk). The
+attribution's covariance of the summed scores and the drift estimate's covariance include it
+alike (``+ ΣG Σ_β ΣGᵀ``; ``+ A Σ_β Aᵀ``, ``A = (ΣF + Λ₀)⁻¹ ΣG``).
 """
 from __future__ import annotations
 
@@ -33,9 +48,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2 as chi2_dist
 
-from odom_laser_calib.config import MonitorConfig
+from odom_laser_calib.config import EstimatorConfig, MonitorConfig
 from odom_laser_calib.core.likelihood import N_PARAMS, PARAM_NAMES, jacobian, residuals
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
+from odom_laser_calib.core.systematic import MatchingFloor, bias_design
 
 #: The tests: (parameter index, sign) for each parameter and both directions.
 N_TESTS = 2 * N_PARAMS
@@ -176,6 +192,8 @@ class _Block:
     fisher: NDArray[np.float64]
     score: NDArray[np.float64]
     meat: NDArray[np.float64]
+    #: ``G_n Σ_β^½`` (6, Q): the score's move per prior σ of each matching-floor term.
+    bias: NDArray[np.float64]
 
 
 @dataclass
@@ -205,13 +223,16 @@ def _evidence(blocks: list[_Block], ref_cov: NDArray[np.float64], ramped: list[i
     """``u = Hᵀ Σ⁺ y`` and ``V = Hᵀ Σ⁺ H`` of the blocks' summed scores for a shift of the
     six and, for each of ``ramped``, a rate: ``y = (Σ g_n, e_jᵀ Σ τ_n g_n)`` with ``τ_n`` the
     blocks' centred times has the mean ``H (δ, ρ)``, ``H = [[F, F_τ E], [Eᵀ F_τ, Eᵀ F_ττ E]]``
-    (``F_τ = Σ τ_n F_n``, ``F_ττ = Σ τ_n² F_n``), and the covariance Σ with ``M + F C_ref F``
-    for the shifts (the rates' parts as their Fisher information)."""
+    (``F_τ = Σ τ_n F_n``, ``F_ττ = Σ τ_n² F_n``), and the covariance Σ with
+    ``M + F C_ref F`` for the shifts (the rates' parts as their Fisher information), plus the
+    matching floor's ``B Bᵀ``, ``B = (Σ G_n, Eᵀ Σ τ_n G_n) Σ_β^½``."""
     f = sum((b.fisher for b in blocks), np.zeros((N_PARAMS, N_PARAMS)))
     m = sum((b.meat for b in blocks), np.zeros((N_PARAMS, N_PARAMS)))
     g = sum((b.score for b in blocks), np.zeros(N_PARAMS))
+    n_bias = blocks[0].bias.shape[1] if blocks else 0
+    bias = sum((b.bias for b in blocks), np.zeros((N_PARAMS, n_bias)))
     if not ramped:
-        sigma_inv = _pinv_psd(m + f @ ref_cov @ f)
+        sigma_inv = _pinv_psd(m + f @ ref_cov @ f + bias @ bias.T)
         return f @ sigma_inv @ g, f @ sigma_inv @ f
     t = np.array([b.end_ns * 1e-9 - 0.5 * b.duration_s for b in blocks])
     tau = (t - t.mean()) / 3600.0  # hours: the rates per hour, well scaled
@@ -219,9 +240,12 @@ def _evidence(blocks: list[_Block], ref_cov: NDArray[np.float64], ramped: list[i
     f_tt = sum((w * w * b.fisher for w, b in zip(tau, blocks)),
                np.zeros((N_PARAMS, N_PARAMS)))
     g_t = sum((w * b.score for w, b in zip(tau, blocks)), np.zeros(N_PARAMS))
+    bias_t = sum((w * b.bias for w, b in zip(tau, blocks)), np.zeros_like(bias))
     e = np.eye(N_PARAMS)[:, ramped]
     h = np.block([[f, f_t @ e], [e.T @ f_t, e.T @ f_tt @ e]])
-    sigma = np.block([[m + f @ ref_cov @ f, f_t @ e], [e.T @ f_t, e.T @ f_tt @ e]])
+    b_all = np.vstack([bias, e.T @ bias_t])
+    sigma = np.block([[m + f @ ref_cov @ f, f_t @ e], [e.T @ f_t, e.T @ f_tt @ e]]) + \
+        b_all @ b_all.T
     sigma_inv = _pinv_psd(sigma)
     y = np.concatenate([g, e.T @ g_t])
     return h.T @ sigma_inv @ y, h.T @ sigma_inv @ h
@@ -243,10 +267,13 @@ def _fit(u: NDArray[np.float64], v: NDArray[np.float64], free: list[int]
 @dataclass
 class DriftMonitor:
     """Feed motion samples in time order (:meth:`add`); read :meth:`state`. Memory is
-    bounded: a block's samples are dropped once it closes, ``history_blocks`` are kept."""
+    bounded: a block's samples are dropped once it closes, ``history_blocks`` are kept.
+    ``floor``: the scan matcher's floor in the monitoring's samples (see the module
+    docstring; the estimator's default)."""
 
     reference: Reference
     config: MonitorConfig = field(default_factory=MonitorConfig)
+    floor: MatchingFloor = field(default_factory=lambda: MatchingFloor.of(EstimatorConfig()))
 
     def __post_init__(self) -> None:
         ref = self.reference
@@ -262,8 +289,13 @@ class DriftMonitor:
         self.threshold = alarm_threshold(self.config)
         self._chi2_cut = float(chi2_dist.ppf(self.config.outlier_quantile, 3))
         self._prior_info = np.diag(1.0 / (PRIOR_DESIGN_SIZES * self._mu) ** 2)
+        self._floor_std = self.floor.prior_std()
+        n_bias = self._floor_std.size
         self._delta = np.zeros(N_PARAMS)          # the filter's Δ̂
-        self._p = cov.copy()                       # and its covariance
+        self._bias = np.zeros(n_bias)             # its floor β / σ_β
+        self._p = np.zeros((N_PARAMS + n_bias,) * 2)  # and their covariance
+        self._p[:N_PARAMS, :N_PARAMS] = cov
+        self._p[N_PARAMS:, N_PARAMS:] = np.eye(n_bias)
         self._cusums = [_Cusum() for _ in range(N_TESTS)]
         self._alarms: list[Alarm | None] = [None] * N_PARAMS
         self._pending: list[MotionSample] = []
@@ -331,12 +363,14 @@ class DriftMonitor:
         flat = jw.reshape(-1, N_PARAMS)
         fisher = flat.T @ flat
         score = flat.T @ ew.reshape(-1)
+        dw = bias_design(samples.laser_motion) * self._floor_std / std[None, :, None]
+        bias = flat.T @ dw.reshape(-1, self._floor_std.size)
         chained = samples.continues_previous() & inlier & np.roll(inlier, 1)
         chained[0] = False
         self._update_lag1((e_now / std), chained)
         meat = self._meat(fisher, jw, chained)
         block = _Block(end_ns, len(samples), int(np.count_nonzero(~inlier)), duration,
-                       fisher, score, meat)
+                       fisher, score, meat, bias)
         self._blocks.append(block)
         self.n_blocks += 1
         self.n_samples += block.n_samples
@@ -415,8 +449,9 @@ class DriftMonitor:
     # -- the test --------------------------------------------------------------------------
     def _test(self, block: _Block) -> None:
         f, m = block.fisher, block.meat
-        nu = block.score - f @ self._delta
-        s = m + f @ self._p @ f
+        h = np.hstack([f, block.bias])               # the score's mean is H (Δ, β/σ_β)
+        nu = block.score - f @ self._delta - block.bias @ self._bias
+        s = m + h @ self._p @ h.T
         s_inv = _pinv_psd(s)
         crossed: set[int] = set()
         for k in range(N_PARAMS):
@@ -431,10 +466,11 @@ class DriftMonitor:
                     crossed.add(2 * k + j)
         for test in sorted(crossed, key=lambda t: -self._cusums[t].value):
             self._attribute(self._cusums[test].since_ns, block.end_ns)
-        # The Kalman update (y = g, H = F, R = M): Δ̂ += P F S⁺ ν, P −= P F S⁺ F P.
-        gain_matrix = self._p @ f @ s_inv
-        self._delta = self._delta + gain_matrix @ nu
-        p = self._p - gain_matrix @ f @ self._p
+        # The Kalman update (y = g, R = M): x̂ += P Hᵀ S⁺ ν, P −= P Hᵀ S⁺ H P.
+        gain_matrix = self._p @ h.T @ s_inv
+        x = np.concatenate([self._delta, self._bias]) + gain_matrix @ nu
+        self._delta, self._bias = x[:N_PARAMS], x[N_PARAMS:]
+        p = self._p - gain_matrix @ h @ self._p
         self._p = 0.5 * (p + p.T)
 
     def _attribute(self, since_ns: int, now_ns: int) -> None:
@@ -480,13 +516,16 @@ class DriftMonitor:
 
     def _estimate(self, *, since_ns: int | None = None
                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The drift over the window (or since ``since_ns``) and its sandwich covariance."""
+        """The drift over the window (or since ``since_ns``) and its covariance: the
+        sandwich, plus the matching floor's ``A Σ_β Aᵀ``."""
         blocks = self._window(since_ns)
         f = self._prior_info + sum((b.fisher for b in blocks), np.zeros((N_PARAMS, N_PARAMS)))
         m = self._prior_info + sum((b.meat for b in blocks), np.zeros((N_PARAMS, N_PARAMS)))
         g = sum((b.score for b in blocks), np.zeros(N_PARAMS))
+        bias = sum((b.bias for b in blocks), np.zeros((N_PARAMS, self._floor_std.size)))
         f_inv = np.linalg.inv(f)
-        cov = f_inv @ m @ f_inv
+        a = f_inv @ bias
+        cov = f_inv @ m @ f_inv + a @ a.T
         return f_inv @ g, 0.5 * (cov + cov.T)
 
     def _make_state(self, stamp_ns: int) -> DriftState:

@@ -20,6 +20,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from odom_laser_calib.config import MonitorConfig
 from odom_laser_calib.core.drift import DriftMonitor, DriftState, Reference
+from odom_laser_calib.core.systematic import MatchingFloor
 from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.reference_file import made_from_save_id, write_accepted
@@ -74,7 +75,9 @@ class MonitorSession:
         self._lock = threading.Lock()        # the calibrator's input side
         self._drift_lock = threading.Lock()  # the monitor and the reference
         self._reference, self._reference_doc = reference, dict(reference_doc or {})
-        self._drift = DriftMonitor(reference, monitor)
+        #: The matcher's floor in the monitoring's samples: the estimator's (``configs``).
+        self._floor = MatchingFloor.of(configs['estimator'])
+        self._drift = DriftMonitor(reference, monitor, self._floor)
         self._on_state = on_state
         self._log = log
         self.accepted: list[Path] = []
@@ -190,7 +193,7 @@ class MonitorSession:
                                            save_id=path.parent.name,
                                            made=made_from_save_id(path.parent.name))
             self._reference = accepted
-            self._drift = DriftMonitor(accepted, self.config)
+            self._drift = DriftMonitor(accepted, self.config, self._floor)
             self.accepted.append(path)
         return AcceptResult(True, f'wrote {path} (the previous calibration '
                             f'{previous.source} is kept); monitoring against it now', path)
@@ -198,5 +201,5 @@ class MonitorSession:
     def reset(self) -> None:
         """Start the test afresh against the current reference (blocks, CUSUMs, alarms)."""
         with self._drift_lock:
-            self._drift = DriftMonitor(self._reference, self.config)
+            self._drift = DriftMonitor(self._reference, self.config, self._floor)
 

@@ -5,6 +5,7 @@ navigation-like: straight runs and arcs, no turns in place, 2 % with wheel slip.
 is the truth moved by a draw of its own covariance (a calibration is never exact)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -20,6 +21,7 @@ from odom_laser_calib.core.drift import (
     design_sizes,
 )
 from odom_laser_calib.core.samples import MotionSample
+from odom_laser_calib.core.systematic import BIAS_TERMS, MatchingFloor, bias_design
 
 CONFIG = MonitorConfig()
 DESIGN = design_sizes(TRUE_PARAMS, CONFIG)
@@ -57,18 +59,25 @@ def _feed(monitor: DriftMonitor, samples, start_s: int) -> list:
 
 def _run(seed: int, duration_s: float, *, change: tuple[int, float] | None = None,
          at_s: float = 0.0, kinds: tuple[str, ...] = NAVIGATION,
-         reference: Reference | None = None, config: MonitorConfig = CONFIG):
-    """The monitor over ``duration_s`` of samples; the states of every block."""
+         reference: Reference | None = None, config: MonitorConfig = CONFIG,
+         bias: np.ndarray | None = None, floor: MatchingFloor | None = None):
+    """The monitor over ``duration_s`` of samples; the states of every block. ``bias``
+    (of core.systematic's terms) is added to every sample's laser motion; ``floor`` is the
+    monitor's (default: the estimator's)."""
     rng = np.random.default_rng(seed)
-    monitor = DriftMonitor(reference or _reference(rng), config)
+    monitor = DriftMonitor(reference or _reference(rng), config) if floor is None else \
+        DriftMonitor(reference or _reference(rng), config, floor)
     states = []
     for t0 in range(0, int(duration_s), CHUNK):
         params = TRUE_PARAMS.copy()
         if change is not None and t0 >= at_s:
             params[change[0]] += change[1]
         chunk = draw(rng, CHUNK, params=params, kinds=kinds, noise_std=NOISE,
-                     outlier_fraction=0.02)
-        states += _feed(monitor, chunk.samples, t0)
+                     outlier_fraction=0.02).samples
+        if bias is not None:
+            chunk = dataclasses.replace(chunk, laser_motion=chunk.laser_motion + np.einsum(
+                'nij,j->ni', bias_design(chunk.laser_motion), bias))
+        states += _feed(monitor, chunk, t0)
     return monitor, states
 
 
@@ -252,3 +261,27 @@ def test_a_slow_ramp_is_found_early_and_blamed_on_its_parameter_alone():
     assert set(alarms) == {'wheel_radius_left'}
     reached = -rate_per_s * (alarms['wheel_radius_left'].detected_ns * 1e-9 - ramp_start_s)
     assert reached < 0.005
+
+
+#: A matcher that turns every translation by 0.8 of the yaw's design size: the laser yaw
+#: looks off by as much (CUSUMs tuned to a step of one design size drift up at more than
+#: half of it).
+TURNED_MATCHES = np.array([0.8 * DESIGN[5] if t == 'translation_turn' else 0.0
+                           for t in BIAS_TERMS])
+#: A monitor that knows the matcher may be off so much (1σ).
+TURNED_FLOOR = MatchingFloor(translation_fraction=0.8 * DESIGN[5])
+
+
+def test_a_common_matcher_bias_within_the_floor_is_no_alarm_over_hours():
+    """The floor's β in the anchor's state: a bias common to every block is learnt, not
+    accumulated by the CUSUMs. Without it the same bias alarms (the test can fail)."""
+    # A reference from a long calibration drive: its σ (0.02 design sizes) far below the
+    # bias's effect, which it therefore cannot take up.
+    reference = _reference(np.random.default_rng(31), std_design=0.02)
+    _, with_floor = _run(31, 7200.0, reference=reference, bias=TURNED_MATCHES,
+                         floor=TURNED_FLOOR)
+    assert not any(s.alarms for s in with_floor)
+    assert all(abs(p.z) < Z_TOLERANCE for p in with_floor[-1].parameters)
+    _, without = _run(31, 7200.0, reference=reference, bias=TURNED_MATCHES,
+                      floor=MatchingFloor())
+    assert any(s.alarms for s in without)
