@@ -21,9 +21,10 @@ each with its standard error from the scatter of the seeds (``std / √seeds``, 
 correlation of consecutive samples and any seed-to-seed difference are in it):
 
 - constant: the mean error per keyframe pair along x, y, θ, with the per-sample spread;
-- the six terms of ``core.systematic`` fitted together per drive (``e_k = D_k β``, D from
+- the eight terms of ``core.systematic`` fitted together per drive (``e_k = D_k β``, D from
   the true motion, each axis weighted by its spread): constant x, y, θ, and in proportion
-  to the sample's motion, a scale and a turn of its translation and a scale of its rotation;
+  to the sample's motion, a scale and a turn of its translation, a scale of its rotation,
+  and x and y in proportion to its rotation;
 
 and, per term, ``√(β² + se²)`` averaged over the scanners: a prior σ of which the measured
 terms are about 1σ draws (what ``EstimatorConfig.matching_floor_*`` take).
@@ -132,8 +133,8 @@ def _inliers(errors: np.ndarray) -> np.ndarray:
 
 
 def fit_terms(errors: np.ndarray, truths: np.ndarray) -> np.ndarray:
-    """The six terms of ``core.systematic.BIAS_TERMS`` (constant x [m], y [m], θ [rad];
-    translation scale, turn, rotation scale [-]) fitted together to one drive's errors
+    """The terms of ``core.systematic.BIAS_TERMS`` (constant x [m], y [m], θ [rad];
+    translation scale, turn, rotation scale [-]; x, y per rotation [m/rad]) fitted together to one drive's errors
     (N, 3), each axis weighted by its spread: ``e_k = D_k β``, D from the true motions."""
     d = bias_design(truths) / errors.std(axis=0)[None, :, None]
     y = errors / errors.std(axis=0)
@@ -142,7 +143,7 @@ def fit_terms(errors: np.ndarray, truths: np.ndarray) -> np.ndarray:
 
 def analyse(paths: list[Path]) -> dict:
     """Pooled over the drives: the number of samples, the per-sample spread; per drive the
-    mean error (the constant model) and the six terms fitted together; their means over the
+    mean error (the constant model) and the terms fitted together; their means over the
     drives and standard errors (the drives' scatter / √drives)."""
     means, terms, spread, n = [], [], [], 0
     for p in paths:
@@ -165,7 +166,7 @@ def analyse(paths: list[Path]) -> dict:
 
 #: How the terms are shown: unit name and factor from SI.
 SHOWN = (('mm', 1e3), ('mm', 1e3), ('mdeg', math.degrees(1.0) * 1e3),
-         ('1e-4', 1e4), ('1e-4', 1e4), ('1e-4', 1e4))
+         ('1e-4', 1e4), ('1e-4', 1e4), ('1e-4', 1e4), ('mm/rad', 1e3), ('mm/rad', 1e3))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -198,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'  {sc:8s} {r["n"]:6d}  ' + ' '.join(
             f'{m[c] * f[c]:+8.4f} ± {se[c] * f[c]:6.4f}' for c in range(3))
             + '    ' + ' '.join(f'{sd[c] * f[c]:8.3f}' for c in range(3)))
-    print('the six terms of core.systematic fitted together (e = D β):')
+    print('the terms of core.systematic fitted together (e = D β):')
     print('  ' + f'{"scanner":8s} ' + ' '.join(f'{f"{t} [{u}]":>22s}'
                                                for t, (u, _) in zip(BIAS_TERMS, SHOWN)))
     for sc, r in results.items():

@@ -32,8 +32,9 @@
     estimator.refine_on_save: true  # maximum-likelihood refinement for the estimate ~/save writes
     estimator.matching_floor.translation: 1.0e-05  # prior 1 sigma of a scan-matching bias that every sample's laser motion shares, along its x and y: its effect on the estimate is added to the covariance (a common bias does not average out; 0: none) [m]
     estimator.matching_floor.rotation: 3.0e-06  # ... of its rotation [rad]
-    estimator.matching_floor.translation_fraction: 6.0e-05  # ... in proportion to each sample's translation, a scale and a turn of it, each
-    estimator.matching_floor.rotation_fraction: 1.0e-05  # ... in proportion to each sample's rotation
+    estimator.matching_floor.translation_fraction: 5.0e-05  # ... in proportion to each sample's translation, a scale and a turn of it, each
+    estimator.matching_floor.rotation_fraction: 8.0e-06  # ... in proportion to each sample's rotation
+    estimator.matching_floor.translation_per_rotation: 4.0e-05  # ... of its x and y in proportion to each sample's rotation [m/rad]
     icp.max_correspondence_dist: 0.5  # largest point-to-line distance of a correspondence [m]
     icp.max_iterations: 40  # PL-ICP iterations before giving up [iterations]
     icp.range_noise_std: 0.01  # the laser's range noise (1 sigma): line fits with more residual are bent (corners) [m]

@@ -56,19 +56,23 @@ class EstimatorConfig:
     #: not average out, and after hours it exceeds the random error's σ). Measured against
     #: the simulator's truth (``benchmarks/matching_floor.py``: 6 × 40 min of teleop per
     #: scanner, 270° × 1081 beams at 20 and 40 Hz and 360° × 360 at 10 Hz, all sweeping and
-    #: deskewed; per keyframe pair, ± the seeds' standard error): constant x -0.007 ± 0.003,
-    #: -0.002 ± 0.003, -0.021 ± 0.008 mm; y within ±0.008 mm; θ +0.05 to +0.13 ± 0.07 to
-    #: 0.18 millidegrees; a scale of the translation -0.39 ± 0.34, -0.60 ± 0.18,
-    #: +0.90 ± 0.16 (× 1e-4: the matches stop short or overshoot), its turn within ±0.9e-4;
-    #: a scale of the rotation +0.04 ± 0.07, -0.01 ± 0.05, +0.10 ± 0.03 (× 1e-4). Each σ is
-    #: the RMS over the scanners (and over x and y, scale and turn) of √(β² + se²), so the
+    #: deskewed), the terms fitted together per keyframe pair, ± the seeds' standard error,
+    #: for the three scanners: constant x -0.007 ± 0.003, -0.002 ± 0.003, -0.020 ± 0.008 mm,
+    #: y within ±0.008 mm, θ +0.05 ± 0.07, +0.11 ± 0.07, +0.13 ± 0.18 millidegrees; a scale of
+    #: the translation -0.34 ± 0.38, -0.56 ± 0.12, +0.65 ± 0.17 (× 1e-4: the matches stop
+    #: short or overshoot), its turn within ±0.8e-4; a scale of the rotation +0.04 ± 0.07,
+    #: -0.01 ± 0.05, +0.10 ± 0.03 (× 1e-4); x and y per rotation within ±0.04 mm/rad, y
+    #: +0.064 ± 0.026 mm/rad with the 360° scanner. Each σ is the RMS over the scanners (and
+    #: over x and y, scale and turn) of √(β² + se²), to one significant figure, so that the
     #: measured terms are about 1σ draws of it: along x and y [m], of θ [rad], ...
     matching_floor_translation_m: float = 1.0e-5
     matching_floor_rotation_rad: float = 3.0e-6
     #: ... in proportion to each sample's translation (scale and turn, each) [-] and to its
-    #: rotation [-].
-    matching_floor_translation_fraction: float = 6.0e-5
-    matching_floor_rotation_fraction: float = 1.0e-5
+    #: rotation [-], ...
+    matching_floor_translation_fraction: float = 5.0e-5
+    matching_floor_rotation_fraction: float = 8.0e-6
+    #: ... and of x and y in proportion to its rotation [m/rad].
+    matching_floor_translation_per_rotation_m_rad: float = 4.0e-5
 
 
 @dataclass(frozen=True)

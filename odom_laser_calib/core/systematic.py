@@ -10,7 +10,9 @@ an unknown constant: the measured laser motion of sample k is ``s_k(p) + D_k β 
 - ``β_0..2``: a constant error of x [m], y [m] and θ [rad] per sample (``D_k`` = I);
 - ``β_3, β_4``: a scale and a turn of the sample's translation t_k [-]
   (``D_k t-rows = [t_k, t_k^⊥]``, ``t^⊥ = (−t_y, t_x)``), e.g. a matcher that stops short;
-- ``β_5``: a scale of the sample's rotation θ_k [-].
+- ``β_5``: a scale of the sample's rotation θ_k [-];
+- ``β_6, β_7``: an error of x and y in proportion to the sample's rotation [m/rad]
+  (``D_k t-rows = θ_k I``), as a lever arm would give: it moves the laser position.
 
 The weighted least-squares estimate (eq. 25 minimised, as the refinement does; the closed
 form is close to it, its larger sensitivities within a few percent) moves by ``Δp = A β``, ``A = (J̃ᵀJ̃)⁻¹ J̃ᵀ D̃``, the tilde whitening by the
@@ -38,21 +40,23 @@ from odom_laser_calib.config import EstimatorConfig
 from odom_laser_calib.core.noise import SampleNoise
 
 #: The bias terms, in the order of β: constant x, y, θ; translation scale and turn; rotation
-#: scale.
+#: scale; x and y per rotation.
 BIAS_TERMS: tuple[str, ...] = ('x', 'y', 'theta', 'translation_scale', 'translation_turn',
-                               'rotation_scale')
+                               'rotation_scale', 'x_per_rotation', 'y_per_rotation')
 
 
 @dataclass(frozen=True)
 class MatchingFloor:
     """Prior 1σ of a bias common to all samples' laser motions (see the module docstring):
     constant per sample along x and y [m] and θ [rad]; in proportion to the sample's motion,
-    of its translation (a scale and a turn, each) [-] and of its rotation [-]. Zero: none."""
+    of its translation (a scale and a turn, each) [-] and of its rotation [-]; of x and y in
+    proportion to its rotation [m/rad]. Zero: none."""
 
     translation_m: float = 0.0
     rotation_rad: float = 0.0
     translation_fraction: float = 0.0
     rotation_fraction: float = 0.0
+    translation_per_rotation_m_rad: float = 0.0
 
     @staticmethod
     def of(config: EstimatorConfig) -> 'MatchingFloor':
@@ -60,13 +64,15 @@ class MatchingFloor:
         return MatchingFloor(config.matching_floor_translation_m,
                              config.matching_floor_rotation_rad,
                              config.matching_floor_translation_fraction,
-                             config.matching_floor_rotation_fraction)
+                             config.matching_floor_rotation_fraction,
+                             config.matching_floor_translation_per_rotation_m_rad)
 
     def prior_std(self) -> NDArray[np.float64]:
-        """σ_β (6,), in the order of :data:`BIAS_TERMS`."""
+        """σ_β (8,), in the order of :data:`BIAS_TERMS`."""
         return np.array([self.translation_m, self.translation_m, self.rotation_rad,
                          self.translation_fraction, self.translation_fraction,
-                         self.rotation_fraction], dtype=float)
+                         self.rotation_fraction, self.translation_per_rotation_m_rad,
+                         self.translation_per_rotation_m_rad], dtype=float)
 
     @property
     def enabled(self) -> bool:
@@ -74,7 +80,7 @@ class MatchingFloor:
 
 
 def bias_design(laser_motion: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``D`` (N, 3, 6): how each term of β (:data:`BIAS_TERMS`) moves each sample's laser
+    """``D`` (N, 3, 8): how each term of β (:data:`BIAS_TERMS`) moves each sample's laser
     motion ``(x [m], y [m], θ [rad])`` (N, 3)."""
     s = np.asarray(laser_motion, dtype=float)
     d = np.zeros((s.shape[0], 3, len(BIAS_TERMS)))
@@ -82,6 +88,7 @@ def bias_design(laser_motion: NDArray[np.float64]) -> NDArray[np.float64]:
     d[:, 0, 3], d[:, 1, 3] = s[:, 0], s[:, 1]
     d[:, 0, 4], d[:, 1, 4] = -s[:, 1], s[:, 0]
     d[:, 2, 5] = s[:, 2]
+    d[:, 0, 6] = d[:, 1, 7] = s[:, 2]
     return d
 
 

@@ -101,7 +101,8 @@ def test_converged_refinement_gives_the_numbers_it_gave_before(samples, closed_f
     # The numbers were taken before the matching floor (core.systematic) joined σ.
     no_floor = calibrate(samples, EstimatorConfig(
         refine=True, matching_floor_translation_m=0.0, matching_floor_rotation_rad=0.0,
-        matching_floor_translation_fraction=0.0, matching_floor_rotation_fraction=0.0))
+        matching_floor_translation_fraction=0.0, matching_floor_rotation_fraction=0.0,
+        matching_floor_translation_per_rotation_m_rad=0.0))
     np.testing.assert_allclose(no_floor.estimate.std, REFINED_STD, rtol=REGRESSION_RTOL)
     assert np.all(result.estimate.std > no_floor.estimate.std)
     step = np.abs(result.estimate.params - closed_form.estimate.params) \

@@ -25,11 +25,11 @@ SENSITIVITY_REL_TOL = 0.01
 #: ... and to this many of the estimate's σ in absolute terms (for the near-zero entries).
 SENSITIVITY_ABS_SIGMA = 1e-3
 #: One unit of each bias term: 0.2 mm, 0.2 mm, 0.1 mrad; 0.1 % of the translation (scale,
-#: turn) and of the rotation.
-UNIT_BIAS = np.array([2e-4, 2e-4, 1e-4, 1e-3, 1e-3, 1e-3])
+#: turn) and of the rotation; 1 mm of x and of y per rad of rotation.
+UNIT_BIAS = np.array([2e-4, 2e-4, 1e-4, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3])
 #: A floor large enough to dominate σ of thousands of samples.
 LARGE_FLOOR = MatchingFloor(translation_m=1e-4, rotation_rad=5e-5, translation_fraction=1e-3,
-                            rotation_fraction=1e-3)
+                            rotation_fraction=1e-3, translation_per_rotation_m_rad=1e-3)
 #: 16 times the samples shrinks the floor's share of σ by less than this factor (it does not
 #: shrink as 1/√N: A is an average over the samples) ...
 MAX_FLOOR_SHRINK = 1.3
@@ -37,7 +37,8 @@ MAX_FLOOR_SHRINK = 1.3
 MAX_RANDOM_RATIO = 0.3
 NO_FLOOR = EstimatorConfig(matching_floor_translation_m=0.0, matching_floor_rotation_rad=0.0,
                            matching_floor_translation_fraction=0.0,
-                           matching_floor_rotation_fraction=0.0)
+                           matching_floor_rotation_fraction=0.0,
+                           matching_floor_translation_per_rotation_m_rad=0.0)
 
 
 def _biased(samples, beta):
@@ -71,10 +72,12 @@ def test_a_common_bias_moves_the_ml_estimate_by_a_beta():
 def test_the_estimator_adds_the_floor_and_sigma_stops_shrinking_with_more_samples():
     rng = np.random.default_rng(22)
     few, many = draw(rng, 300).samples, draw(rng, 16 * 300).samples
-    with_floor = EstimatorConfig(matching_floor_translation_m=LARGE_FLOOR.translation_m,
-                                 matching_floor_rotation_rad=LARGE_FLOOR.rotation_rad,
-                                 matching_floor_translation_fraction=LARGE_FLOOR.translation_fraction,
-                                 matching_floor_rotation_fraction=LARGE_FLOOR.rotation_fraction)
+    with_floor = EstimatorConfig(
+        matching_floor_translation_m=LARGE_FLOOR.translation_m,
+        matching_floor_rotation_rad=LARGE_FLOOR.rotation_rad,
+        matching_floor_translation_fraction=LARGE_FLOOR.translation_fraction,
+        matching_floor_rotation_fraction=LARGE_FLOOR.rotation_fraction,
+        matching_floor_translation_per_rotation_m_rad=LARGE_FLOOR.translation_per_rotation_m_rad)
     floor_var = {}
     for name, samples in (('few', few), ('many', many)):
         plain, floored = calibrate(samples, NO_FLOOR), calibrate(samples, with_floor)
