@@ -2,6 +2,8 @@
 
 Run: .venv/bin/python benchmarks/bench_bag.py [--duration 600] [--format sqlite3|mcap|ros1]
      [--source odom|joint_states] [--seed 0] [--scanner 360|270 [--scan-rate 20]] [--keep DIR]
+     [--samples-out FILE]
+     .venv/bin/python benchmarks/bench_bag.py --samples-in FILE [--set NAME=VALUE ...]
 
 Records a simulated drive (default 10 minutes: 10 Hz × 360-beam 360° scans, 50 Hz odometry
 and joint states) into a bag in a temporary directory, then calibrates it with
@@ -12,7 +14,11 @@ wall time split:
 - pipeline: keyframe selection, deskew, PL-ICP (everything the Calibrator does), *less* the
   periodic re-estimates it runs every ``estimator.update_period`` of data time;
 - estimator: those periodic re-estimates, and the final (ML-refined) estimate;
-- and the error of the estimate against the ground truth in σ.
+- and the error of the estimate against the ground truth in σ;
+- the matching floor (``core.systematic``): the error in σ without and with it, and how
+  much it widens each σ. The time offset's joint covariance
+  (``core.time_offset.joint_covariance``) does not add the floor yet; here it is added to
+  the 7×7 as that function would (:func:`joint_with_floor`).
 
 The estimator time inside the pipeline is measured by wrapping the worker's
 ``calibrate_with_time_offset``.
@@ -22,6 +28,7 @@ Target: a 10-minute drive in under 30 s.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import tempfile
 import time
 from pathlib import Path
@@ -31,7 +38,13 @@ import yaml
 
 import odom_laser_calib.pipeline.worker as worker_module
 from odom_laser_calib.config import BAG_UPDATE_MIN_GROWTH
-from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.core import time_offset
+from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.likelihood import N_PARAMS, PARAM_NAMES, jacobian
+from odom_laser_calib.core.noise import SampleNoise
+from odom_laser_calib.core.samples import MotionSamples
+from odom_laser_calib.core.systematic import systematic_covariance
+from odom_laser_calib.io.samples_file import read_samples, write_samples
 from odom_laser_calib.io.bag_truth import truth_sidecar_path
 from odom_laser_calib.io.params_file import parse_params
 from odom_laser_calib.parameters import build_configs
@@ -60,6 +73,64 @@ class TimedEstimator:
             self.calls += 1
 
 
+def joint_with_floor(result: CalibrationResult, samples: MotionSamples
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The six's covariance without and with the matching floor. With δ estimated: the
+    marginal of ``time_offset.joint_covariance`` and of it plus the floor's 7×7 share
+    (``systematic_covariance`` on the whitened Jacobian of (p, δ), as joint_covariance would
+    call it); otherwise the estimator's (which has the floor) less its 6×6 share."""
+    offset = result.time_offset
+    params, inliers = result.estimate.params, result.inlier_mask
+    delta = offset.value_s if offset is not None else 0.0
+    moved = time_offset.shifted(samples, delta) if delta else samples
+    noise = SampleNoise.diagonal(np.asarray(result.noise.std), len(samples)) \
+        if samples.laser_covariance is None else \
+        SampleNoise.from_covariance(samples.laser_covariance)   # as joint_covariance's
+    if offset is not None and offset.estimated:
+        j = np.concatenate([jacobian(params, moved),
+                            time_offset.offset_jacobian(params, samples, delta)[..., None]],
+                           axis=2)
+        joint = time_offset.joint_covariance(result, samples, delta)
+        jw = noise.whiten(j) * inliers[:, None, None]
+        added = systematic_covariance(jw, noise, moved.laser_motion, result.matching_floor)
+        return joint[:N_PARAMS, :N_PARAMS], (joint + added)[:N_PARAMS, :N_PARAMS]
+    jw = noise.whiten(jacobian(params, moved)) * inliers[:, None, None]
+    added = systematic_covariance(jw, noise, moved.laser_motion, result.matching_floor)
+    return result.estimate.covariance - added, result.estimate.covariance
+
+
+def print_floor(result: CalibrationResult, samples: MotionSamples, truth: np.ndarray) -> None:
+    """The error [mm, °] and in σ without and with the matching floor, and how much the
+    floor widens each σ."""
+    plain, floored = joint_with_floor(result, samples)
+    error = result.estimate.params - truth
+    shown = np.array([1e3, 1e3, 1e3, 1e3, 1e3, np.degrees(1.0)])
+    print('error [mm, °]:  ' + ', '.join(f'{n} {e:+.4f}' for n, e in zip(PARAM_NAMES, error * shown)))
+    for name, cov in (('without the floor', plain), ('with the floor', floored)):
+        std = np.sqrt(np.diag(cov))
+        print(f'{name:18s} σ [mm, °]: ' + ', '.join(f'{s:.4f}' for s in std * shown)
+              + '; error / σ: ' + ', '.join(f'{e:+.2f}' for e in error / std))
+    widen = np.sqrt(np.diag(floored) / np.diag(plain)) - 1.0
+    print('the floor widens σ by ' + ', '.join(f'{n} {100 * w:.1f} %'
+                                               for n, w in zip(PARAM_NAMES, widen)))
+
+
+def solve_saved(path: str, configs: dict) -> None:
+    """``--samples-in``: the final estimate on a samples file that ``--samples-out`` wrote
+    (its ``meta.truth``), as ``calibrate_bag`` takes it, and the floor's report."""
+    samples, meta = read_samples(path)
+    packed = samples if isinstance(samples, MotionSamples) else MotionSamples.pack(samples)
+    estimator = dataclasses.replace(configs['estimator'],
+                                    refine=configs['node'].refine_on_save)
+    t = time.perf_counter()
+    result = time_offset.calibrate_with_time_offset(packed, estimator, configs['time_offset'])
+    truth = np.array([meta['truth'][n] for n in PARAM_NAMES])
+    print(f'{path}: {result.n_samples} samples ({result.n_inliers} inliers), solved in '
+          f'{time.perf_counter() - t:.1f} s; time offset {result.time_offset.value_s * 1e3:+.2f}'
+          f' ± {result.time_offset.std_s * 1e3:.2f} ms')
+    print_floor(result, packed, truth)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=600.0, help='simulated drive [s]')
@@ -75,9 +146,19 @@ def main() -> None:
     ap.add_argument('--bag-growth', type=float, default=BAG_UPDATE_MIN_GROWTH,
                     help='re-estimate once the samples grew by this fraction, at least '
                     '(the bag command: %(default)s)')
+    ap.add_argument('--samples-out', default=None, help='write the motion samples to this '
+                    'file (odom-laser-calib solve reads it)')
+    ap.add_argument('--samples-in', default=None, help='no drive: solve the samples of this '
+                    'file (written by --samples-out) with the --set parameters, and report')
     ap.add_argument('--keep', default=None, help='write the bag into this directory and keep '
                     'it (a later run with the same options reuses it)')
     args = ap.parse_args()
+    if args.samples_in:
+        overrides = {name: yaml.safe_load(value)
+                     for name, value in (item.split('=', 1) for item in args.set)}
+        solve_saved(args.samples_in, build_configs(parse_params(
+            {'/**': {'ros__parameters': overrides}}, source='--set')))
+        return
 
     scanner = {} if args.scanner == '360' else {**LIDAR_270_40HZ, 'scan_rate_hz': args.scan_rate}
     config = SimConfig(seed=args.seed, **scanner)
@@ -136,6 +217,10 @@ def main() -> None:
     print(f'  estimator, final (refined)              {tm.final_estimate_s:7.2f} s')
     print(f'  estimator total                         {estimator:7.2f} s')
     print('error / σ: ' + ', '.join(f'{n} {e:+.2f}' for n, e in zip(PARAM_NAMES, err_sigma)))
+    print_floor(run.result, MotionSamples.pack(run.samples), truth)
+    if args.samples_out:
+        write_samples(args.samples_out, run.samples, meta={'truth': config.truth()})
+        print(f'samples: {args.samples_out}')
 
 
 if __name__ == '__main__':

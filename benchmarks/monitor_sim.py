@@ -9,8 +9,14 @@ another seed against that reference, with the scenario's change of the true robo
 the monitor and when it was found, in minutes of data time), and the final drift against the
 true change in σ.
 
+The scan matcher's floor (``core.systematic``) is in the reference's covariance (added to
+the time offset's joint covariance as ``bench_bag.joint_with_floor`` does, until
+``core.time_offset.joint_covariance`` adds it itself) and in the monitor's blocks;
+``--no-floor`` leaves it out of both (as before it was modelled).
+
     python benchmarks/monitor_sim.py --scenario none --hours 10 --seeds 1
     python benchmarks/monitor_sim.py --scenario step-yaw --hours 1 --seeds 10 --jobs 2
+    python benchmarks/monitor_sim.py --scenario none --hours 4 --calibration-min 60
 """
 from __future__ import annotations
 
@@ -20,17 +26,29 @@ import multiprocessing
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from odom_laser_calib.config import MonitorConfig
-from odom_laser_calib.core.drift import Reference
-from odom_laser_calib.core.likelihood import PARAM_NAMES
-from odom_laser_calib.parameters import build_configs, build_monitor_configs
-from odom_laser_calib.pipeline.calibrator import Calibrator
-from odom_laser_calib.session.monitor import MonitorSession
-from odom_laser_calib.sim.config import SimConfig
-from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, iter_chunks
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_bag import joint_with_floor  # noqa: E402
+
+from odom_laser_calib.config import MonitorConfig  # noqa: E402
+from odom_laser_calib.core.drift import Reference  # noqa: E402
+from odom_laser_calib.core.likelihood import PARAM_NAMES  # noqa: E402
+from odom_laser_calib.core.samples import MotionSamples  # noqa: E402
+from odom_laser_calib.parameters import build_configs, build_monitor_configs  # noqa: E402
+from odom_laser_calib.pipeline.calibrator import Calibrator  # noqa: E402
+from odom_laser_calib.session.monitor import MonitorSession  # noqa: E402
+from odom_laser_calib.sim.config import SimConfig  # noqa: E402
+from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, iter_chunks  # noqa: E402
+
+#: The estimator's settings without the matching floor (``--no-floor``).
+NO_FLOOR = {'estimator.matching_floor.translation': 0.0,
+            'estimator.matching_floor.rotation': 0.0,
+            'estimator.matching_floor.translation_fraction': 0.0,
+            'estimator.matching_floor.rotation_fraction': 0.0,
+            'estimator.matching_floor.translation_per_rotation': 0.0}
 
 #: name -> (parameter, step as a fraction of the true value or absolute, rate per hour).
 SCENARIOS = {
@@ -83,18 +101,20 @@ def _change_fields(config: SimConfig, scenario: str, at_s: float) -> dict:
 
 
 def run(args: tuple) -> RunResult:
-    seed, scenario, hours, scanner, calibration_min, change_at_min = args
+    seed, scenario, hours, scanner, calibration_min, change_at_min, floor = args
     base = SimConfig(seed=seed, **SCANNERS[scanner])
     configs = build_configs({'odometry.nominal_wheel_radius': base.nominal_wheel_radius_m,
-                             'odometry.nominal_wheel_base': base.nominal_wheel_base_m})
+                             'odometry.nominal_wheel_base': base.nominal_wheel_base_m,
+                             **({} if floor else NO_FLOOR)})
     calibrator = Calibrator(configs)
     for chunk in iter_chunks(calibration_min * 60.0, base):
         _feed(calibrator, chunk.events)
     result = calibrator.estimate()
+    _, covariance = joint_with_floor(result, MotionSamples.pack(calibrator.samples()))
     truth0 = np.array([base.truth()[n] for n in PARAM_NAMES])
-    reference = Reference(result.estimate.params, result.estimate.covariance,
+    reference = Reference(result.estimate.params, covariance,
                           result.noise.std, 0.0, f'sim seed {seed}', 'calibration drive')
-    ref_z = ((result.estimate.params - truth0) / result.estimate.std).tolist()
+    ref_z = ((result.estimate.params - truth0) / np.sqrt(np.diag(covariance))).tolist()
     drive = base.replace(seed=seed + 10_000, driver='navigation',
                          **_change_fields(base, scenario, change_at_min * 60.0))
     states = []
@@ -102,6 +122,7 @@ def run(args: tuple) -> RunResult:
     monitor_configs, monitor = build_monitor_configs({
         'odometry.nominal_wheel_radius': base.nominal_wheel_radius_m,
         'odometry.nominal_wheel_base': base.nominal_wheel_base_m})
+    monitor_configs['estimator'] = configs['estimator']  # the floor, or none
     session = MonitorSession(monitor_configs, monitor, reference, {
         'nominal': {'wheel_radius': base.nominal_wheel_radius_m,
                     'wheel_base': base.nominal_wheel_base_m}},
@@ -150,9 +171,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--calibration-min', type=float, default=10.0)
     ap.add_argument('--change-at-min', type=float, default=20.0)
     ap.add_argument('--jobs', type=int, default=1)
+    ap.add_argument('--no-floor', action='store_true',
+                    help='leave the matching floor out of the reference and the monitor')
     a = ap.parse_args(argv)
-    jobs = [(s, a.scenario, a.hours, a.scanner, a.calibration_min, a.change_at_min)
-            for s in range(a.first_seed, a.first_seed + a.seeds)]
+    jobs = [(s, a.scenario, a.hours, a.scanner, a.calibration_min, a.change_at_min,
+             not a.no_floor) for s in range(a.first_seed, a.first_seed + a.seeds)]
     if a.jobs > 1:
         with multiprocessing.Pool(a.jobs) as pool:
             results = pool.map(run, jobs)
@@ -161,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     design = MonitorConfig().false_alarms_per_hour
     print(f'scenario {a.scenario}, scanner {a.scanner}, {a.hours:g} h of navigation driving '
           f'per seed, reference from {a.calibration_min:g} min of teleop, change at '
-          f'{a.change_at_min:g} min')
+          f'{a.change_at_min:g} min; matching floor {"off" if a.no_floor else "on"}')
     delays = []
     false_alarms = 0
     for r in results:
