@@ -43,6 +43,7 @@ from odom_laser_calib.core.likelihood import (
 from odom_laser_calib.core.noise import SampleNoise
 from odom_laser_calib.core.provisional_deskew import deskewed_otherwise
 from odom_laser_calib.core.samples import EdgeGrid, MotionSamples
+from odom_laser_calib.core.systematic import systematic_covariance
 from odom_laser_calib.errors import CalibrationError
 
 #: The wheel path over a shifted end is cut every this many steps of the edge grid (20 ms on
@@ -220,7 +221,8 @@ def joint_covariance(result: CalibrationResult, samples: MotionSamples, delta_s:
     """The 7×7 covariance of ``(p, δ)`` over ``result``'s inliers: the inverse Fisher
     information with the correlation of consecutive samples (the sandwich of
     :func:`~odom_laser_calib.core.likelihood.chain_covariance`), scaled as the estimator
-    scales the 6×6 one (χ²/dof with given covariances)."""
+    scales the 6×6 one (χ²/dof with given covariances), with the scan matcher's floor
+    (:func:`~odom_laser_calib.core.systematic.systematic_covariance`) as it adds it."""
     moved = shifted(samples, delta_s)
     params = result.estimate.params
     j = np.concatenate([jacobian(params, moved), offset_jacobian(params, samples, delta_s)[..., None]],
@@ -236,6 +238,9 @@ def joint_covariance(result: CalibrationResult, samples: MotionSamples, delta_s:
         return np.full((N_PARAMS + 1, N_PARAMS + 1), np.inf)
     if not result.noise.estimated and result.noise.chi2_per_dof > 1.0:
         covariance = covariance * result.noise.chi2_per_dof
+    # The scan matcher's floor, as the estimator adds it to the 6×6 one (core.systematic).
+    covariance = covariance + systematic_covariance(jw, noise, moved.laser_motion,
+                                                    result.matching_floor)
     return 0.5 * (covariance + covariance.T)
 
 
