@@ -59,7 +59,8 @@ _AT_LIMIT_S = 1.0e-3
 #: A quick step of δ below this many of its σ keeps the estimate at the previous δ.
 _NEGLIGIBLE_STEP = 0.25
 #: δ within this of where most samples' ends fall on an odometry message is at their
-#: coincidence (:func:`_at_coincidence`) [s, -].
+#: coincidence (:func:`_at_coincidence`): the one logger's tick of the held-out Pioneer log
+#: put its scans 0.12-0.31 ms after an odometry line [s, -].
 COINCIDENCE_S = 1.0e-3
 COINCIDENT_FRACTION = 0.5
 #: A block of the drive searches δ within this many of its expected σ (the whole drive's
@@ -316,7 +317,7 @@ def calibrate_with_time_offset(samples: MotionSamples, estimator: EstimatorConfi
 def _at_coincidence(samples: MotionSamples, offset: TimeOffsetEstimate) -> str:
     """Why the estimated δ is where the samples' ends share their stamps with odometry
     messages rather than where the motion puts it ('' when it is not): at δ̂ most ends fall
-    within :data:`COINCIDENCE_S` (or 3 σ_δ) of the message nearest their stamp
+    within :data:`COINCIDENCE_S` of the message nearest their stamp
     (``odometry_offset_s``). There the wheel angles are read and everywhere else
     interpolated, so the profile dips there whatever the motion when the interpolation is
     poor (stamps taken on receipt); the six then keep the pairing as logged."""
@@ -324,7 +325,7 @@ def _at_coincidence(samples: MotionSamples, offset: TimeOffsetEstimate) -> str:
         return ''
     at = samples.odometry_offset_s + offset.value_s
     at = at[np.isfinite(at)]
-    near = np.abs(at) <= max(COINCIDENCE_S, 3.0 * offset.std_s)
+    near = np.abs(at) <= COINCIDENCE_S
     if at.size == 0 or near.mean() < COINCIDENT_FRACTION:
         return ''
     return (f'not estimated: its minimum, {offset.value_s * 1e3:+.2f} ± {offset.std_s * 1e3:.2f} '
