@@ -10,7 +10,8 @@ Run: .venv/bin/python benchmarks/bench_monitor.py [--dds-seconds 120] [--hours 1
    the start and the end.
 2. Memory over a long drive: a :class:`~odom_laser_calib.session.monitor.MonitorSession` fed
    ``--hours`` of simulated navigation driving (10 Hz × 360 beams, 50 Hz odometry, in
-   chunks); the resident set size every ten minutes of data.
+   chunks); the resident set size every ten minutes of data, and the alarms at the end
+   (the robot never changes: any alarm is false).
 """
 from __future__ import annotations
 
@@ -98,6 +99,11 @@ def memory_over(hours: float) -> None:
     print(f'  {state.blocks} blocks, {state.samples} samples tested, '
           f'{len(session.calibrator.worker.samples())} kept by the pipeline; '
           f'{time.process_time() - t0:.0f} s CPU (simulator included)')
+    # The robot never changed (the reference is its truth): any alarm is a false one.
+    worst = max(state.parameters, key=lambda p: abs(p.z))
+    print(f'  alarms: {[a.name for a in state.alarms] or "none"}; largest |z| of the drift '
+          f'{abs(worst.z):.2f} ({worst.name}), largest CUSUM '
+          f'{max(max(p.cusum_fraction) for p in state.parameters):.2f} of its threshold')
 
 
 def main() -> None:

@@ -205,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     for sc, r in results.items():
         print(f'  {sc:8s} ' + ' '.join(f'{r["terms"][q] * u:+11.4f} ± {r["terms_se"][q] * u:7.4f}'
                                        for q, (_, u) in enumerate(SHOWN)))
+    if len(seeds) < 2:
+        return 0  # no standard errors from one seed
     rms = np.sqrt(np.mean([r['terms'] ** 2 + r['terms_se'] ** 2 for r in results.values()],
                           axis=0))
     print('  ' + f'{"√(β²+se²)":8s} ' + ' '.join(f'{rms[q] * u:21.4f} '
