@@ -16,9 +16,7 @@ wall time split:
 - estimator: those periodic re-estimates, and the final (ML-refined) estimate;
 - and the error of the estimate against the ground truth in σ;
 - the matching floor (``core.systematic``): the error in σ without and with it, and how
-  much it widens each σ. The time offset's joint covariance
-  (``core.time_offset.joint_covariance``) does not add the floor yet; here it is added to
-  the 7×7 as that function would (:func:`joint_with_floor`).
+  much it widens each σ (:func:`joint_with_floor`).
 
 The estimator time inside the pipeline is measured by wrapping the worker's
 ``calibrate_with_time_offset``.
@@ -75,10 +73,9 @@ class TimedEstimator:
 
 def joint_with_floor(result: CalibrationResult, samples: MotionSamples
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """The six's covariance without and with the matching floor. With δ estimated: the
-    marginal of ``time_offset.joint_covariance`` and of it plus the floor's 7×7 share
-    (``systematic_covariance`` on the whitened Jacobian of (p, δ), as joint_covariance would
-    call it); otherwise the estimator's (which has the floor) less its 6×6 share."""
+    """The six's covariance without and with the matching floor: the estimate's (which has
+    it: the estimator's 6×6, or with δ estimated the marginal of
+    ``time_offset.joint_covariance``'s 7×7) less the floor's share, and as it is."""
     offset = result.time_offset
     params, inliers = result.estimate.params, result.inlier_mask
     delta = offset.value_s if offset is not None else 0.0
@@ -93,7 +90,7 @@ def joint_with_floor(result: CalibrationResult, samples: MotionSamples
         joint = time_offset.joint_covariance(result, samples, delta)
         jw = noise.whiten(j) * inliers[:, None, None]
         added = systematic_covariance(jw, noise, moved.laser_motion, result.matching_floor)
-        return joint[:N_PARAMS, :N_PARAMS], (joint + added)[:N_PARAMS, :N_PARAMS]
+        return (joint - added)[:N_PARAMS, :N_PARAMS], joint[:N_PARAMS, :N_PARAMS]
     jw = noise.whiten(jacobian(params, moved)) * inliers[:, None, None]
     added = systematic_covariance(jw, noise, moved.laser_motion, result.matching_floor)
     return result.estimate.covariance - added, result.estimate.covariance
