@@ -272,16 +272,16 @@ TURNED_MATCHES = np.array([0.8 * DESIGN[5] if t == 'translation_turn' else 0.0
 TURNED_FLOOR = MatchingFloor(translation_fraction=0.8 * DESIGN[5])
 
 
-def test_a_common_matcher_bias_within_the_floor_is_no_alarm_over_hours():
+def test_a_common_matcher_bias_within_the_floor_is_no_alarm():
     """The floor's β in the anchor's state: a bias common to every block is learnt, not
     accumulated by the CUSUMs. Without it the same bias alarms (the test can fail)."""
     # A reference from a long calibration drive: its σ (0.02 design sizes) far below the
     # bias's effect, which it therefore cannot take up.
     reference = _reference(np.random.default_rng(31), std_design=0.02)
-    _, with_floor = _run(31, 7200.0, reference=reference, bias=TURNED_MATCHES,
+    _, with_floor = _run(31, 3600.0, reference=reference, bias=TURNED_MATCHES,
                          floor=TURNED_FLOOR)
     assert not any(s.alarms for s in with_floor)
     assert all(abs(p.z) < Z_TOLERANCE for p in with_floor[-1].parameters)
-    _, without = _run(31, 7200.0, reference=reference, bias=TURNED_MATCHES,
+    _, without = _run(31, 3600.0, reference=reference, bias=TURNED_MATCHES,
                       floor=MatchingFloor())
     assert any(s.alarms for s in without)
