@@ -157,34 +157,31 @@ def chain_covariance(jw: NDArray[np.float64], ew: NDArray[np.float64],
     fisher = flat.T @ flat
     f_inv = np.linalg.inv(fisher)
     k = np.flatnonzero(chained)
-    if k.size < MIN_CHAIN_PAIRS:
-        return _at_least_consistent(f_inv, f_inv, jw, ew, k)
     used = np.any(jw != 0.0, axis=(1, 2))
     rms = np.sqrt(np.mean(ew[used] ** 2, axis=0))
     e = ew / np.maximum(rms, 1e-300)
-    r = e[k - 1].T @ e[k] / (k.size + CHAIN_SHRINKAGE_PAIRS)   # 3×3 lag-1, shrunk
-    cross = np.einsum('nip,ij,njq->pq', jw[k - 1], r, jw[k])
-    for _ in range(4):
-        meat = fisher + cross + cross.T
-        if np.linalg.eigvalsh(0.5 * (meat + meat.T))[0] > 0.0:
-            return _at_least_consistent(f_inv @ meat @ f_inv, f_inv, jw, ew, k)
-        cross = 0.5 * cross  # an estimated R beyond what a chain allows: shrink it
-    return _at_least_consistent(f_inv, f_inv, jw, ew, k)
+    covariance = f_inv
+    if k.size >= MIN_CHAIN_PAIRS:
+        r = e[k - 1].T @ e[k] / (k.size + CHAIN_SHRINKAGE_PAIRS)   # 3×3 lag-1, shrunk
+        cross = np.einsum('nip,ij,njq->pq', jw[k - 1], r, jw[k])
+        for _ in range(4):
+            meat = fisher + cross + cross.T
+            if np.linalg.eigvalsh(0.5 * (meat + meat.T))[0] > 0.0:
+                covariance = f_inv @ meat @ f_inv
+                break
+            cross = 0.5 * cross  # an estimated R beyond what a chain allows: shrink it
+    return _at_least_consistent(covariance, f_inv, jw, e, k)
 
 
 def _at_least_consistent(covariance: NDArray[np.float64], f_inv: NDArray[np.float64],
-                         jw: NDArray[np.float64], ew: NDArray[np.float64],
+                         jw: NDArray[np.float64], e: NDArray[np.float64],
                          chained: NDArray[np.intp]) -> NDArray[np.float64]:
     """``covariance`` with each row and column scaled so that no variance is below the
     heteroscedasticity-consistent sandwich ``F⁻¹ (Σ g_k g_kᵀ + Σ_pairs g_{k−1} g_kᵀ + g_k
-    g_{k−1}ᵀ) F⁻¹``, ``g_k = J̃_kᵀ ẽ_k`` (``chained``: the indices k of the pairs), with the
-    whitened residuals ``ẽ`` of the samples used scaled to unit RMS per component: it weighs
-    how the errors are spread over the samples, not their level (the callers scale that)."""
-    used = np.any(jw != 0.0, axis=(1, 2))
-    if not used.any():
-        return covariance
-    rms = np.sqrt(np.mean(ew[used] ** 2, axis=0))
-    g = np.einsum('nip,ni->np', jw, ew / np.maximum(rms, 1e-300))
+    g_{k−1}ᵀ) F⁻¹``, ``g_k = J̃_kᵀ e_k`` (``chained``: the indices k of the pairs), ``e`` the
+    whitened residuals at unit RMS per component over the samples used: it weighs how the
+    errors are spread over the samples, not their level (the callers scale that)."""
+    g = np.einsum('nip,ni->np', jw, e)
     meat = g.T @ g + g[chained - 1].T @ g[chained] + g[chained].T @ g[chained - 1]
     consistent = np.diag(f_inv @ meat @ f_inv)
     scale = np.sqrt(np.maximum(1.0, consistent / np.maximum(np.diag(covariance), 1e-300)))
