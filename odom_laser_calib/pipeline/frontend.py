@@ -515,8 +515,12 @@ class Frontend:
             return False
         if stamp_ns - last > self._rates['scan'].jump_ahead_ns:
             return True
-        return abs(self._buffer.message_offset_ns(stamp_ns)) <= PAIRED_NS and \
-            self._buffer.no_gap_between(last, stamp_ns)
+        return self._paired(stamp_ns) and self._buffer.no_gap_between(last, stamp_ns)
+
+    def _paired(self, stamp_ns: int) -> bool:
+        """Whether an odometry message comes with the scan stamped ``stamp_ns``
+        (:data:`PAIRED_NS`)."""
+        return abs(self._buffer.message_offset_ns(stamp_ns)) <= PAIRED_NS
 
     def _accept_odometry(self, stamp_ns: int, wheels_rad: tuple[float, float]) -> bool:
         """The odometry's stamp check: a message far ahead whose wheels stood since the last
@@ -658,29 +662,29 @@ class Frontend:
         of its readings (``scan_odometry_untimed``: they miss the wheel angles by more than
         ``time_offset.max_timing_miss``). Not when an odometry message comes with the scan
         (:data:`PAIRED_NS`): then its wheels are read, not interpolated."""
-        if abs(self._buffer.message_offset_ns(scan.stamp_ns)) <= PAIRED_NS:
-            return False
         period_ns = self._buffer.median_period_ns
         limit_s = self._odometry.max_period_s
         miss = self._buffer.timing_miss
-        if period_ns is not None and period_ns * 1e-9 > limit_s:
-            reason = 'scan_odometry_too_slow'
-            why = (f'odometry at {1e9 / period_ns:.3g} Hz (median period {period_ns * 1e-9:.3f} '
-                   f's, more than odometry.max_period {limit_s} s): the wheel speeds change too '
-                   'much between its messages to be interpolated, so scans are dropped. Publish '
-                   f'odometry at {1.0 / limit_s:.3g} Hz or faster')
-        elif miss is not None and miss > self._max_timing_miss:
-            reason = 'scan_odometry_untimed'
-            why = (f'odometry stamps are not the times of its readings: the cubic through a '
-                   f'message\'s neighbours misses it by a median {miss:.0%} of the step (more '
-                   f'than time_offset.max_timing_miss {self._max_timing_miss:.0%}: stamped on '
-                   'receipt, or by a logger), so it cannot be interpolated at the scans, which '
-                   'are dropped. Stamp the odometry at its source, or pair each scan with it')
-        else:
+        slow = period_ns is not None and period_ns * 1e-9 > limit_s
+        if not (slow or miss is not None and miss > self._max_timing_miss) or \
+                self._paired(scan.stamp_ns):
             return False
+        reason = 'scan_odometry_too_slow' if slow else 'scan_odometry_untimed'
         self.counts[reason] += 1
-        if self.counts[reason] % SLOW_LOG_EVERY == 1:
-            self._log('warn', why)
+        if self.counts[reason] % SLOW_LOG_EVERY != 1:
+            return True
+        if slow:
+            self._log('warn', f'odometry at {1e9 / period_ns:.3g} Hz (median period '
+                      f'{period_ns * 1e-9:.3f} s, more than odometry.max_period {limit_s} s): the '
+                      'wheel speeds change too much between its messages to be interpolated, so '
+                      f'scans are dropped. Publish odometry at {1.0 / limit_s:.3g} Hz or faster')
+        else:
+            self._log('warn', f'odometry stamps are not the times of its readings: the cubic '
+                      f'through a message\'s neighbours misses it by a median {miss:.0%} of the '
+                      f'step (more than time_offset.max_timing_miss {self._max_timing_miss:.0%}: '
+                      'stamped on receipt, or by a logger), so it cannot be interpolated at the '
+                      'scans, which are dropped. Stamp the odometry at its source, or pair each '
+                      'scan with it')
         return True
 
     def _interval_steps(self, start_ns: int, end_ns: int) -> NDArray[np.float64] | None:
