@@ -22,6 +22,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from odom_laser_calib.errors import SampleFormatError
 
+#: The optional numbers of a sample (None: unknown), kept by MotionSamples as (N,) arrays
+#: with NaN where unknown (or None where all are).
+OPTIONAL_NUMBERS = ('deskew_offset_s', 'timing_miss', 'odometry_period_s', 'odometry_offset_s')
 #: A sample continues the chain when it starts within this of the previous one's end [ns].
 CHAIN_TOLERANCE_NS = 1_000_000
 
@@ -102,13 +105,11 @@ class MotionSamples:
     #: ``(N, 2, n, 2)`` edges of every sample (see :class:`MotionSample`), or None.
     edges: NDArray[np.float64] | None = None
     edge_grid: EdgeGrid | None = None
-    #: ``(N,)`` the time offset each sample was deskewed with [s], NaN where unknown; or None.
-    deskew_offset_s: NDArray[np.float64] | None = None
-    #: ``(N,)`` each sample's ``timing_miss`` [-] and ``odometry_period_s`` [s], NaN where
+    #: ``(N,)`` each sample's :data:`OPTIONAL_NUMBERS` (see :class:`MotionSample`), NaN where
     #: unknown; or None.
+    deskew_offset_s: NDArray[np.float64] | None = None
     timing_miss: NDArray[np.float64] | None = None
     odometry_period_s: NDArray[np.float64] | None = None
-    #: ``(N,)`` each sample's ``odometry_offset_s`` [s], NaN where unknown; or None.
     odometry_offset_s: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
@@ -151,12 +152,8 @@ class MotionSamples:
             start_ns=None if self.start_ns is None else self.start_ns[idx],
             edges=None if self.edges is None else self.edges[idx],
             edge_grid=self.edge_grid,
-            deskew_offset_s=None if self.deskew_offset_s is None else self.deskew_offset_s[idx],
-            timing_miss=None if self.timing_miss is None else self.timing_miss[idx],
-            odometry_period_s=None if self.odometry_period_s is None else
-            self.odometry_period_s[idx],
-            odometry_offset_s=None if self.odometry_offset_s is None else
-            self.odometry_offset_s[idx],
+            **{name: None if getattr(self, name) is None else getattr(self, name)[idx]
+               for name in OPTIONAL_NUMBERS},
         )
 
     def to_list(self) -> list[MotionSample]:
@@ -165,15 +162,10 @@ class MotionSamples:
             cov = None if self.laser_covariance is None else self.laser_covariance[k]
             start = None if self.start_ns is None else int(self.start_ns[k])
             edges = None if self.edges is None else self.edges[k]
-            deskew = None if self.deskew_offset_s is None or \
-                np.isnan(self.deskew_offset_s[k]) else float(self.deskew_offset_s[k])
-            miss, period, offset = (None if a is None or np.isnan(a[k]) else float(a[k])
-                                    for a in (self.timing_miss, self.odometry_period_s,
-                                              self.odometry_offset_s))
+            numbers = {name: _number_at(getattr(self, name), k) for name in OPTIONAL_NUMBERS}
             out.append(MotionSample(self.steps[self.offsets[k]:self.offsets[k + 1]],
                                     self.laser_motion[k], cov, start, edges,
-                                    None if edges is None else self.edge_grid, deskew, miss,
-                                    period, offset))
+                                    None if edges is None else self.edge_grid, **numbers))
         return out
 
     @staticmethod
@@ -208,13 +200,13 @@ class MotionSamples:
                       else None),
             edges=np.stack([s.edges for s in items]).astype(float) if with_edges else None,
             edge_grid=items[0].edge_grid if with_edges else None,
-            deskew_offset_s=(np.array([np.nan if s.deskew_offset_s is None else s.deskew_offset_s
-                                       for s in items])
-                             if any(s.deskew_offset_s is not None for s in items) else None),
-            timing_miss=_optional([s.timing_miss for s in items]),
-            odometry_period_s=_optional([s.odometry_period_s for s in items]),
-            odometry_offset_s=_optional([s.odometry_offset_s for s in items]),
+            **{name: _optional([getattr(s, name) for s in items]) for name in OPTIONAL_NUMBERS},
         )
+
+
+def _number_at(values: NDArray[np.float64] | None, k: int) -> float | None:
+    """Sample k's optional number from its (N,) array (None: unknown)."""
+    return None if values is None or np.isnan(values[k]) else float(values[k])
 
 
 def _optional(values: list[float | None]) -> NDArray[np.float64] | None:
