@@ -47,8 +47,8 @@ _STAMP_COUNTS = {stream: tuple(f'{stream}_{k}' for k in ('time_backwards', 'time
                  for stream in ('odometry', 'scan')}
 #: Losses that more driving does not fix (stamps, clocks, publishers, the machine).
 _NOT_DRIVING = {'scan_odometry_gap', 'scan_odometry_too_slow', 'scan_odometry_untimed',
-                'interval_odometry_gap', 'scan_odometry_timeout', 'scan_older_than_odometry', 'scan_ahead_of_odometry',
-                'keyframe_queue_full', 'scan_stamp_negative'}
+                'interval_odometry_gap', 'scan_odometry_timeout', 'scan_older_than_odometry',
+                'scan_ahead_of_odometry', 'keyframe_queue_full', 'scan_stamp_negative'}
 #: Count names that are not losses of scans or intervals (a scan on a new angle grid is
 #: matched all the same).
 _NOT_LOSSES = ('samples_', 'beams_', 'interval_chain_mismatch', 'scan_grid_changed',
