@@ -97,7 +97,7 @@ def memory_over(hours: float) -> None:
     state = session.state()
     print('  ' + ' '.join(line))
     print(f'  {state.blocks} blocks, {state.samples} samples tested, '
-          f'{len(session.calibrator.worker.samples())} kept by the pipeline; '
+          f'{len(session.calibrator.samples(wait=False))} kept by the pipeline; '
           f'{time.process_time() - t0:.0f} s CPU (simulator included)')
     # The robot never changed (the reference is its truth): any alarm is a false one.
     worst = max(state.parameters, key=lambda p: abs(p.z))

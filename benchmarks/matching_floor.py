@@ -102,7 +102,7 @@ def simulate(args: tuple) -> Path:
                 calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
             elif isinstance(ev, ScanEvent):
                 calibrator.add_scan(ev.scan)
-        samples = calibrator.worker.samples()
+        samples = calibrator.samples(wait=False)
         if len(samples) == done:
             continue
         traj = join_trajectories(list(recent))

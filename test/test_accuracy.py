@@ -64,7 +64,7 @@ def _drive(config: SimConfig, world: np.ndarray):
         pieces.append(chunk.trajectory)
         slips += chunk.slip_episodes
         feed(calibrator, chunk.events)
-    samples = calibrator.worker.samples()
+    samples = calibrator.samples(wait=False)
     return calibrator.estimate(), samples, join_trajectories(pieces), slips
 
 

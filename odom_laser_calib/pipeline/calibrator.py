@@ -3,8 +3,14 @@
 One class serves the node (``threaded=True``: keyframes go through the bounded queue to the
 ICP worker thread) and offline use, bags and tests (``threaded=False``: each keyframe is
 processed in the caller), so both run the very same input checks, keyframe selection,
-deskew, PL-ICP, estimator and plausibility gate. Not thread-safe on the input side: the node
-calls it under its own lock.
+deskew, PL-ICP, estimator and plausibility gate. The route of a scan: the message checks
+here, :class:`~odom_laser_calib.pipeline.frontend.Frontend` (stamps, odometry, keyframes),
+then one keyframe at a time :meth:`CalibrationWorker._process
+<odom_laser_calib.pipeline.worker.CalibrationWorker._process>` (the spine: prediction,
+sample, policy). The estimate's policy (:class:`~odom_laser_calib.pipeline.live_estimate.
+LiveEstimate` by default, the drift monitor's own) is the one way results leave; the front
+end gets the estimate's wheels from here, before each message. The input side takes one
+short lock, never held across a match.
 
 Counters: :attr:`Calibrator.received` (messages per stream), :meth:`Calibrator.all_counts`
 (every rejection by reason), :attr:`Calibrator.ignored` (scans while frozen: not a fault)
@@ -14,10 +20,12 @@ while frozen nor those rejected for their content).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import threading
 from collections import Counter
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,10 +34,12 @@ from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.plausibility import Plausibility, assess_plausibility
 from odom_laser_calib.core.samples import EdgeGrid, MotionSample
+from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.matching.scan import LaserScanData
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.collector import SampleCollector
 from odom_laser_calib.pipeline.frontend import Frontend, KeyframeJob, Logger, no_log
+from odom_laser_calib.pipeline.live_estimate import LiveEstimate, Policy
 from odom_laser_calib.pipeline.messages import (
     MessageError,
     joint_state_wheels,
@@ -37,7 +47,7 @@ from odom_laser_calib.pipeline.messages import (
     odometry_pose,
     stamp_to_ns,
 )
-from odom_laser_calib.pipeline.worker import CalibrationWorker
+from odom_laser_calib.pipeline.worker import CalibrationWorker, WorkerStatus
 
 
 @dataclass(frozen=True)
@@ -87,19 +97,27 @@ def mirrored_scan(scan: LaserScanData) -> LaserScanData:
                                angle_increment_rad=-scan.angle_increment_rad)
 
 
+_F = TypeVar('_F', bound=Callable[..., Any])
+
+
+def _locked(method: _F) -> _F:
+    """A method of the input side, under the calibrator's input lock."""
+    @functools.wraps(method)
+    def under_lock(self: 'Calibrator', *args: Any, **kwargs: Any) -> Any:
+        with self._lock:
+            return method(self, *args, **kwargs)
+    return under_lock  # type: ignore[return-value]
+
+
 class Calibrator:
     """``configs`` is :func:`odom_laser_calib.parameters.build_configs`'s mapping (every
     default when None). ``threaded``: matching and solving run in the worker thread (the
-    node); otherwise in the caller, message by message (bags, scripts, tests).
-
-    For the drift monitor: ``initial_params`` (the six, PARAM_NAMES order) replace the
-    nominal guess for the predictions and the deskew; without ``periodic_estimates`` the
-    worker only collects; ``on_sample`` gets each new sample, in the worker's thread."""
+    node); otherwise in the caller, message by message (bags, scripts, tests). ``policy``:
+    what predicts and takes the samples (a :class:`LiveEstimate` of ``configs`` when
+    None; the drift monitor's)."""
 
     def __init__(self, configs: dict[str, Any] | None = None, *, threaded: bool = False,
-                 log: Logger = no_log, initial_params: NDArray[np.float64] | None = None,
-                 periodic_estimates: bool = True,
-                 on_sample: Callable[[MotionSample], None] | None = None) -> None:
+                 log: Logger = no_log, policy: Policy | None = None) -> None:
         configs = build_configs({}) if configs is None else configs
         odo, node = configs['odometry'], configs['node']
         self.odometry_config, self.node_config = odo, node
@@ -110,22 +128,25 @@ class Calibrator:
         grid = edge_grid(offset)
         self._margin_s = 0.0 if grid is None else grid.half_width_s
         self.frontend = self._new_frontend()
-        initial = np.array([odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
-                            odo.nominal_wheel_base_m, node.initial_laser_x_m,
-                            node.initial_laser_y_m, node.initial_laser_yaw_rad]) \
-            if initial_params is None else np.asarray(initial_params, dtype=float)
+        if policy is None:
+            initial = np.array([odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
+                                odo.nominal_wheel_base_m, node.initial_laser_x_m,
+                                node.initial_laser_y_m, node.initial_laser_yaw_rad])
+            policy = LiveEstimate(self.estimator_config, offset, initial_params=initial,
+                                  update_period_s=node.update_period_s,
+                                  update_min_growth=node.update_min_growth,
+                                  gate=self.plausibility)
+        self.policy = policy
         collector = SampleCollector(scan_config=configs['scan'], icp_config=configs['icp'],
                                     max_samples=node.max_samples, deskew=node.deskew,
                                     use_scan_covariance=node.use_scan_covariance,
-                                    edge_grid=grid)
-        self.worker = CalibrationWorker(collector, self.estimator_config, time_offset=offset,
-                                        queue_size=node.queue_size,
-                                        update_period_s=node.update_period_s
-                                        if periodic_estimates else math.inf,
-                                        update_min_growth=node.update_min_growth,
-                                        initial_params=initial, plausibility=self.plausibility,
-                                        on_sample=on_sample, log=log)
+                                    edge_grid=grid,
+                                    deskew_tolerance_s=offset.deskew_tolerance_s)
+        self.worker = CalibrationWorker(collector, policy, queue_size=node.queue_size, log=log)
         self._threaded = threaded
+        #: The input side: messages, freeze, reset (re-entrant: a message method calls the
+        #: input method beneath it).
+        self._lock = threading.RLock()
         self.frozen = False
         self.counts: Counter[str] = Counter()
         self.received: Counter[str] = Counter()
@@ -142,6 +163,7 @@ class Calibrator:
         self.worker.stop()
 
     # -- messages (rclpy's or rosbags' alike) -----------------------------------------------
+    @_locked
     def add_message(self, msg: Any) -> str:
         """A nav_msgs/Odometry, sensor_msgs/JointState or sensor_msgs/LaserScan, told apart by
         their fields; returns '' or why it was ignored (see the add_*_message methods)."""
@@ -153,6 +175,7 @@ class Calibrator:
             return self.add_joint_state_message(msg)
         raise TypeError(f'{type(msg).__name__} is not an Odometry, JointState or LaserScan')
 
+    @_locked
     def add_odometry_message(self, msg: Any) -> str:
         """A nav_msgs/Odometry; returns '' or why it was ignored (and counts the reason)."""
         self.received['odometry'] += 1
@@ -173,6 +196,19 @@ class Calibrator:
         self.add_odometry_pose(stamp_ns, pose)
         return ''
 
+    @_locked
+    def odometry_message_pose(self, msg: Any) -> tuple[str, tuple | None]:
+        """:meth:`add_odometry_message`, and the base pose it gave (stamp [ns], (x [m],
+        y [m], yaw [rad])), None when it was ignored."""
+        problem = self.add_odometry_message(msg)
+        return problem, None if problem else self.last_odometry_pose
+
+    @_locked
+    def received_counts(self) -> dict[str, int]:
+        """Messages received per stream ('odometry', 'joint_states', 'scan')."""
+        return dict(self.received)
+
+    @_locked
     def add_joint_state_message(self, msg: Any) -> str:
         """A sensor_msgs/JointState with the wheel joints; returns '' or why it was ignored."""
         self.received['joint_states'] += 1
@@ -187,6 +223,7 @@ class Calibrator:
         self.add_wheel_angles(stamp_ns, left, right)
         return ''
 
+    @_locked
     def add_scan_message(self, msg: Any) -> str:
         """A sensor_msgs/LaserScan; returns '' or why it was ignored."""
         self.received['scan'] += 1
@@ -220,14 +257,17 @@ class Calibrator:
         return self.node_config.laser_frame or self._frames.get('scan') or 'laser'
 
     # -- inputs ----------------------------------------------------------------------------
+    @_locked
     def add_odometry_pose(self, stamp_ns: int, pose: tuple[float, float, float]) -> None:
         """A base pose of the robot's own odometry (x [m], y [m], yaw [rad])."""
-        self._submit(self.frontend.add_pose(stamp_ns, pose))
+        self._submit(self._frontend().add_pose(stamp_ns, pose))
 
+    @_locked
     def add_wheel_angles(self, stamp_ns: int, left_rad: float, right_rad: float) -> None:
         """Cumulative wheel angles [rad] at ``stamp_ns``."""
-        self._submit(self.frontend.add_wheels(stamp_ns, left_rad, right_rad))
+        self._submit(self._frontend().add_wheels(stamp_ns, left_rad, right_rad))
 
+    @_locked
     def add_scan(self, scan: LaserScanData) -> None:
         """A scan as the laser reports it (mirrored here when ``scan.upside_down``)."""
         if self.frozen:
@@ -235,18 +275,19 @@ class Calibrator:
             return
         if self.node_config.upside_down:
             scan = mirrored_scan(scan)
-        self._submit(self.frontend.add_scan(scan))
+        self._submit(self._frontend().add_scan(scan))
 
     def _new_frontend(self) -> Frontend:
-        """The front end, reading the wheel parameters of the worker's current estimate."""
         return Frontend(self.odometry_config, self._keyframe_config, self.input_config,
-                        margin_s=self._margin_s, wheel_params=self._wheel_params, log=self._log,
+                        margin_s=self._margin_s, log=self._log,
                         max_timing_miss=self.time_offset_config.max_timing_miss)
 
-    def _wheel_params(self) -> tuple[float, float, float]:
-        """(r_L, r_R, b) [m] of the current plausible estimate, else the initial guess."""
-        r_l, r_r, b = (float(v) for v in self.worker.prediction_params()[:3])
-        return r_l, r_r, b
+    def _frontend(self) -> Frontend:
+        """The front end, told the wheels (r_L, r_R, b) [m] of the current plausible
+        estimate (else the initial guess) for the keyframes it may take now."""
+        r_l, r_r, b = (float(v) for v in self.policy.prediction().params[:3])
+        self.frontend.estimate_wheels = (r_l, r_r, b)
+        return self.frontend
 
     def _submit(self, jobs: list[KeyframeJob]) -> None:
         if not jobs or self.frozen:
@@ -262,6 +303,7 @@ class Calibrator:
                 break
 
     # -- control ---------------------------------------------------------------------------
+    @_locked
     def freeze(self, on: bool) -> None:
         """Stop collecting scans; resuming starts a new keyframe chain, and the scans' stamps
         afresh (those set aside were not lost, and the pause is no time jump)."""
@@ -270,14 +312,44 @@ class Calibrator:
         self.frozen = on
 
     def reset(self) -> None:
-        """Drop all samples, odometry, counts and the estimate; collect again."""
-        self.frozen = False
-        self.frontend = self._new_frontend()
-        for counter in (self.counts, self.received, self.ignored):
-            counter.clear()
-        self._frames.clear()
+        """Drop all samples, odometry, counts and the estimate; collect again. Scans are set
+        aside meanwhile, and the match in progress is waited for outside the input lock."""
+        with self._lock:
+            self.frozen = True
         self.worker.reset()
+        with self._lock:
+            self.frontend = self._new_frontend()
+            for counter in (self.counts, self.received, self.ignored):
+                counter.clear()
+            self._frames.clear()
+            self.frozen = False
 
+    @_locked
+    def count(self, reason: str) -> None:
+        """Count a rejection the caller found (e.g. undecodable bytes)."""
+        self.counts[reason] += 1
+
+    # -- what the sessions read (any thread) -----------------------------------------------
+    def status(self) -> WorkerStatus:
+        """The estimate (the policy's) and the pipeline's counts: a consistent snapshot."""
+        return self.worker.status()
+
+    def wait_idle(self, timeout_s: float) -> bool:
+        """Wait until the queued keyframes are matched; False on timeout (scripts, tests,
+        saves: not an executor)."""
+        return self.worker.wait_idle(timeout_s)
+
+    @property
+    def alive(self) -> bool:
+        """Whether the worker thread runs (threaded)."""
+        return self.worker.alive
+
+    @property
+    def missing(self) -> dict[str, int]:
+        """Messages the stamps say never arrived, per stream."""
+        return self.frontend.missing
+
+    @_locked
     def all_counts(self) -> dict[str, int]:
         """Every rejection counter of the pipeline: front-end, worker and this class's."""
         merged = Counter(self.frontend.counts) + self.counts
@@ -311,9 +383,10 @@ class Calibrator:
                                    nominal_wheel_base_m=odo.nominal_wheel_base_m,
                                    config=self.plausibility_config)
 
-    def samples(self) -> list[MotionSample]:
-        """The motion samples collected so far (after the queued keyframes, when threaded)."""
-        if self._threaded:
+    def samples(self, *, wait: bool = True) -> list[MotionSample]:
+        """The motion samples collected so far: after the queued keyframes, when threaded and
+        ``wait`` (else as they are, which may wait for the match in progress)."""
+        if self._threaded and wait:
             self.worker.wait_idle(WAIT_IDLE_S)
         return self.worker.samples()
 
@@ -325,7 +398,10 @@ class Calibrator:
         return self.final_estimate(self.samples(), refine=refine)
 
     def final_estimate(self, samples: list[MotionSample], *, refine: bool) -> CalibrationResult:
-        """Estimate on ``samples`` (e.g. ``worker.samples()``) with the configured outlier
-        rejection. Raises CalibrationError (the samples stay)."""
-        return self.worker.solve(dataclasses.replace(self.estimator_config, refine=refine),
+        """Estimate on ``samples`` (e.g. :meth:`samples`) with the configured outlier
+        rejection; it becomes the status's result. Raises CalibrationError (the samples
+        stay)."""
+        if not isinstance(self.policy, LiveEstimate):
+            raise CalibrationError('this pipeline only collects samples (the drift monitor\'s)')
+        return self.policy.solve(dataclasses.replace(self.estimator_config, refine=refine),
                                  samples)

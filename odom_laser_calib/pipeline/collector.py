@@ -21,6 +21,7 @@ once it is determined, by :class:`~odom_laser_calib.core.provisional_deskew.Prov
 from __future__ import annotations
 
 import bisect
+import dataclasses
 from collections import Counter, deque
 from dataclasses import dataclass, field
 
@@ -71,6 +72,17 @@ class CoveredTime:
         self._ends.clear()
 
 
+@dataclass(frozen=True)
+class HeldKeyframe:
+    """The last keyframe, prepared to be matched against: its scan, stamp [ns], odometry on
+    the edge grid (None: no edges) and the δ it was deskewed with (None: not deskewed)."""
+
+    scan: ReferenceScan
+    stamp_ns: int
+    edges: NDArray[np.float64] | None
+    offset_s: float | None
+
+
 @dataclass
 class SampleCollector:
     """PL-ICP between consecutive keyframes → motion samples (bounded, oldest dropped)."""
@@ -84,12 +96,12 @@ class SampleCollector:
     counts: Counter[str] = field(default_factory=Counter)
     #: The grid of the odometry kept around both ends of a sample (None: no edges).
     edge_grid: EdgeGrid | None = None
-    _reference: ReferenceScan | None = None
-    _reference_stamp_ns: int = 0
-    _reference_edges: NDArray[np.float64] | None = None
-    #: The δ the reference scan was deskewed with: a sample records its older scan's (the
-    #: live δ converges, so the older one is the farther from the final δ).
-    _reference_offset_s: float | None = None
+    #: Keyframes deskewed within this of the determined δ are not done again [s].
+    deskew_tolerance_s: float = 0.0
+    #: The keyframe to match the next against (None: the next only becomes it). A sample
+    #: records its older scan's δ (the live δ converges, so the older one is the farther
+    #: from the final δ).
+    _held: HeldKeyframe | None = None
     _covered: CoveredTime = field(default_factory=CoveredTime)
     #: The stamp of the last keyframe processed [ns] (None: none yet).
     _last_stamp_ns: int | None = None
@@ -97,7 +109,7 @@ class SampleCollector:
     provisional: ProvisionalDeskew[KeyframeJob] = field(default_factory=ProvisionalDeskew)
 
     def reset(self, *, drop_samples: bool) -> None:
-        self._reference = None
+        self._held = None
         self.provisional.clear()
         if drop_samples:
             self.samples.clear()
@@ -106,7 +118,7 @@ class SampleCollector:
     def forget_reference(self) -> None:
         """The held scan is not to be matched against (after an internal error): the next
         keyframe only becomes the reference."""
-        self._reference = None
+        self._held = None
 
     def process(self, job: KeyframeJob, params: NDArray[np.float64], *,
                 time_offset_s: float = 0.0, provisional: bool = False) -> str:
@@ -118,13 +130,12 @@ class SampleCollector:
         self.provisional.keep(job, offset_s=time_offset_s, provisional=provisional)
         return self._process(job, params, time_offset_s)
 
-    def settle_offset(self, params: NDArray[np.float64], time_offset_s: float, *,
-                      tolerance_s: float) -> int:
+    def settle_offset(self, params: NDArray[np.float64], time_offset_s: float) -> int:
         """δ is determined at ``time_offset_s`` [s]: the kept keyframes deskewed farther than
-        ``tolerance_s`` [s] from it are deskewed and matched again (the others let go);
-        returns how many samples came out."""
-        return self._redeskew(self.provisional.settle(time_offset_s, tolerance_s),
-                              params, time_offset_s)
+        :attr:`deskew_tolerance_s` from it are deskewed and matched again (the others let
+        go); returns how many samples came out."""
+        jobs = self.provisional.settle(time_offset_s, self.deskew_tolerance_s)
+        return self._redeskew(jobs, params, time_offset_s)
 
     def _redeskew(self, jobs: list[KeyframeJob], params: NDArray[np.float64],
                   time_offset_s: float) -> int:
@@ -140,19 +151,17 @@ class SampleCollector:
         for s in self.samples:
             if s.start_ns in stamps:
                 self._covered.remove(s.start_ns)
-        again = SampleCollector(scan_config=self.scan_config, icp_config=self.icp_config,
-                                max_samples=self.max_samples, deskew=self.deskew,
-                                use_scan_covariance=self.use_scan_covariance,
-                                edge_grid=self.edge_grid, _covered=self._covered)
+        # A chain of its own (its counts are not this one's: the keyframes were counted once),
+        # on the same covered time.
+        again = dataclasses.replace(self, samples=deque(), counts=Counter(), _held=None,
+                                    provisional=ProvisionalDeskew())
         for job in jobs:
             again._process(job, params, time_offset_s)
         self.samples = deque(sorted(kept + list(again.samples), key=lambda s: s.start_ns))
         while len(self.samples) > self.max_samples:
             self._covered.remove(self.samples.popleft().start_ns)
         if jobs[-1].scan.stamp_ns == self._last_stamp_ns:
-            self._reference, self._reference_stamp_ns = again._reference, again._reference_stamp_ns
-            self._reference_edges, self._reference_offset_s = (again._reference_edges,
-                                                               again._reference_offset_s)
+            self._held = again._held
         self.counts['samples_redeskewed'] += len(again.samples)
         return len(again.samples)
 
@@ -173,13 +182,12 @@ class SampleCollector:
                 return self._fail('scan_deskew_failed')
         current = ReferenceScan.build(prepared, self.icp_config)
         edges = self._edges(job)
-        previous, previous_stamp = self._reference, self._reference_stamp_ns
-        previous_edges, previous_offset = self._reference_edges, self._reference_offset_s
-        self._reference, self._reference_stamp_ns = current, job.scan.stamp_ns
-        self._reference_edges = edges
-        self._reference_offset_s = time_offset_s if deskewed else None
-        if job.decision is not Decision.KEYFRAME or previous is None or job.steps.shape[0] == 0:
+        held = self._held
+        self._held = HeldKeyframe(current, job.scan.stamp_ns, edges,
+                                  time_offset_s if deskewed else None)
+        if job.decision is not Decision.KEYFRAME or held is None or job.steps.shape[0] == 0:
             return 'reference'
+        previous_stamp = held.stamp_ns
         if previous_stamp != job.reference_stamp_ns:  # the front end's chain went elsewhere
             self.counts['interval_chain_mismatch'] += 1
             return 'interval_chain_mismatch'
@@ -192,17 +200,16 @@ class SampleCollector:
                        radius_right_m=params[1], wheel_base_m=params[2]),
             np.array([0, job.steps.shape[0]]))[0]
         guess = se2.conjugate(params[3:6], robot)
-        result = match(previous, current, guess, self.icp_config)
+        result = match(held.scan, current, guess, self.icp_config)
         if not result.ok:
             self.counts[f'icp_{result.failure}'] += 1
             return f'icp_{result.failure}'
         cov = np.array(result.covariance) if self.use_scan_covariance else None
-        both = None if edges is None or previous_edges is None else \
-            np.stack([previous_edges, edges])
+        both = None if edges is None or held.edges is None else np.stack([held.edges, edges])
         self.samples.append(MotionSample(job.steps.copy(), np.array(result.pose), cov,
                                          start_ns=previous_stamp, edges=both,
                                          edge_grid=None if both is None else self.edge_grid,
-                                         deskew_offset_s=previous_offset,
+                                         deskew_offset_s=held.offset_s,
                                          timing_miss=job.timing_miss,
                                          odometry_period_s=job.odometry_period_s,
                                          odometry_offset_s=job.odometry_offset_s))
@@ -216,7 +223,7 @@ class SampleCollector:
     def _fail(self, reason: str) -> str:
         """Count the reason; the chain restarts at the next keyframe."""
         self.counts[reason] += 1
-        self._reference = None
+        self._held = None
         return reason
 
     def _edges(self, job: KeyframeJob) -> NDArray[np.float64] | None:

@@ -57,7 +57,6 @@ PAIRED_NS = 1_000
 #: Log callback: (severity 'info' | 'warn', message).
 Logger = Callable[[str, str], None]
 #: The current wheel parameters (r_L [m], r_R [m], b [m]), read when a keyframe is taken.
-WheelParams = Callable[[], tuple[float, float, float]]
 
 
 def no_log(level: str, message: str) -> None:
@@ -330,18 +329,19 @@ class Frontend:
     one caller. ``counts`` holds every rejection by reason; ``missing`` the messages that
     the stamps say never arrived, per stream ('scan', 'odometry'): a message that arrived
     but was rejected is not missing (the caller reports those it rejects itself with
-    :meth:`arrived`). ``wheel_params``: the current estimate's (r_L, r_R, b) [m], read each
-    time a keyframe is taken (the nominal values when None)."""
+    :meth:`arrived`). Its owner keeps :attr:`estimate_wheels` at the current estimate's
+    (r_L, r_R, b) [m] (the nominal values until there is one): read each time a keyframe is
+    taken, for the next keyframe's distance."""
 
     def __init__(self, odometry: OdometryConfig, keyframes: KeyframeConfig,
                  inputs: InputConfig = InputConfig(), *, margin_s: float = 0.0,
-                 wheel_params: WheelParams | None = None, log: Logger = no_log,
+                 log: Logger = no_log,
                  max_timing_miss: float = TimeOffsetConfig.max_timing_miss) -> None:
         self._odometry = odometry
         self._max_timing_miss = max_timing_miss
         nominal = (odometry.nominal_wheel_radius_m, odometry.nominal_wheel_radius_m,
                    odometry.nominal_wheel_base_m)
-        self._read_wheel_params: WheelParams = wheel_params or (lambda: nominal)
+        self.estimate_wheels: tuple[float, float, float] = nominal
         #: (r_L, r_R, b) [m] as read when the last keyframe was taken.
         self._wheel_params = nominal
         #: Odometry kept in every job around its scan (the time offset's search range) [s].
@@ -638,8 +638,7 @@ class Frontend:
         reference = self._selector.reference
         self._selector.accept(scan.stamp_ns, wheels)  # the next scan is judged against this one
         self._alignment.reset()
-        r_l, r_r, b = self._read_wheel_params()  # ... with the estimate as it is now
-        self._wheel_params = (float(r_l), float(r_r), float(b))
+        self._wheel_params = self.estimate_wheels  # ... with the estimate as it is now
         steps = np.zeros((0, 3))
         reference_ns = None
         if decision is Decision.KEYFRAME:

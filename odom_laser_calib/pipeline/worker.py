@@ -1,42 +1,36 @@
-"""The ICP worker: one thread owns matching and solving.
+"""The ICP worker: one thread owns matching, and runs the per-keyframe algorithm.
 
 Keyframe jobs arrive through a bounded queue (:meth:`CalibrationWorker.submit` returns False
-when it is full, and the caller counts the drop). For each job the thread runs the
-:class:`~odom_laser_calib.pipeline.SampleCollector`, and every ``update_period_s`` of data
-time (once the samples grew by ``update_min_growth`` since) it re-runs the estimator on all
-samples so far. Results are read with
-:meth:`CalibrationWorker.status`; nothing here publishes or calls out while holding a lock.
+when it is full, and the caller counts the drop). :meth:`CalibrationWorker._process` is the
+spine of the method for one keyframe: the policy's prediction, the motion sample
+(:class:`~odom_laser_calib.pipeline.collector.SampleCollector`: preprocess, deskew, PL-ICP),
+the policy told (:class:`~odom_laser_calib.pipeline.live_estimate.LiveEstimate`
+re-estimates when due), and the provisional keyframes settled once δ is. Results are read
+with :meth:`CalibrationWorker.status`; nothing here publishes or calls out while holding a
+lock.
 """
 from __future__ import annotations
 
-import math
 import queue
 import threading
 import time
 import traceback
 from dataclasses import dataclass
-from typing import Callable
 
-import numpy as np
-from numpy.typing import NDArray
-
-from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.plausibility import Plausibility
-from odom_laser_calib.core.samples import MotionSample, MotionSamples
-from odom_laser_calib.core.time_offset import TimeOffsetEstimate, calibrate_with_time_offset
-from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.pipeline.collector import SampleCollector
 from odom_laser_calib.pipeline.frontend import KeyframeJob, Logger, no_log
+from odom_laser_calib.pipeline.live_estimate import EstimateState, Outcome, Policy
 
 _STOP = object()
 
 
 @dataclass(frozen=True)
 class WorkerStatus:
-    """A consistent snapshot. ``sequence`` increases with every *successful* estimate (and
-    with a reset); ``error`` is the last estimator or worker failure since ('' if none), so a
-    failed re-estimation never looks like a new result."""
+    """A consistent snapshot: the policy's estimate (``sequence``, ``result``,
+    ``plausibility``, ``error``: see :class:`EstimateState`) and the pipeline's counts."""
 
     sequence: int
     result: CalibrationResult | None
@@ -51,39 +45,21 @@ class WorkerStatus:
 
 class CalibrationWorker:
     """Two locks: ``_collector_lock`` is held while a job is processed (the collector is only
-    touched under it); ``_state_lock`` guards the small published state (estimate, counts
-    snapshot), so that readers such as the input callbacks never wait for a PL-ICP match."""
+    touched under it); ``_state_lock`` guards the small published state (counts snapshot),
+    so that readers such as the input callbacks never wait for a PL-ICP match."""
 
-    def __init__(self, collector: SampleCollector, estimator: EstimatorConfig, *,
-                 time_offset: TimeOffsetConfig = TimeOffsetConfig(),
-                 queue_size: int, update_period_s: float,
-                 initial_params: NDArray[np.float64], update_min_growth: float = 0.0,
-                 plausibility: Callable[[CalibrationResult], Plausibility] | None = None,
-                 on_sample: Callable[[MotionSample], None] | None = None,
+    def __init__(self, collector: SampleCollector, policy: Policy, *, queue_size: int,
                  log: Logger = no_log) -> None:
         self._collector = collector
-        self._estimator = estimator
-        self._time_offset = time_offset
+        self.policy = policy
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
-        # inf: never (the monitor only collects).
-        self._update_period_ns = int(update_period_s * 1e9) if math.isfinite(update_period_s) \
-            else None
-        self._on_sample = on_sample
-        self._update_min_growth = update_min_growth
-        self._solved_n = 0  # samples at the last estimate
-        self._initial = np.asarray(initial_params, dtype=float)
         self._log = log
         self._collector_lock = threading.Lock()
         self._state_lock = threading.Lock()
-        self._result: CalibrationResult | None = None
-        self._check = plausibility
-        self._plausibility: Plausibility | None = None
-        self._error = ''
-        self._sequence = 0
-        self._epoch = 0  # increases with every reset: estimates of older samples are dropped
+        #: The last internal error and the estimate's sequence then: a new estimate clears it.
+        self._error = ('', 0)
         self._n_samples = 0
         self._counts: dict[str, int] = {}
-        self._last_solve_ns: int | None = None
         self._last_stamp_ns = 0
         self._thread = threading.Thread(target=self._run, name='odom_laser_calib_icp',
                                         daemon=True)
@@ -122,51 +98,16 @@ class CalibrationWorker:
         return True
 
     # -- queries and commands (any thread) -------------------------------------------------
-    def _plausible_result(self) -> CalibrationResult | None:
-        """The current estimate unless the plausibility gate failed it: an implausible
-        estimate must not steer the matching (predictions, deskew)."""
-        with self._state_lock:
-            result, plausibility = self._result, self._plausibility
-        return None if plausibility is not None and not plausibility.ok else result
-
-    def _determined_offset(self) -> TimeOffsetEstimate | None:
-        """δ of the plausible estimate once it is determined (estimating it no longer
-        inflates the six's σ: an early, uncertain δ would deskew scans with a wrong one), else
-        None. On the Mines rover (σ_δ about 3 ms after 75 s) deskewing with it makes the folds
-        honest for the laser's x, where the initial δ left them optimistic."""
-        result = self._plausible_result()
-        offset = None if result is None else result.time_offset
-        return offset if offset is not None and offset.estimated and offset.determined else None
-
-    def prediction_params(self) -> NDArray[np.float64]:
-        """The current plausible estimate, else the initial guess."""
-        result = self._plausible_result()
-        return self._initial if result is None else result.estimate.params
-
-    def _verdict(self, result: CalibrationResult) -> Plausibility | None:
-        """The plausibility gate's verdict on ``result`` (None without a gate)."""
-        return None if self._check is None else self._check(result)
-
-    def _calibrate(self, samples: list[MotionSample], config: EstimatorConfig, *,
-                   quick: bool = False, final: bool = False) -> CalibrationResult:
-        """The estimator with the time offset: for the periodic re-estimates the last
-        estimate's δ narrows the search (``quick``: one step from it); the ``final`` one
-        depends on the samples and the settings alone, as ``solve`` on the saved samples."""
-        with self._state_lock:
-            last = None if self._result is None else self._result.time_offset
-        known = not final and last is not None and last.estimated
-        return calibrate_with_time_offset(
-            MotionSamples.pack(samples, validate=False), config, self._time_offset,
-            previous_s=last.value_s if known else None,
-            previous_std_s=last.std_s if known else None, quick=quick)
-
     def samples(self) -> list[MotionSample]:
         with self._collector_lock:
             return list(self._collector.samples)
 
     def status(self) -> WorkerStatus:
+        state: EstimateState = self.policy.state()
         with self._state_lock:
-            return WorkerStatus(self._sequence, self._result, self._plausibility, self._error,
+            error, sequence = self._error
+            return WorkerStatus(state.sequence, state.result, state.plausibility,
+                                state.error or (error if sequence == state.sequence else ''),
                                 self._n_samples,
                                 dict(self._counts), self._queue.qsize(), self._last_stamp_ns)
 
@@ -176,13 +117,9 @@ class CalibrationWorker:
             self._discard_queued()
             self._collector.reset(drop_samples=True)
             self._collector.counts.clear()
+            self.policy.reset()
             with self._state_lock:
-                self._result, self._error, self._last_solve_ns = None, '', None
-                self._plausibility = None
-                self._solved_n = 0
-                self._n_samples, self._counts = 0, {}
-                self._sequence += 1
-                self._epoch += 1
+                self._error, self._n_samples, self._counts = ('', 0), 0, {}
 
     def _discard_queued(self) -> None:
         while True:
@@ -195,18 +132,6 @@ class CalibrationWorker:
                 self._queue.put(_STOP)
                 return
             self._queue.task_done()
-
-    def solve(self, config: EstimatorConfig | None = None,
-              samples: list[MotionSample] | None = None) -> CalibrationResult:
-        """Estimate now (in the caller's thread) on ``samples``, by default all collected.
-        Raises CalibrationError."""
-        samples = self.samples() if samples is None else samples
-        result = self._calibrate(samples, config or self._estimator, final=True)
-        plausibility = self._verdict(result)
-        with self._state_lock:
-            self._result, self._plausibility, self._error = result, plausibility, ''
-            self._sequence += 1
-        return result
 
     # -- the thread ------------------------------------------------------------------------
     def _run(self) -> None:
@@ -235,58 +160,31 @@ class CalibrationWorker:
             self._collector.forget_reference()
         with self._state_lock:
             self._counts[reason] = self._counts.get(reason, 0) + 1
-            self._error = message
+            self._error = (message, self.policy.state().sequence)
         self._log('warn', f'keyframe dropped after an internal error ({message}):\n'
                   + ''.join(traceback.format_exception(exc)))
 
     def _process(self, job: KeyframeJob) -> None:
-        params = self.prediction_params()
-        determined = self._determined_offset()
-        offset = self._time_offset.initial_s if determined is None else determined.value_s
-        provisional = self._time_offset.estimate and determined is None
+        """One keyframe through the method: match it with the policy's prediction (the
+        current plausible estimate and δ, else the initial guess: Censi et al. 2013, eq. 2),
+        deskewed and matched against the previous keyframe into a motion sample; the policy
+        told, with every sample when it re-estimates; the provisional keyframes deskewed and
+        matched again at the δ it settles."""
+        prediction = self.policy.prediction()
         with self._collector_lock:
-            before = self._collector.samples[-1] if self._collector.samples else None
-            self._collector.process(job, params, time_offset_s=offset, provisional=provisional)
-            n, counts = len(self._collector.samples), dict(self._collector.counts)
-            last_sample = self._collector.samples[-1] if self._collector.samples else None
-            new = None if last_sample is before else last_sample  # this job's sample
-            stamp, last = job.scan.stamp_ns, self._last_solve_ns
-            # Data time going back (a bag looping) starts the period again.
-            due = self._update_period_ns is not None and (
-                (last is None or stamp < last or stamp - last >= self._update_period_ns)
-                and n - self._solved_n >= self._update_min_growth * self._solved_n)
-            samples = list(self._collector.samples) if due else []
+            collector = self._collector
+            before = collector.samples[-1] if collector.samples else None
+            collector.process(job, prediction.params, time_offset_s=prediction.offset_s,
+                              provisional=prediction.provisional)
+            last = collector.samples[-1] if collector.samples else None
+            outcome = Outcome(None if last is before else last, len(collector.samples),
+                              job.scan.stamp_ns)
+            samples = list(collector.samples) if self.policy.wants_samples(outcome) else []
+            counts = dict(collector.counts)
         with self._state_lock:
-            self._n_samples, self._counts = n, counts
-            self._last_stamp_ns = job.scan.stamp_ns
-            if due:
-                self._last_solve_ns, self._solved_n = job.scan.stamp_ns, n
-            epoch = self._epoch
-        if new is not None and self._on_sample is not None:
-            self._on_sample(new)
-        if due and len(samples) >= self._estimator.min_samples:
-            self._estimate(samples, epoch)
-
-    def _estimate(self, samples: list[MotionSample], epoch: int) -> None:
-        try:
-            result = self._calibrate(samples, self._estimator, quick=True)
-        except CalibrationError as exc:
-            with self._state_lock:
-                self._error = str(exc)
-            return
-        plausibility = self._verdict(result)
-        with self._state_lock:
-            if epoch == self._epoch:  # not computed from samples a reset has dropped
-                self._result, self._plausibility, self._error = result, plausibility, ''
-                self._sequence += 1
-        self._redeskew_if_known()
-
-    def _redeskew_if_known(self) -> None:
-        """Once δ is determined, the keyframes deskewed with a provisional δ are settled
-        (:class:`~odom_laser_calib.core.provisional_deskew.ProvisionalDeskew`)."""
-        offset = self._determined_offset()
-        if offset is None:
-            return
-        with self._collector_lock:
-            self._collector.settle_offset(self.prediction_params(), offset.value_s,
-                                          tolerance_s=self._time_offset.deskew_tolerance_s)
+            self._n_samples, self._counts = outcome.n_samples, counts
+            self._last_stamp_ns = outcome.stamp_ns
+        settle_s = self.policy.after(outcome, samples)
+        if settle_s is not None:
+            with self._collector_lock:
+                self._collector.settle_offset(self.policy.prediction().params, settle_s)

@@ -106,9 +106,9 @@ def feed_bag(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic:
             else:
                 used[topic] += 1
             if progress is not None and n % PROGRESS_EVERY == 0:
-                progress(n, total, calibrator.worker.status().n_samples)
+                progress(n, total, calibrator.status().n_samples)
         if progress is not None:
-            progress(n, total, calibrator.worker.status().n_samples)
+            progress(n, total, calibrator.status().n_samples)
     for topic, n_used in used.items():
         if n_used == 0:
             raise UnusableMessagesError(
@@ -153,7 +153,7 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
                  joint_states_topic=joint_states_topic, progress=progress)
     node = calibrator.node_config
     t0 = time.perf_counter()
-    samples = calibrator.worker.samples()
+    samples = calibrator.samples()
     losses = explain_losses(calibrator.all_counts(), scans_received=calibrator.received['scan'])
     try:
         result = calibrator.final_estimate(samples, refine=node.refine_on_save).recorded()
@@ -178,8 +178,8 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
     return BagCalibration(bag_path=p, result=result, samples=samples,
                           counts=calibrator.all_counts(), context=context,
                           messages=feed.messages, timings=feed.timings,
-                          plausibility=calibrator.worker.status().plausibility,
-                          missing=calibrator.frontend.missing, losses=losses)
+                          plausibility=calibrator.status().plausibility,
+                          missing=calibrator.missing, losses=losses)
 
 
 def _summary(feed: BagFeed, calibrator: Calibrator) -> str:

@@ -96,22 +96,17 @@ class LiveSession:
     def add_odometry_message(self, msg: Any) -> tuple[str, tuple | None]:
         """A nav_msgs/Odometry: '' or why it was ignored, and the accepted base pose
         (stamp [ns], (x [m], y [m], yaw [rad])) or None."""
-        with self._lock:
-            problem = self._calibrator.add_odometry_message(msg)
-            return problem, None if problem else self._calibrator.last_odometry_pose
+        return self._calibrator.odometry_message_pose(msg)
 
     def add_joint_state_message(self, msg: Any) -> str:
-        with self._lock:
-            return self._calibrator.add_joint_state_message(msg)
+        return self._calibrator.add_joint_state_message(msg)
 
     def add_scan_message(self, msg: Any) -> str:
-        with self._lock:
-            return self._calibrator.add_scan_message(msg)
+        return self._calibrator.add_scan_message(msg)
 
     def count(self, reason: str) -> None:
         """Count a rejection the adapter found (e.g. undecodable bytes)."""
-        with self._lock:
-            self._calibrator.counts[reason] += 1
+        self._calibrator.count(reason)
 
     # -- queries (any thread; none waits for a match) -------------------------------------
     @property
@@ -129,37 +124,29 @@ class LiveSession:
 
     def received(self, stream: str | None = None) -> int:
         """Messages received on ``stream`` ('odometry', 'joint_states', 'scan'), or on all."""
-        with self._lock:
-            got = self._calibrator.received
-            return sum(got.values()) if stream is None else got.get(stream, 0)
+        got = self.received_counts()
+        return sum(got.values()) if stream is None else got.get(stream, 0)
 
     def received_counts(self) -> dict[str, int]:
-        with self._lock:
-            return dict(self._calibrator.received)
+        return self._calibrator.received_counts()
 
     def ignored(self, reason: str) -> int:
-        with self._lock:
-            return self._calibrator.ignored.get(reason, 0)
+        return self._calibrator.ignored.get(reason, 0)
 
     def all_counts(self) -> dict[str, int]:
-        with self._lock:
-            return self._calibrator.all_counts()
+        return self._calibrator.all_counts()
 
     def worker_status(self) -> WorkerStatus:
-        return self._calibrator.worker.status()
+        return self._calibrator.status()
 
     def wait_idle(self, timeout_s: float) -> bool:
         """Wait until the queued keyframes are matched; False on timeout (not for an
         executor: for scripts and tests)."""
-        return self._calibrator.worker.wait_idle(timeout_s)
+        return self._calibrator.wait_idle(timeout_s)
 
     def samples(self) -> list[MotionSample]:
         """Every sample so far (may wait for a match in progress: not for an executor)."""
-        return self._calibrator.worker.samples()
-
-    @property
-    def worker_alive(self) -> bool:
-        return self._calibrator.worker.alive
+        return self._calibrator.samples(wait=False)
 
     def samples_snapshot(self) -> list[MotionSample]:
         """The samples as last copied by the session's thread (this epoch's; possibly fewer
@@ -198,13 +185,13 @@ class LiveSession:
         """The status model (``/diagnostics``): "saved <file>" only for the freeze of that
         save, not for a later freeze; the last save is listed all the same."""
         status = self.worker_status()
+        c = self._calibrator
+        counts, received = c.all_counts(), c.received_counts()
         with self._lock:
-            c = self._calibrator
-            counts = c.all_counts()
             return calibration_status(
-                status, frozen=c.frozen, counts=counts, received=dict(c.received),
-                missing=c.frontend.missing, ignored=dict(c.ignored),
-                worker_alive=c.worker.alive, inputs=inputs, input_problems=problems,
+                status, frozen=c.frozen, counts=counts, received=received,
+                missing=c.missing, ignored=dict(c.ignored),
+                worker_alive=c.alive, inputs=inputs, input_problems=problems,
                 convergence=convergence, mounting=mounting,
                 output_directory=output_directory, last_save=self._last_save,
                 frozen_by_save=self._save_froze,
@@ -225,14 +212,11 @@ class LiveSession:
         self._jobs.put(('reset', None, done))
 
     def _reset(self) -> None:
-        with self._lock:  # inputs are set aside from here on, and the paths forget
-            self._calibrator.freeze(True)
+        with self._lock:  # the paths forget
             self.epoch += 1
             self._save_froze = False
             self._snapshot = (self.epoch, [])
-        self._calibrator.worker.reset()  # waits for a match in progress: not under the lock
-        with self._lock:
-            self._calibrator.reset()
+        self._calibrator.reset()
 
     def auto_save_due(self, enabled: bool) -> bool:
         """True once per epoch while ``enabled`` and collecting (convergence.auto_save):
@@ -271,7 +255,7 @@ class LiveSession:
 
     def _refresh(self) -> None:
         epoch = self.epoch
-        samples = self._calibrator.worker.samples()  # may wait for a match: not the caller
+        samples = self._calibrator.samples(wait=False)  # may wait for a match: not the caller
         with self._lock:
             self._refresh_pending = False
             if epoch == self.epoch:
@@ -302,21 +286,20 @@ class LiveSession:
             if before[0] else ' The node collects again, as before this call.'))
 
     def _save_frozen(self, request: SaveRequest) -> LiveSaveResult:
-        worker = self._calibrator.worker
-        if not worker.wait_idle(SAVE_DRAIN_TIMEOUT_S):
+        calibrator = self._calibrator
+        if not calibrator.wait_idle(SAVE_DRAIN_TIMEOUT_S):
             return LiveSaveResult(False, (
-                f'not saved: the ICP worker still has {worker.status().queued} keyframes '
+                f'not saved: the ICP worker still has {calibrator.status().queued} keyframes '
                 f'queued after {SAVE_DRAIN_TIMEOUT_S:.0f} s; call ~/save again.'))
-        samples = worker.samples()
+        samples = calibrator.samples(wait=False)
         try:
             result = self._calibrator.final_estimate(samples, refine=request.refine)
         except CalibrationError as exc:
             return LiveSaveResult(False, (
                 f'not saved: {exc} The {len(samples)} samples are kept: keep driving, then '
                 'call ~/save again.'))
-        status = worker.status()
-        with self._lock:
-            context = self._calibrator.context(source=request.source)
+        status = calibrator.status()
+        context = calibrator.context(source=request.source)
         outcome = gate_and_save(request.directory, result, samples, context,
                                 plausibility=self._calibrator.plausibility(result),
                                 save_implausible=request.save_implausible)

@@ -26,6 +26,7 @@ from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.reference_file import made_from_save_id, write_accepted
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
+from odom_laser_calib.pipeline.live_estimate import FixedPrediction
 from odom_laser_calib.session.monitor_status import monitor_status
 from odom_laser_calib.session.status import CalibrationStatus
 
@@ -72,7 +73,6 @@ class MonitorSession:
                  log: Logger = no_log,
                  on_state: Callable[[DriftState], None] | None = None) -> None:
         self.config = monitor
-        self._lock = threading.Lock()        # the calibrator's input side
         self._drift_lock = threading.Lock()  # the monitor and the reference
         self._reference, self._reference_doc = reference, dict(reference_doc or {})
         #: The matcher's floor in the monitoring's samples: the estimator's (``configs``).
@@ -83,10 +83,9 @@ class MonitorSession:
         self.accepted: list[Path] = []
         #: The start of the first sample [ns] (data time; None before it).
         self.first_sample_ns: int | None = None
-        self.calibrator = Calibrator(monitor_configs(configs, reference, reference_doc),
-                                     threaded=threaded,
-                                     log=log, initial_params=reference.params,
-                                     periodic_estimates=False, on_sample=self._on_sample)
+        self.calibrator = Calibrator(
+            monitor_configs(configs, reference, reference_doc), threaded=threaded, log=log,
+            policy=FixedPrediction(reference.params, reference.time_offset_s, self._on_sample))
 
     def stop(self) -> None:
         self.calibrator.stop()
@@ -94,26 +93,20 @@ class MonitorSession:
     # -- inputs (any thread) ----------------------------------------------------------------
     def add_odometry_message(self, msg: Any) -> tuple[str, tuple | None]:
         """A nav_msgs/Odometry: '' or why it was ignored, and the accepted base pose."""
-        with self._lock:
-            problem = self.calibrator.add_odometry_message(msg)
-            return problem, None if problem else self.calibrator.last_odometry_pose
+        return self.calibrator.odometry_message_pose(msg)
 
     def add_joint_state_message(self, msg: Any) -> str:
-        with self._lock:
-            return self.calibrator.add_joint_state_message(msg)
+        return self.calibrator.add_joint_state_message(msg)
 
     def add_scan_message(self, msg: Any) -> str:
-        with self._lock:
-            return self.calibrator.add_scan_message(msg)
+        return self.calibrator.add_scan_message(msg)
 
     def add_message(self, msg: Any) -> str:
         """Any of the three (told apart by their fields, as ``Calibrator.add_message``)."""
-        with self._lock:
-            return self.calibrator.add_message(msg)
+        return self.calibrator.add_message(msg)
 
     def count(self, reason: str) -> None:
-        with self._lock:
-            self.calibrator.counts[reason] += 1
+        self.calibrator.count(reason)
 
     def _on_sample(self, sample: MotionSample) -> None:
         if self.first_sample_ns is None:
@@ -138,12 +131,10 @@ class MonitorSession:
             return self._drift.pending_samples
 
     def received_counts(self) -> dict[str, int]:
-        with self._lock:
-            return dict(self.calibrator.received)
+        return self.calibrator.received_counts()
 
     def all_counts(self) -> dict[str, int]:
-        with self._lock:
-            return self.calibrator.all_counts()
+        return self.calibrator.all_counts()
 
     @property
     def laser_frame(self) -> str:
@@ -151,7 +142,7 @@ class MonitorSession:
 
     def wait_idle(self, timeout_s: float) -> bool:
         """Wait until the queued keyframes are matched (scripts and tests, not executors)."""
-        return self.calibrator.worker.wait_idle(timeout_s)
+        return self.calibrator.wait_idle(timeout_s)
 
     def report(self, *, inputs: Mapping[str, str] | None = None,
                problems: Sequence[str] = ()) -> CalibrationStatus:

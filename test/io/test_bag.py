@@ -103,7 +103,7 @@ def test_bag_gives_the_live_pipelines_estimate(bags, stream):
                 angle_increment_rad=f32(s.angle_increment_rad),
                 time_increment_s=f32(s.time_increment_s), scan_time_s=f32(s.scan_time_s),
                 range_min_m=f32(s.range_min_m), range_max_m=f32(s.range_max_m)))
-    live = calibrator.final_estimate(calibrator.worker.samples(), refine=True)
+    live = calibrator.final_estimate(calibrator.samples(wait=False), refine=True)
     run = calibrate_bag(bags['mcap'], build_configs({}))
     assert run.result.n_samples == live.n_samples
     diff = (run.result.estimate.params - live.estimate.params) / live.estimate.std

@@ -60,7 +60,7 @@ def sim_chain():
     calibrator = Calibrator(configs, threaded=False)
     try:
         feed(calibrator, stream)
-        items = calibrator.worker.samples()
+        items = calibrator.samples(wait=False)
     finally:
         calibrator.stop()
     samples = MotionSamples.pack(items)

@@ -122,7 +122,7 @@ def test_a_freeze_starts_a_new_chain_and_no_interval_spans_it(stream):
         calibrator.freeze(False)
         _feed_calibrator(calibrator, events[2 * third:])
         counts = calibrator.all_counts()
-        samples = calibrator.worker.samples()
+        samples = calibrator.samples(wait=False)
     finally:
         calibrator.stop()
     assert counts.get('interval_chain_mismatch', 0) == 0
@@ -133,26 +133,16 @@ def test_a_freeze_starts_a_new_chain_and_no_interval_spans_it(stream):
     assert max(ends) < frozen_ns[1]
 
 
-def test_the_front_end_reads_the_estimate_when_it_takes_a_keyframe(stream):
+def test_the_front_end_takes_keyframes_with_the_estimate_it_is_told(stream):
+    """Keyframes are spaced by the motion under the wheels the owner keeps the front end at
+    (``estimate_wheels``): doubled radii, twice the motion, twice the keyframes."""
     configs = _configs(stream)
     odo = configs['odometry']
-    calls = []
-
-    def nominal():
-        calls.append(1)
-        return odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m, odo.nominal_wheel_base_m
-
-    def doubled():
-        return 2.0 * odo.nominal_wheel_radius_m, 2.0 * odo.nominal_wheel_radius_m, \
-            odo.nominal_wheel_base_m
-
     plain = _feed_frontend(Frontend(odo, configs['keyframes'], configs['input']), stream)
-    read = _feed_frontend(Frontend(odo, configs['keyframes'], configs['input'],
-                                   wheel_params=nominal), stream)
-    assert [j.scan.stamp_ns for j in read] == [j.scan.stamp_ns for j in plain]
-    assert len(calls) == len(read)  # once per keyframe taken
-    fast = _feed_frontend(Frontend(odo, configs['keyframes'], configs['input'],
-                                   wheel_params=doubled), stream)
+    doubled = Frontend(odo, configs['keyframes'], configs['input'])
+    doubled.estimate_wheels = (2.0 * odo.nominal_wheel_radius_m, 2.0 * odo.nominal_wheel_radius_m,
+                               odo.nominal_wheel_base_m)
+    fast = _feed_frontend(doubled, stream)
     assert len(fast) / len(plain) == pytest.approx(2.0, rel=RATE_TOLERANCE)
 
 
@@ -168,7 +158,7 @@ def _feed_and_stop(calibrator: Calibrator, events) -> tuple[dict, list]:
     """Feed ``events``, then the counts and the samples; the worker stopped either way."""
     try:
         _feed_calibrator(calibrator, events)
-        return calibrator.all_counts(), calibrator.worker.samples()
+        return calibrator.all_counts(), calibrator.samples(wait=False)
     finally:
         calibrator.stop()
 

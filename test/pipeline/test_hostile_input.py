@@ -133,9 +133,9 @@ def test_a_bag_in_a_loop_keeps_calibrating_without_counting_data_twice(stream, c
     what one play gives, not shrink by √3)."""
     half_ns = stream.start_ns + int(DRIVE_S / 2 * 1e9)
     calibrator = _feed(Calibrator(), (e for e in stream if e.stamp_ns >= half_ns))
-    after_second_half = calibrator.worker.status().sequence
+    after_second_half = calibrator.status().sequence
     _feed(calibrator, (e for e in stream if e.stamp_ns < half_ns))
-    assert calibrator.worker.status().sequence > after_second_half  # live re-estimation goes on
+    assert calibrator.status().sequence > after_second_half  # live re-estimation goes on
     _feed(calibrator, (e for e in stream if e.stamp_ns >= half_ns))
     _feed(calibrator, stream)
     counts = calibrator.all_counts()
@@ -185,7 +185,7 @@ def test_received_messages_are_counted_per_stream(stream):
                                else _odometry_message(ev))
     assert calibrator.received['scan'] == len(stream.of_type(ScanEvent))
     assert calibrator.received['odometry'] == len(stream.of_type(OdomEvent))
-    assert calibrator.frontend.missing == {'odometry': 0, 'scan': 0}
+    assert calibrator.missing == {'odometry': 0, 'scan': 0}
 
 
 def test_lost_scans_are_estimated_from_the_stamp_gaps(stream):
@@ -198,7 +198,7 @@ def test_lost_scans_are_estimated_from_the_stamp_gaps(stream):
                 n_dropped += 1
                 continue
         _feed(calibrator, [ev])
-    assert calibrator.frontend.missing['scan'] == n_dropped > 0
+    assert calibrator.missing['scan'] == n_dropped > 0
 
 
 def test_scans_on_a_clock_ahead_of_the_odometry_are_rejected_and_say_why(stream):

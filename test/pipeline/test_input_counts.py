@@ -81,7 +81,7 @@ def test_scans_set_aside_while_frozen_are_ignored_not_missing():
     _play(calibrator, [e for e in events if e[0] - T0 >= 15 * S])
     n_frozen = sum(kind == 'scan' for _, kind, _ in frozen)
     assert calibrator.ignored['scans_while_frozen'] == n_frozen == 100
-    assert calibrator.frontend.missing == {'odometry': 0, 'scan': 0}
+    assert calibrator.missing == {'odometry': 0, 'scan': 0}
     assert not any(k.startswith('scan_time') for k in calibrator.all_counts())
 
 
@@ -135,7 +135,7 @@ def test_odometry_rejected_for_its_content_is_not_missing():
         calibrator.add_message(_odometry_message(T0 + k * ODOM_PERIOD_NS, x=x,
                                                  qw=2.0 if bad else 1.0))
     assert calibrator.all_counts()['odom_invalid'] == n_bad > 0
-    assert calibrator.frontend.missing['odometry'] == 0
+    assert calibrator.missing['odometry'] == 0
 
 
 def test_a_burst_of_scans_leaves_the_period_and_ordinary_gaps_alone():
@@ -235,7 +235,7 @@ def test_an_odometry_pose_100_m_off_for_one_message_is_counted_and_reaches_nothi
     radius_m = calibrator.odometry_config.nominal_wheel_radius_m
     travel_m = [np.abs(s.wheel_steps[:, :2]).sum(axis=0).max() * radius_m for s in samples]
     assert max(travel_m) < MAX_SAMPLE_WHEEL_TRAVEL_M
-    live = calibrator.worker.status()
+    live = calibrator.status()
     assert live.result is not None and live.plausibility.ok, live.plausibility.summary()
     z = z_scores(live.result, drive)
     assert np.all(np.abs(z) < SIGMA_TOL), z.round(2)

@@ -143,7 +143,7 @@ def test_a_full_icp_queue_drops_keyframes_without_mispairing(stream):
         for ev in stream:
             _feed(calibrator, [ev])
             if ev.stamp_ns >= next_pause:  # let the worker catch up between bursts
-                assert calibrator.worker.wait_idle(30.0)
+                assert calibrator.wait_idle(30.0)
                 next_pause += burst_ns
         samples = calibrator.samples()
         counts = calibrator.all_counts()

@@ -25,8 +25,8 @@ def run_pipeline(stream, *, source: str = 'odom', threaded: bool = False):
     calibrator = Calibrator(configs, threaded=threaded)
     try:
         feed(calibrator, stream, source=source)
-        assert calibrator.worker.wait_idle(60.0)
-        result = calibrator.final_estimate(calibrator.worker.samples(), refine=True)
+        assert calibrator.wait_idle(60.0)
+        result = calibrator.final_estimate(calibrator.samples(wait=False), refine=True)
     finally:
         calibrator.stop()
     return result, calibrator
@@ -68,11 +68,11 @@ def test_worker_survives_an_internal_error_and_says_so(stream):
 
     collector.process = broken_once
     try:
-        feed(calibrator, stream, after_scan=lambda: calibrator.worker.wait_idle(10.0))
-        assert calibrator.worker.wait_idle(30.0)
-        status = calibrator.worker.status()
+        feed(calibrator, stream, after_scan=lambda: calibrator.wait_idle(10.0))
+        assert calibrator.wait_idle(30.0)
+        status = calibrator.status()
     finally:
         calibrator.stop()
-    assert calibrator.worker.alive is False  # stopped by us, not by the error
+    assert calibrator.alive is False  # stopped by us, not by the error
     assert status.counts['worker_error'] == 1
     assert status.n_samples > 100 and status.result is not None

@@ -106,11 +106,12 @@ def test_the_collector_redeskews_up_to_the_cap_and_the_chain_goes_on(chain, n):
     still makes a sample (the chain goes on from the last keyframe, not the cap's)."""
     jobs, configs, params, grid = chain
     collector = SampleCollector(scan_config=configs['scan'], icp_config=configs['icp'],
-                                edge_grid=grid, provisional=ProvisionalDeskew(max_keyframes=CAP))
+                                edge_grid=grid, provisional=ProvisionalDeskew(max_keyframes=CAP),
+                                deskew_tolerance_s=TOLERANCE_S)
     outcomes = [collector.process(job, params, time_offset_s=PROVISIONAL_S, provisional=True)
                 for job in jobs[:n]]
     assert outcomes == ['reference'] + ['sample'] * (n - 1)
-    redone = collector.settle_offset(params, DETERMINED_S, tolerance_s=TOLERANCE_S)
+    redone = collector.settle_offset(params, DETERMINED_S)
     assert redone == min(n, CAP) - 1 == collector.counts['samples_redeskewed']
     assert collector.process(jobs[n], params, time_offset_s=DETERMINED_S) == 'sample'
     assert collector.counts['interval_chain_mismatch'] == 0

@@ -106,7 +106,7 @@ class _Progress:
         return sum(self._session.received_counts().values())
 
     def worker_status(self):
-        return self._session.calibrator.worker.status()
+        return self._session.calibrator.status()
 
 
 class MonitorHarness(Harness):
