@@ -18,8 +18,8 @@ A save (:func:`write_file_set`), under the lock:
 4. renames each staged file over its target (kill before, between or after the renames:
    the old set, or a mix of old and new files, each complete, which the journal names and
    the next save or reader rolls forward to the new set);
-5. fsyncs the output directory, removes the journal, the staging directory and the
-   symbolic-link layout of older versions (kill: the new set; leftovers go next time).
+5. fsyncs the output directory, removes the journal and the staging directory (kill: the
+   new set; leftovers go next time).
 
 Every OSError becomes an OutputPathError that says which path, what the OS said and what
 to do (:func:`os_error_text`). Files other than the set's names are never touched.
@@ -50,10 +50,6 @@ LOCK_FILE = 'lock'
 JOURNAL_FILE = 'journal.json'
 #: A save writes its new files into ``staging-<save id>`` in the state directory.
 STAGING_PREFIX = 'staging-'
-#: What versions before plain files kept in the state directory: the ``current`` link and
-#: ``gen-*`` generation directories, which the set's names linked into.
-LEGACY_CURRENT_LINK = 'current'
-LEGACY_GENERATION_PREFIX = 'gen-'
 #: How often a save retries a lock that another save holds [s].
 _LOCK_POLL_S = 0.05
 #: What a save id looks like (it names the staging directory).
@@ -320,7 +316,7 @@ def write_file_set(directory: str | os.PathLike[str], names: Sequence[str],
                     f'cannot finish the save {save_id} into {out}: {os_error_text(exc)}; the '
                     f'new files wait in {state / journal.staging} and the next save there '
                     'completes the set') from exc
-            _remove_leftovers(out, state, names, config)
+            _remove_leftovers(out, state, names)
     except OSError as exc:
         raise OutputPathError(f'cannot write into {out}: {os_error_text(exc)}') from exc
     return {name: out / name for name in names}
@@ -356,7 +352,7 @@ def recover_file_set(directory: str | os.PathLike[str], names: Sequence[str], *,
                      config: OutputConfig = OutputConfig(),
                      timeout_s: float | None = None) -> str:
     """Complete what an interrupted save into ``directory`` left: roll a committed save
-    (a journal) forward, remove an uncommitted staging directory and older layouts. Waits
+    (a journal) forward, remove an uncommitted staging directory. Waits
     ``timeout_s`` (default the config's) for a running save. Returns the id of the save it
     completed, '' when there was none. Raises OutputPathError."""
     out = expand_path(directory)
@@ -367,7 +363,7 @@ def recover_file_set(directory: str | os.PathLike[str], names: Sequence[str], *,
     try:
         with _locked(state / LOCK_FILE, wait_s):
             done = _recover(out, state, names, config)
-            _remove_leftovers(out, state, names, config)
+            _remove_leftovers(out, state, names)
     except OSError as exc:
         raise OutputPathError(f'cannot complete the interrupted save in {out}: '
                               f'{os_error_text(exc)}') from exc
@@ -390,7 +386,7 @@ def _roll_forward(out: Path, state: Path, journal: Journal) -> None:
     staging = state / journal.staging
     for name in journal.files:
         if os.path.lexists(staging / name):
-            os.replace(staging / name, out / name)  # a link of an older version is replaced
+            os.replace(staging / name, out / name)
     fsync_directory(out)
     (state / JOURNAL_FILE).unlink(missing_ok=True)
     fsync_directory(state)
@@ -419,27 +415,15 @@ def _locked(path: Path, timeout_s: float) -> Iterator[None]:
         os.close(fd)  # releases the lock
 
 
-def _is_legacy_link(path: Path, config: OutputConfig) -> bool:
-    """``path`` is a symbolic link of an older version into the state directory."""
-    return path.is_symlink() and os.readlink(path).startswith(f'{config.state_directory}/')
-
-
-def _remove_leftovers(out: Path, state: Path, names: Sequence[str],
-                      config: OutputConfig) -> None:
+def _remove_leftovers(out: Path, state: Path, names: Sequence[str]) -> None:
     """Remove (under the lock, with no journal left) what interrupted saves left: staging
-    directories, temporary journals, and once no name of the set links into it any more, the layout of older
-    versions (the ``current`` link, ``gen-*`` directories, their temporary links, and
-    ``.<name>.*.tmp`` in the output directory). Nothing else is touched."""
-    legacy_in_use = any(_is_legacy_link(out / n, config) for n in names)
+    directories and temporary journals in the state directory, ``.<name>.*.tmp`` in the
+    output directory. Nothing else is touched."""
     for entry in state.iterdir():
         name = entry.name
         is_tree = entry.is_dir() and not entry.is_symlink()
         if name.startswith(STAGING_PREFIX) or (
-                name.startswith(f'.{JOURNAL_FILE}.') and name.endswith('.tmp')) or (
-                not legacy_in_use and (
-                name.startswith(LEGACY_GENERATION_PREFIX)
-                or (name == LEGACY_CURRENT_LINK and entry.is_symlink())
-                or (name.startswith(f'.{LEGACY_CURRENT_LINK}.') and name.endswith('.tmp')))):
+                name.startswith(f'.{JOURNAL_FILE}.') and name.endswith('.tmp')):
             if is_tree:
                 shutil.rmtree(entry, ignore_errors=True)
             else:

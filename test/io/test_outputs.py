@@ -1,6 +1,6 @@
-"""The files of ~/save and bag as one save: plain files tied by a save id, migration of the
-symbolic-link layout, leftovers, paths in the way, OS errors, failures that lose nothing,
-copies that `solve` reads, and kill -9 at random instants and at every step of a save."""
+"""The files of ~/save and bag as one save: plain files tied by a save id, leftovers, paths
+in the way, OS errors, failures that lose nothing, copies that `solve` reads, and kill -9 at
+random instants and at every step of a save."""
 from __future__ import annotations
 
 import dataclasses
@@ -165,51 +165,12 @@ def test_plain_files_of_an_older_version_are_replaced(tmp_path, runs):
     assert not [p for p in out.iterdir() if p.name.endswith('.tmp')]
 
 
-def _legacy_layout(out: Path, reference: Path) -> Path:
-    """The symbolic-link layout of versions before plain files, holding ``reference``'s
-    files: ``out/<name> -> .odom_laser_calib/current/<name>``, ``current -> gen-…``."""
-    generation = out / STATE / 'gen-000007-k2j4'
-    generation.mkdir(parents=True)
-    for name in OUTPUT_FILES:
-        shutil.copyfile(reference / name, generation / name)
-        os.symlink(f'{STATE}/current/{name}', out / name)
-    os.symlink(generation.name, out / STATE / 'current')
-    (out / STATE / 'lock').touch()
-    return generation
-
-
-def test_symbolic_links_of_the_previous_version_become_plain_files(tmp_path, runs):
-    reference, out = tmp_path / 'reference', tmp_path / 'out'
-    _save(reference, runs[0])
-    _legacy_layout(out, reference)
-    (out / 'notes.txt').write_text('mine')
-    _save(out, runs[1])
-    _check_set(out, 45)
-    assert _state_listing(out) == ['lock']  # `current` and the generation are gone
-    assert (out / 'notes.txt').read_text() == 'mine'
-
-
-def test_a_failed_save_keeps_the_links_of_the_previous_version_readable(tmp_path, runs,
-                                                                        monkeypatch):
-    reference, out = tmp_path / 'reference', tmp_path / 'out'
-    _save(reference, runs[0])
-    generation = _legacy_layout(out, reference)
-    monkeypatch.setattr(outputs, 'write_report', _broken_report)
-    with pytest.raises(OutputPathError, match='No space left'):
-        _save(out, runs[1])
-    for name in OUTPUT_FILES:
-        assert (out / name).read_bytes() == (reference / name).read_bytes()
-    assert _state_listing(out) == ['current', generation.name, 'lock']
-
-
 def test_leftovers_of_an_interrupted_save_are_removed_and_nothing_else(tmp_path, runs):
     out = tmp_path / 'out'
     _save(out, runs[0])
     state = out / STATE
     (state / 'staging-20261218T000000Z-000000').mkdir()
     (state / 'staging-20261218T000000Z-000000' / SAMPLES_FILE).write_text('half a save')
-    (state / 'gen-000099-leftover').mkdir()  # of an older version
-    os.symlink('gen-000099-leftover', state / '.current.123.456.tmp')
     (out / f'.{CALIBRATION_FILE}.abc123.tmp').write_text('old-style temporary')
     (out / f'.{CALIBRATION_FILE}.keep').write_text('a user file')
     _save(out, runs[1])
@@ -553,8 +514,7 @@ def test_kill_9_at_random_instants_leaves_the_old_or_the_new_set(tmp_path):
     _check_clean_after_next_save(out)
 
 
-@pytest.mark.parametrize('layout', ['plain', 'symbolic links of the previous version'])
-def test_a_kill_before_any_step_of_a_save_leaves_the_old_or_the_new_set(tmp_path, layout):
+def test_a_kill_before_any_step_of_a_save_leaves_the_old_or_the_new_set(tmp_path):
     """Kill the saver just before its k-th file system change, for every k of one save: each
     file is always complete; with no journal the set is the old one or the new one; with a
     journal (between the commit and its removal) the next reader completes the new one."""
@@ -566,10 +526,7 @@ def test_a_kill_before_any_step_of_a_save_leaves_the_old_or_the_new_set(tmp_path
     try:
         for step in range(1, MAX_STEPS):
             shutil.rmtree(out, ignore_errors=True)
-            if layout == 'plain':
-                shutil.copytree(reference / str(old), out)
-            else:
-                _legacy_layout(out, reference / str(old))
+            shutil.copytree(reference / str(old), out)
             before_id = save_ids(out).get(CALIBRATION_FILE)
             _ask(server, f'step {step} {sizes.index(new)}')
             status = os.waitstatus_to_exitcode(_ask(server, 'reap'))
@@ -587,7 +544,7 @@ def test_a_kill_before_any_step_of_a_save_leaves_the_old_or_the_new_set(tmp_path
     finally:
         server.stdin.close()
         server.wait(timeout=30)
-    print(f'{layout}: {len(seen) - 1} steps; (journal, variant) after each: {seen}')
+    print(f'{len(seen) - 1} steps; (journal, variant) after each: {seen}')
     assert seen[0] == (False, old) and seen[-1] == (False, new)
     assert (True, new) in seen  # kills between the commit and the end were tried
     assert [s for _, s in seen] == sorted(s for _, s in seen)  # old, ..., old, new, ... new
