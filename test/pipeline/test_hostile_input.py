@@ -12,7 +12,7 @@ import pytest
 from sim_feed import laser_motion_errors_m, z_scores
 
 from odom_laser_calib.pipeline.calibrator import Calibrator
-from odom_laser_calib.pipeline.frontend import StampGuard
+from odom_laser_calib.pipeline.input_checks import StampGuard
 from odom_laser_calib.sim import OdomEvent, ScanEvent, SimConfig, generate
 
 #: Every parameter within this many reported σ of the truth after the attack.
