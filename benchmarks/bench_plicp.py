@@ -34,6 +34,7 @@ from synthetic_scans import SCANNER_270, SCANNER_360, Scanner, make_scan, room_w
 from odom_laser_calib.config import IcpConfig, ScanConfig  # noqa: E402
 from odom_laser_calib.core import se2
 from odom_laser_calib.matching import plicp
+from odom_laser_calib.matching.reference import ReferenceScan
 from odom_laser_calib.matching.scan import LaserScanData, preprocess  # noqa: E402
 
 REAL_LOGS = ('intel-corrected.log.gz', 'aces-corrected.log.gz')
@@ -83,7 +84,7 @@ def run(name: str, scans: list[LaserScanData], poses: np.ndarray, rng: np.random
         icp: IcpConfig, scan_config: ScanConfig = ScanConfig(), repeat: int = 1,
         poor: bool = False) -> None:
     prep_ms, build_ms, match_ms, total_ms, iters, err_m, err_rad, fails = [], [], [], [], [], [], [], {}
-    prev = plicp.ReferenceScan.build(preprocess(scans[0], scan_config), icp)
+    prev = ReferenceScan.build(preprocess(scans[0], scan_config), icp)
     for i in range(1, len(scans)):
         truth = se2.between(poses[i - 1], poses[i])
         if poor:
@@ -98,7 +99,7 @@ def run(name: str, scans: list[LaserScanData], poses: np.ndarray, rng: np.random
             t0 = time.perf_counter()
             prepared = preprocess(scans[i], scan_config)
             t1 = time.perf_counter()
-            cur = plicp.ReferenceScan.build(prepared, icp)
+            cur = ReferenceScan.build(prepared, icp)
             t2 = time.perf_counter()
             result = plicp.match(prev, cur, guess, icp)
             t3 = time.perf_counter()

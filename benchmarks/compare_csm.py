@@ -44,6 +44,7 @@ from carmen import alignment_cost  # noqa: E402
 from odom_laser_calib.config import IcpConfig  # noqa: E402
 from odom_laser_calib.core import se2  # noqa: E402
 from odom_laser_calib.matching import plicp  # noqa: E402
+from odom_laser_calib.matching.reference import ReferenceScan  # noqa: E402
 from odom_laser_calib.matching.scan import preprocess  # noqa: E402
 
 GUESSES = ('truth', 'poor')
@@ -106,13 +107,13 @@ def _distances(todo, poses: np.ndarray) -> np.ndarray:
 
 def ours(scans, todo) -> Run:
     icp = IcpConfig()
-    prev = plicp.ReferenceScan.build(preprocess(scans[0]), icp)
+    prev = ReferenceScan.build(preprocess(scans[0]), icp)
     ok, poses, micros, failure = [], [], [], []
     for i, _, guess in todo:
         best = math.inf
         for _ in range(TIMING_REPEATS):
             t0 = time.perf_counter()
-            cur = plicp.ReferenceScan.build(preprocess(scans[i]), icp)
+            cur = ReferenceScan.build(preprocess(scans[i]), icp)
             result = plicp.match(prev, cur, guess, icp)
             best = min(best, time.perf_counter() - t0)
         prev = cur
@@ -160,8 +161,8 @@ def refused_along_weak(scans, todo, a: Run, b: Run) -> tuple[int, int]:
     for k, (i, truth, _) in enumerate(todo):
         if a.failure[k] != 'degenerate_geometry' or not b.ok[k]:
             continue
-        ref = plicp.ReferenceScan.build(preprocess(scans[i - 1]), icp)
-        cur = plicp.ReferenceScan.build(preprocess(scans[i]), icp)
+        ref = ReferenceScan.build(preprocess(scans[i - 1]), icp)
+        cur = ReferenceScan.build(preprocess(scans[i]), icp)
         unchecked = plicp.match(ref, cur, truth, icp)
         if not unchecked.ok:
             continue

@@ -33,7 +33,8 @@ from odom_laser_calib.core.odometry import arc_motion, compose_segments, integra
 from odom_laser_calib.core.provisional_deskew import ProvisionalDeskew
 from odom_laser_calib.core.samples import EdgeGrid, MotionSample
 from odom_laser_calib.errors import DeskewError
-from odom_laser_calib.matching.plicp import ReferenceScan, match
+from odom_laser_calib.matching.plicp import match
+from odom_laser_calib.matching.reference import ReferenceScan
 from odom_laser_calib.matching.scan import PreparedScan, deskew, preprocess
 from odom_laser_calib.pipeline.frontend import KeyframeJob
 from odom_laser_calib.pipeline.keyframes import Decision

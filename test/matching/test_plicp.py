@@ -21,6 +21,7 @@ from synthetic_scans import (
 from odom_laser_calib.config import IcpConfig
 from odom_laser_calib.core import se2
 from odom_laser_calib.matching import plicp
+from odom_laser_calib.matching.reference import ReferenceScan
 from odom_laser_calib.matching.scan import PreparedScan, deskew, preprocess
 
 #: Accuracy over the synthetic pairs (1 cm range noise).
@@ -104,7 +105,7 @@ def test_matching_is_symmetric():
 def test_reference_scan_reuse_gives_the_same_result():
     ref, cur, _, guess = _pairs(SCANNER_270, 1, seed=4, xy_m=0.1, theta_rad=0.1)[0]
     direct = plicp.match(ref, cur, guess, CONFIG)
-    ref_r, cur_r = plicp.ReferenceScan.build(ref, CONFIG), plicp.ReferenceScan.build(cur, CONFIG)
+    ref_r, cur_r = ReferenceScan.build(ref, CONFIG), ReferenceScan.build(cur, CONFIG)
     reused = plicp.match(ref_r, cur_r, guess, CONFIG)
     np.testing.assert_array_equal(direct.pose, reused.pose)
     assert direct.iterations == reused.iterations
@@ -210,7 +211,7 @@ def test_segment_lines_are_the_total_least_squares_lines_of_their_windows(scanne
     """The vectorised line fits of ReferenceScan.build against a per-segment loop with eigh."""
     rng = np.random.default_rng(31)
     scan = preprocess(make_scan(room_world(), np.array([1.0, -1.0, 0.3]), rng, scanner=scanner))
-    ref = plicp.ReferenceScan.build(scan, CONFIG)
+    ref = ReferenceScan.build(scan, CONFIG)
     zs, _ = _sorted_points(scan)
     n_seg = len(zs) if scan.full_circle else len(zs) - 1
     assert len(ref.segment_normal) == n_seg + 1 and ref.segment_offset_m[-1] > 1e6
@@ -251,7 +252,7 @@ def test_bearing_table_gives_the_bracketing_segment(scanner, phase):
         z = (scan.points_xy_m[:, 0] + 1j * scan.points_xy_m[:, 1]) * np.exp(
             1j * phase * scan.angle_increment_rad)
         scan = dataclasses.replace(scan, points_xy_m=np.column_stack([z.real, z.imag]))
-    ref = plicp.ReferenceScan.build(scan, CONFIG)
+    ref = ReferenceScan.build(scan, CONFIG)
     _, bearing = _sorted_points(scan)
     m = len(bearing)
     query = rng.uniform(-np.pi, np.pi, 20000)

@@ -18,6 +18,7 @@ from carmen import DATA_DIR, alignment_cost, flaser_scans
 from odom_laser_calib.config import IcpConfig
 from odom_laser_calib.core import se2
 from odom_laser_calib.matching import plicp
+from odom_laser_calib.matching.reference import ReferenceScan
 from odom_laser_calib.matching.scan import preprocess
 
 LOGS = ('intel-corrected.log.gz', 'aces-corrected.log.gz')
@@ -70,13 +71,13 @@ NO_DEGENERACY_TEST = replace(CONFIG, min_normal_spread=0.0)
 
 
 @lru_cache(maxsize=None)
-def _load(name: str) -> tuple[list[plicp.ReferenceScan], np.ndarray]:
+def _load(name: str) -> tuple[list[ReferenceScan], np.ndarray]:
     path = DATA_DIR / name
     if not path.exists():
         pytest.skip(f'{path} not found: the real-data logs live in ../shared/data beside the project')
     refs, poses = [], []
     for scan, pose in flaser_scans(path):
-        refs.append(plicp.ReferenceScan.build(preprocess(scan), CONFIG))
+        refs.append(ReferenceScan.build(preprocess(scan), CONFIG))
         poses.append(pose)
     return refs, np.array(poses)
 

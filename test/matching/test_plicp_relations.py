@@ -43,6 +43,7 @@ from real_logs import carmen_lines
 from odom_laser_calib.config import IcpConfig
 from odom_laser_calib.core import se2
 from odom_laser_calib.matching import plicp
+from odom_laser_calib.matching.reference import ReferenceScan
 from odom_laser_calib.matching.scan import LaserScanData, preprocess
 
 RELATIONS = 'aces.relations'
@@ -125,11 +126,11 @@ def _matches() -> tuple[np.ndarray, np.ndarray, dict[str, int], int]:
     odom = {}
     refs = {}
 
-    def load(i: int) -> plicp.ReferenceScan:
+    def load(i: int) -> ReferenceScan:
         if i not in refs:
             n = int(lines[i][1])
             odom[i] = np.array(lines[i][5 + n:8 + n], dtype=float)
-            refs[i] = plicp.ReferenceScan.build(preprocess(_scan(lines[i])), CONFIG)
+            refs[i] = ReferenceScan.build(preprocess(_scan(lines[i])), CONFIG)
         return refs[i]
 
     errors, guess_errors, refused = [], [], {}

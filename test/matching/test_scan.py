@@ -172,13 +172,13 @@ def test_a_hostile_angle_increment_is_refused_and_bounded(increment_rad):
     0.57 GB at 1e-6 rad, 4.1 GB at 1e-7)."""
     import tracemalloc
 
-    from odom_laser_calib.matching import plicp
+    from odom_laser_calib.matching.reference import ReferenceScan
     scan = _scan(np.full(1081, 3.0), angle_min=-0.1, inc=increment_rad)
     assert 'angle_increment' in scan_problem(scan, max_beams=100_000,
                                              min_angle_increment_rad=1e-4)
     tracemalloc.start()
     try:
-        ref = plicp.ReferenceScan.build(preprocess(scan))
+        ref = ReferenceScan.build(preprocess(scan))
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
