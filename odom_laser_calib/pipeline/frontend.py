@@ -47,10 +47,9 @@ from odom_laser_calib.pipeline.keyframes import (
 from odom_laser_calib.pipeline.odom_buffer import (
     OdometryCoverageError,
     OdometryGapError,
-    OdometryJumpFilter,
-    WheelAnglesFromPoses,
     WheelOdometryBuffer,
 )
+from odom_laser_calib.pipeline.odom_input import OdometryJumpFilter, WheelAnglesFromPoses
 
 #: Scans dropped for too slow odometry are logged the first time and every this many.
 SLOW_LOG_EVERY = 1000

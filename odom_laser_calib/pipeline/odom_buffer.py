@@ -1,12 +1,13 @@
 """Cumulative wheel angles over time, interpolated at scan times.
 
 Both odometry sources end up here: JointState wheel positions directly, and nav_msgs/Odometry
-poses through :class:`WheelAnglesFromPoses`, which inverts the robot's own (nominal) odometry
-into wheel rotations. Between two messages the angles follow a cubic spline (see
-:class:`WheelOdometryBuffer`): the wheel speeds change within an interval of slow odometry,
-so interpolating linearly and taking each interval as one arc at constant speeds is off
-(5 Hz odometry: radii +5σ after 300 s). Long intervals are cut into sub-steps along the
-spline, each nearly an exact arc. Times are message stamps in integer nanoseconds.
+poses through :class:`~odom_laser_calib.pipeline.odom_input.WheelAnglesFromPoses`, which
+inverts the robot's own (nominal) odometry into wheel rotations. Between two messages the
+angles follow a cubic spline (see :class:`WheelOdometryBuffer`; its formulas are in
+:mod:`~odom_laser_calib.pipeline.odom_spline`): the wheel speeds change within an interval
+of slow odometry, so interpolating linearly and taking each interval as one arc at constant
+speeds is off (5 Hz odometry: radii +5σ after 300 s). Long intervals are cut into sub-steps
+along the spline, each nearly an exact arc. Times are message stamps in integer nanoseconds.
 """
 from __future__ import annotations
 
@@ -15,14 +16,13 @@ import math
 import statistics
 from collections import deque
 from dataclasses import dataclass
-from typing import TypeVar
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from odom_laser_calib.config import OdometryConfig
-from odom_laser_calib.core.odometry import wheel_rotations_from_motion
 from odom_laser_calib.errors import CalibrationError
+from odom_laser_calib.pipeline.odom_spline import bessel_slope, cut_pieces, hermite, spline_slopes
 
 #: The median period is taken over this many of the last periods ...
 PERIOD_WINDOW = 50
@@ -60,60 +60,6 @@ class AppendResult:
     accepted: bool
     reason: str = ''
     jump_back_s: float = 0.0
-
-
-#: Plain floats (for every scan) or arrays (for paths).
-Real = TypeVar('Real', float, NDArray[np.float64])
-
-
-def hermite(u: Real, h: Real, y0: Real, y1: Real, m0: Real, m1: Real) -> Real:
-    """The cubic Hermite interpolant at ``u = (t − t0) / h`` in [0, 1] with values ``y0, y1``
-    and slopes ``m0, m1`` (per unit of t) at its ends (de Boor, *A Practical Guide to
-    Splines*, 2001, ch. IV). Floats or broadcasting arrays alike."""
-    u2 = u * u
-    u3 = u2 * u
-    return ((2.0 * u3 - 3.0 * u2 + 1.0) * y0 + (u3 - 2.0 * u2 + u) * (h * m0)
-            + (3.0 * u2 - 2.0 * u3) * y1 + (u3 - u2) * (h * m1))
-
-
-def bessel_slope(h0: float, s0: float, h1: float, s1: float) -> float:
-    """The slope at the middle of three points of the parabola through them, from the
-    slopes ``s0, s1`` of the intervals of lengths ``h0, h1`` before and after it
-    (Bessel's slope, de Boor 2001, ch. IV): exact for constant acceleration. 0 when the
-    wheel stood over either interval (``s == 0``): it stood at the point too, and the
-    parabola would make it roll backwards before it starts or after it stops."""
-    if s0 == 0.0 or s1 == 0.0:
-        return 0.0
-    return (h1 * s0 + h0 * s1) / (h0 + h1)
-
-
-def spline_slopes(h: list[int], s: list[float], first: float, last: float) -> list[float]:
-    """The slopes at the inner points of the C2 cubic spline through K + 1 points, from the
-    K interval lengths ``h`` and slopes ``s`` and the slopes ``first``, ``last`` at its ends
-    (de Boor 2001, ch. IV, the complete spline): at each inner point i, with ``h_{i−1}``
-    before and ``h_i`` after it, ``h_i m_{i−1} + 2 (h_{i−1} + h_i) m_i + h_{i−1} m_{i+1}
-    = 3 (h_i s_{i−1} + h_{i−1} s_i)``; a tridiagonal system, solved by elimination (plain
-    floats: this runs once per message)."""
-    n = len(h) - 1
-    upper: list[float] = []
-    rhs: list[float] = []
-    for i in range(1, n + 1):
-        left, right = h[i - 1], h[i]
-        b = 3.0 * (right * s[i - 1] + left * s[i])
-        if i == 1:
-            b -= right * first
-        if i == n:
-            b -= left * last
-        diag = 2.0 * (left + right)
-        if upper:  # eliminate the sub-diagonal entry ``right``
-            diag -= right * upper[-1]
-            b -= right * rhs[-1]
-        upper.append(left / diag)
-        rhs.append(b / diag)
-    m = [0.0] * n
-    for i in range(n - 1, -1, -1):
-        m[i] = rhs[i] - (upper[i] * m[i + 1] if i + 1 < n else 0.0)
-    return m
 
 
 class WheelOdometryBuffer:
@@ -422,21 +368,6 @@ def _travel(a: tuple[float, float], b: tuple[float, float]) -> float:
     return abs(b[0] - a[0]) + abs(b[1] - a[1])
 
 
-def cut_pieces(times_ns: NDArray[np.int64], max_step_ns: int) -> NDArray[np.int64]:
-    """``times_ns`` (increasing) with every piece longer than ``max_step_ns`` cut into the
-    fewest equal parts no longer than it (``max_step_ns <= 0``: none cut)."""
-    if max_step_ns <= 0 or times_ns.size < 2:
-        return times_ns
-    length = np.diff(times_ns)
-    parts = np.maximum(-(-length // max_step_ns), 1)
-    if np.all(parts == 1):
-        return times_ns
-    piece = np.repeat(np.arange(length.size), parts)
-    k = np.arange(piece.size) - np.repeat(np.cumsum(parts) - parts, parts)
-    inner = times_ns[piece] + (length[piece] * k) // parts[piece]
-    return np.concatenate([inner, times_ns[-1:]]).astype(np.int64)
-
-
 def sub_path(times_ns: NDArray[np.int64], wheels_rad: NDArray[np.float64], start_ns: int,
              end_ns: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """The part ``[start_ns, end_ns]`` of a path (times ``(K,)`` increasing, wheel angles
@@ -461,107 +392,3 @@ def path_steps(times_ns: NDArray[np.int64], wheels_rad: NDArray[np.float64]
     """``(K, 3)`` sub-steps ``[Δφ_L, Δφ_R, Δt [s]]`` between consecutive path points."""
     return np.column_stack([np.diff(wheels_rad[:, 0]), np.diff(wheels_rad[:, 1]),
                             np.diff(times_ns) * 1e-9])
-
-
-class WheelAnglesFromPoses:
-    """Cumulative wheel angles from a robot's odometry poses (x, y, yaw) in its odom frame.
-
-    The robot integrated its encoders with ``nominal_wheel_radius_m`` and
-    ``nominal_wheel_base_m``; each pose increment is inverted into the wheel rotations that
-    produced it (an exact arc per message interval; reverse driving gives negative rotations).
-    """
-
-    def __init__(self, *, nominal_wheel_radius_m: float, nominal_wheel_base_m: float) -> None:
-        self._radius_m = nominal_wheel_radius_m
-        self._base_m = nominal_wheel_base_m
-        self._last_pose: tuple[float, float, float] | None = None
-        self._angles = (0.0, 0.0)
-
-    def reset(self) -> None:
-        self._last_pose = None
-        self._angles = (0.0, 0.0)
-
-    @property
-    def angles(self) -> tuple[float, float]:
-        """The wheel angles after the last pose kept [rad]."""
-        return self._angles
-
-    def update(self, pose: ArrayLike) -> tuple[float, float]:
-        """Wheel angles after this pose (0, 0 at the first pose after a reset), kept."""
-        angles = self.angles_at(pose)
-        self.keep(pose, angles)
-        return angles
-
-    def angles_at(self, pose: ArrayLike) -> tuple[float, float]:
-        """Wheel angles after this pose, from the last one kept (nothing is kept). Plain
-        floats: this runs for every odometry message, where numpy's per-call cost would
-        dominate."""
-        x, y, th = (float(v) for v in pose)
-        if self._last_pose is None:
-            return self._angles
-        x0, y0, th0 = self._last_pose
-        c, s = math.cos(th0), math.sin(th0)
-        dx, dy = x - x0, y - y0
-        # The pose increment in the previous base frame (se2.between), then its arc.
-        motion = (c * dx + s * dy, -s * dx + c * dy, math.remainder(th - th0, 2.0 * math.pi))
-        left, right = wheel_rotations_from_motion(motion, radius_m=self._radius_m,
-                                                  wheel_base_m=self._base_m)
-        return (self._angles[0] + left, self._angles[1] + right)
-
-    def keep(self, pose: ArrayLike, angles: tuple[float, float]) -> None:
-        """The next pose is turned into wheel angles from this one, at ``angles``."""
-        x, y, th = (float(v) for v in pose)
-        self._last_pose = (x, y, th)
-        self._angles = (float(angles[0]), float(angles[1]))
-
-
-#: Odometry steps are judged over at least this time [s]: stamps taken on receipt come in
-#: bursts, where a message 0.1 ms after the last carries an ordinary step (the Intel log's
-#: 1.2 cm); at 10 m/s a step must then exceed 1 m to be a jump.
-JUMP_MIN_INTERVAL_S = 0.1
-
-
-class OdometryJumpFilter:
-    """Odometry steps no robot makes: a wheel that would have travelled faster than
-    ``max_wheel_speed_mps`` since the last message kept (wheel angle × the nominal
-    ``wheel_radius_m``, over at least :data:`JUMP_MIN_INTERVAL_S`). Such a message is a
-    glitch of its publisher (a pose 100 m off, an encoder count that wraps): :meth:`check`
-    says 'jump', the message is dropped and the next one is judged against the last kept
-    one, so that the glitch reaches no interval. ``restart_messages`` such messages in a
-    row are the odometry starting again elsewhere (a driver restart, an odom frame reset):
-    'restart', and the caller begins anew at that message."""
-
-    def __init__(self, *, max_wheel_speed_mps: float, wheel_radius_m: float,
-                 restart_messages: int) -> None:
-        self._max_speed_mps = max_wheel_speed_mps
-        self._radius_m = wheel_radius_m
-        self.restart_messages = restart_messages
-        self._last: tuple[int, tuple[float, float]] | None = None
-        self._run = 0
-        #: The wheel speed [m/s] the last message checked implied.
-        self.last_speed_mps = 0.0
-
-    def check(self, stamp_ns: int, wheels_rad: tuple[float, float]) -> str:
-        """'' (keep the message), 'jump' or 'restart' (see the class)."""
-        if self._last is not None:
-            last_ns, (left0, right0) = self._last
-            dt_s = max((stamp_ns - last_ns) * 1e-9, JUMP_MIN_INTERVAL_S)
-            travel_m = max(abs(wheels_rad[0] - left0), abs(wheels_rad[1] - right0)) * \
-                self._radius_m
-            self.last_speed_mps = travel_m / dt_s
-            if not self.last_speed_mps <= self._max_speed_mps:  # NaN too
-                self._run += 1
-                if self._run < self.restart_messages:
-                    return 'jump'
-                self.restart_at(stamp_ns, wheels_rad)
-                return 'restart'
-        self.restart_at(stamp_ns, wheels_rad)
-        return ''
-
-    def restart_at(self, stamp_ns: int, wheels_rad: tuple[float, float]) -> None:
-        """The next message is judged against these wheel angles."""
-        self._last = (int(stamp_ns), (float(wheels_rad[0]), float(wheels_rad[1])))
-        self._run = 0
-
-    def reset(self) -> None:
-        self._last, self._run = None, 0

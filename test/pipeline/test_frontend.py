@@ -14,9 +14,9 @@ from odom_laser_calib.pipeline.losses import explain_losses
 from odom_laser_calib.pipeline.odom_buffer import (
     OdometryCoverageError,
     OdometryGapError,
-    WheelAnglesFromPoses,
     WheelOdometryBuffer,
 )
+from odom_laser_calib.pipeline.odom_input import WheelAnglesFromPoses
 
 MS = 1_000_000
 T0 = 1_700_000_000_000_000_000
