@@ -34,7 +34,7 @@ from odom_laser_calib.core.odometry import arc_motion, compose_segments, integra
 from odom_laser_calib.core.provisional_deskew import ProvisionalDeskew
 from odom_laser_calib.core.samples import EdgeGrid, MotionSample
 from odom_laser_calib.errors import DeskewError
-from odom_laser_calib.matching.plicp import match
+from odom_laser_calib.matching.plicp import MatchResult, match
 from odom_laser_calib.matching.reference import ReferenceScan
 from odom_laser_calib.matching.scan import PreparedScan, deskew, preprocess
 from odom_laser_calib.pipeline.frontend import KeyframeJob
@@ -168,6 +168,10 @@ class SampleCollector:
 
     def _process(self, job: KeyframeJob, params: NDArray[np.float64],
                  time_offset_s: float) -> str:
+        """One keyframe: its scan preprocessed and deskewed with δ = ``time_offset_s``
+        becomes the held keyframe; when it ends an interval, PL-ICP matches it against the
+        one held before from the odometry prediction ``⊖ℓ ⊕ r(wheels) ⊕ ℓ`` (eq. 2), and the
+        sample (wheel steps, laser motion) is kept."""
         self._last_stamp_ns = job.scan.stamp_ns
         prepared = preprocess(job.scan, self.scan_config)
         for reason, n in prepared.rejected.items():
@@ -181,45 +185,54 @@ class SampleCollector:
                 prepared = self._deskew(prepared, job, params, time_offset_s)
             except (DeskewError, OdometryCoverageError):
                 return self._fail('scan_deskew_failed')
-        current = ReferenceScan.build(prepared, self.icp_config)
-        edges = self._edges(job)
-        held = self._held
-        self._held = HeldKeyframe(current, job.scan.stamp_ns, edges,
-                                  time_offset_s if deskewed else None)
-        if job.decision is not Decision.KEYFRAME or held is None or job.steps.shape[0] == 0:
-            return 'reference'
-        previous_stamp = held.stamp_ns
-        if previous_stamp != job.reference_stamp_ns:  # the front end's chain went elsewhere
-            self.counts['interval_chain_mismatch'] += 1
-            return 'interval_chain_mismatch'
-        end_ns = job.scan.stamp_ns
-        if self._covered.overlaps(previous_stamp, end_ns):
-            self.counts['samples_replayed'] += 1
-            return 'samples_replayed'
-        robot = compose_segments(
+        held, self._held = self._held, HeldKeyframe(
+            ReferenceScan.build(prepared, self.icp_config), job.scan.stamp_ns, self._edges(job),
+            time_offset_s if deskewed else None)
+        problem = self._interval_problem(job, held)
+        if problem:
+            return problem
+        guess = se2.conjugate(params[3:6], compose_segments(
             arc_motion(job.steps[:, 0], job.steps[:, 1], radius_left_m=params[0],
                        radius_right_m=params[1], wheel_base_m=params[2]),
-            np.array([0, job.steps.shape[0]]))[0]
-        guess = se2.conjugate(params[3:6], robot)
-        result = match(held.scan, current, guess, self.icp_config)
+            np.array([0, job.steps.shape[0]]))[0])
+        result = match(held.scan, self._held.scan, guess, self.icp_config)
         if not result.ok:
             self.counts[f'icp_{result.failure}'] += 1
             return f'icp_{result.failure}'
+        self._keep(job, held, result)
+        return 'sample'
+
+    def _interval_problem(self, job: KeyframeJob, held: HeldKeyframe | None) -> str:
+        """'' when ``job`` ends an interval from ``held``, else 'reference' (it only becomes
+        the held keyframe) or why not (counted)."""
+        if job.decision is not Decision.KEYFRAME or held is None or job.steps.shape[0] == 0:
+            return 'reference'
+        if held.stamp_ns != job.reference_stamp_ns:  # the front end's chain went elsewhere
+            self.counts['interval_chain_mismatch'] += 1
+            return 'interval_chain_mismatch'
+        if self._covered.overlaps(held.stamp_ns, job.scan.stamp_ns):
+            self.counts['samples_replayed'] += 1
+            return 'samples_replayed'
+        return ''
+
+    def _keep(self, job: KeyframeJob, held: HeldKeyframe, result: MatchResult) -> None:
+        """The sample of the interval from ``held`` to ``job`` (the oldest dropped beyond
+        :attr:`max_samples`)."""
         cov = np.array(result.covariance) if self.use_scan_covariance else None
+        edges = self._held.edges
         both = None if edges is None or held.edges is None else np.stack([held.edges, edges])
         self.samples.append(MotionSample(job.steps.copy(), np.array(result.pose), cov,
-                                         start_ns=previous_stamp, edges=both,
+                                         start_ns=held.stamp_ns, edges=both,
                                          edge_grid=None if both is None else self.edge_grid,
                                          deskew_offset_s=held.offset_s,
                                          timing_miss=job.timing_miss,
                                          odometry_period_s=job.odometry_period_s,
                                          odometry_offset_s=job.odometry_offset_s))
-        self._covered.add(previous_stamp, end_ns)
+        self._covered.add(held.stamp_ns, job.scan.stamp_ns)
         if len(self.samples) > self.max_samples:
             self._covered.remove(self.samples.popleft().start_ns)
             self.counts['samples_evicted'] += 1
         self.counts['samples_collected'] += 1
-        return 'sample'
 
     def _fail(self, reason: str) -> str:
         """Count the reason; the chain restarts at the next keyframe."""
