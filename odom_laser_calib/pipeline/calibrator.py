@@ -128,6 +128,9 @@ class Calibrator:
         grid = edge_grid(offset)
         self._margin_s = 0.0 if grid is None else grid.half_width_s
         self.frontend = self._new_frontend()
+        self._gate = functools.partial(
+            assess_plausibility, nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
+            nominal_wheel_base_m=odo.nominal_wheel_base_m, config=self.plausibility_config)
         if policy is None:
             initial = np.array([odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
                                 odo.nominal_wheel_base_m, node.initial_laser_x_m,
@@ -135,7 +138,7 @@ class Calibrator:
             policy = LiveEstimate(self.estimator_config, offset, initial_params=initial,
                                   update_period_s=node.update_period_s,
                                   update_min_growth=node.update_min_growth,
-                                  gate=self.plausibility)
+                                  gate=self._gate)
         self.policy = policy
         collector = SampleCollector(scan_config=configs['scan'], icp_config=configs['icp'],
                                     max_samples=node.max_samples, deskew=node.deskew,
@@ -378,10 +381,7 @@ class Calibrator:
 
     def plausibility(self, result: CalibrationResult) -> Plausibility:
         """The plausibility gate (:mod:`odom_laser_calib.core.plausibility`) for ``result``."""
-        odo = self.odometry_config
-        return assess_plausibility(result, nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
-                                   nominal_wheel_base_m=odo.nominal_wheel_base_m,
-                                   config=self.plausibility_config)
+        return self._gate(result)
 
     def samples(self, *, wait: bool = True) -> list[MotionSample]:
         """The motion samples collected so far: after the queued keyframes, when threaded and
