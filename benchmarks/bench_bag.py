@@ -118,7 +118,7 @@ def solve_saved(path: str, configs: dict) -> None:
     samples, meta = read_samples(path)
     packed = samples if isinstance(samples, MotionSamples) else MotionSamples.pack(samples)
     estimator = dataclasses.replace(configs['estimator'],
-                                    refine=configs['node'].refine_on_save)
+                                    refine=configs['estimator'].refine_on_save)
     t = time.perf_counter()
     result = time_offset.calibrate_with_time_offset(packed, estimator, configs['time_offset'])
     truth = np.array([meta['truth'][n] for n in PARAM_NAMES])

@@ -1,8 +1,9 @@
-"""The node's ROS parameters: name, where its default lives, description, unit and range.
+"""The nodes' ROS parameters, collected from the config dataclasses (:mod:`config`), where
+each is written once: name, default, description, unit and range.
 
-Pure data (no rclpy): the node declares every entry with a descriptor built from it, the
-README documents every entry, and a test checks that the two agree. Defaults come from the
-dataclasses in :mod:`config`, the one place they live. :class:`ParamSpec` is also the type
+Pure data (no rclpy): the node declares every entry with a descriptor built from it, and
+``scripts/gen_param_docs.py`` writes the params files and doc/parameters.md from it (a test
+checks that the committed ones are what it writes). :class:`ParamSpec` is also the type
 of the simulator's parameters; :func:`check_values` is the one check of given values (names,
 types, choices, ranges) that ``build_configs``, the params-file reader and the simulator use.
 """
@@ -16,19 +17,23 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 from odom_laser_calib.config import (
-    BAG_UPDATE_MIN_GROWTH,
+    MONITOR_KEYFRAMES,
     ConvergenceConfig,
     EstimatorConfig,
     IcpConfig,
+    InitialConfig,
     InputConfig,
-    MONITOR_KEYFRAMES,
     KeyframeConfig,
     MonitorConfig,
     NodeConfig,
     OdometryConfig,
+    OutputConfig,
+    PathsConfig,
     PlausibilityConfig,
     ScanConfig,
+    TfConfig,
     TimeOffsetConfig,
+    WorkerConfig,
 )
 
 #: The calibration node's default name (``ros2 run … --ros-args -r __node:=other`` renames it).
@@ -37,13 +42,14 @@ NODE_NAME = 'odom_laser_calib'
 #: Where the unknown-name message sends a user for the valid names.
 HELP_HINT = 'calibration_node --help lists them all'
 
-#: Section name → the dataclass holding that section's defaults.
-SECTIONS: dict[str, type] = {'odometry': OdometryConfig, 'keyframes': KeyframeConfig,
-                             'estimator': EstimatorConfig, 'icp': IcpConfig,
-                             'scan': ScanConfig, 'input': InputConfig,
-                             'time_offset': TimeOffsetConfig,
-                             'plausibility': PlausibilityConfig, 'node': NodeConfig,
-                             'convergence': ConvergenceConfig}
+#: Section name → the dataclass holding that section's defaults: a parameter's ROS prefix
+#: (before its first dot; 'node' for the names without one) is its section.
+SECTIONS: dict[str, type] = {
+    'odometry': OdometryConfig, 'keyframes': KeyframeConfig, 'estimator': EstimatorConfig,
+    'icp': IcpConfig, 'scan': ScanConfig, 'input': InputConfig,
+    'time_offset': TimeOffsetConfig, 'plausibility': PlausibilityConfig, 'node': NodeConfig,
+    'worker': WorkerConfig, 'output': OutputConfig, 'convergence': ConvergenceConfig,
+    'paths': PathsConfig, 'tf': TfConfig, 'initial': InitialConfig}
 #: The drift monitor's own section (:data:`MONITOR_PARAMETERS`; not in build_configs).
 MONITOR_SECTION = 'monitor'
 #: The monitor node's default name.
@@ -52,8 +58,8 @@ MONITOR_NODE_NAME = 'odom_laser_calib_monitor'
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter: the one description of it that the node's declarations, the params-file
-    reader, :func:`build_configs`, the simulator and the README all use.
+    """One parameter, as the node's declarations, the params-file reader,
+    :func:`build_configs`, the simulator and the docs use it.
 
     The default's type is the parameter's (bool, int, float or str); ``min_value`` and
     ``max_value`` bound a number (inclusive, in ``unit``), ``choices`` a string; ``mutable``
@@ -125,247 +131,34 @@ def check_values(values: Mapping[str, Any], specs: Iterable[ParamSpec], *,
             for name, value in values.items()}
 
 
-#: The parameters that may change while the node runs, with every convergence.* (all others
-#: are read-only).
-_MUTABLE = frozenset({'output.directory', 'output.save_implausible'})
+def section_parameters(section: str, defaults: Any) -> tuple[ParamSpec, ...]:
+    """The parameters of one config dataclass (its fields made with
+    :func:`~odom_laser_calib.config.param`), their defaults those of ``defaults``."""
+    return tuple(ParamSpec(**f.metadata['param'], default=getattr(defaults, f.name),
+                           section=section, field=f.name)
+                 for f in dataclasses.fields(defaults) if 'param' in f.metadata)
 
 
-def _p(name: str, section: str, field: str, description: str, unit: str = '',
-       lo: float | None = None, hi: float | None = None,
-       choices: tuple[str, ...] = ()) -> ParamSpec:
-    """A node parameter whose default is that of ``SECTIONS[section]().field`` (config.py)."""
-    defaults = MonitorConfig() if section == MONITOR_SECTION else SECTIONS[section]()
-    return ParamSpec(name, getattr(defaults, field), description, unit, lo, hi,
-                     choices, mutable=name in _MUTABLE or section == 'convergence',
-                     section=section, field=field)
+#: The calibration node's parameters, section by section.
+PARAMETERS: tuple[ParamSpec, ...] = tuple(
+    spec for section, cls in SECTIONS.items() for spec in section_parameters(section, cls()))
+#: The drift monitor's own parameters (``monitor_node``), besides
+#: :data:`MONITOR_INPUT_PARAMETERS`.
+MONITOR_PARAMETERS = section_parameters(MONITOR_SECTION, MonitorConfig())
+#: The sections of the inputs and their pipeline as far as the samples, which the monitor
+#: node declares as the calibration node does (a new section joins only when listed here).
+MONITOR_INPUT_SECTIONS = ('odometry', 'keyframes', 'icp', 'scan', 'input', 'node', 'worker')
 
 
-PARAMETERS: tuple[ParamSpec, ...] = (
-    _p('odometry.source', 'odometry', 'source',
-       "where wheel rotations come from: 'odom' or 'joint_states'", choices=('odom', 'joint_states')),
-    _p('odometry.nominal_wheel_radius', 'odometry', 'nominal_wheel_radius_m',
-       'wheel radius the robot odometry uses', 'm', 0.001, 10.0),
-    _p('odometry.nominal_wheel_base', 'odometry', 'nominal_wheel_base_m',
-       'wheel base the robot odometry uses', 'm', 0.01, 20.0),
-    _p('odometry.left_wheel_joint', 'odometry', 'left_wheel_joint',
-       'JointState name of the left wheel joint (source joint_states)'),
-    _p('odometry.right_wheel_joint', 'odometry', 'right_wheel_joint',
-       'JointState name of the right wheel joint (source joint_states)'),
-    _p('odometry.reliability', 'node', 'odometry_reliability',
-       "QoS reliability of the odometry subscription: 'auto' (reliable; best effort once a "
-       "best-effort publisher appears), 'reliable' or 'best_effort'",
-       choices=('auto', 'reliable', 'best_effort')),
-    _p('odometry.max_gap', 'odometry', 'max_gap_s',
-       'odometry messages farther apart are a gap; intervals spanning it are dropped', 's',
-       0.001, 10.0),
-    _p('odometry.max_gap_periods', 'odometry', 'max_gap_periods',
-       'and farther apart than this many of the stream median periods (a steady slow stream '
-       'is not all gaps)', 'periods', 1.0, 100.0),
-    _p('odometry.max_period', 'odometry', 'max_period_s',
-       'odometry whose median period is longer is refused (scans dropped, counted and '
-       'warned about): its wheel speeds cannot be interpolated', 's', 0.01, 10.0),
-    _p('odometry.max_wheel_speed', 'odometry', 'max_wheel_speed_mps',
-       'an odometry message whose wheels would have moved faster since the last one (over at '
-       'least 0.1 s) is a glitch: dropped and counted (odometry_jump); '
-       'input.time_jump_messages in a row restart the odometry there (odometry_restart)',
-       'm/s', 0.1, 1000.0),
-    _p('odometry.max_wait', 'odometry', 'max_wait_s',
-       'a scan waits this long (data time) for odometry covering its sweep', 's', 0.0, 60.0),
-    _p('odometry.buffer', 'odometry', 'buffer_s', 'odometry kept in memory', 's', 1.0, 600.0),
-    _p('odometry.merge_tolerance', 'odometry', 'merge_tolerance_rad',
-       'odometry intervals of nearly equal wheel-speed ratio merge into one sub-step', 'rad',
-       0.0, 0.5),
-    _p('keyframes.min_translation', 'keyframes', 'min_translation_m',
-       'travel since the last keyframe that makes a new one', 'm', 0.01, 5.0),
-    _p('keyframes.min_rotation', 'keyframes', 'min_rotation_rad',
-       'rotation since the last keyframe that makes a new one', 'rad', 0.01, 3.0),
-    _p('keyframes.max_interval', 'keyframes', 'max_interval_s',
-       'a keyframe at the latest after this time, if the robot moved', 's', 0.05, 60.0),
-    _p('keyframes.stationary_wheel_rotation', 'keyframes', 'stationary_wheel_rad',
-       'below this wheel rotation within max_interval the robot is stationary', 'rad', 0.0, 10.0),
-    _p('estimator.update_period', 'node', 'update_period_s',
-       're-estimate after this much data time', 's', 0.1, 3600.0),
-    _p('estimator.update_min_growth', 'node', 'update_min_growth',
-       'and once the samples grew by this fraction since the last estimate (the bag command: '
-       f'at least {BAG_UPDATE_MIN_GROWTH:g})', '', 0.0, 1.0),
-    _p('estimator.max_samples', 'node', 'max_samples',
-       'motion samples kept (oldest dropped first)', 'samples', 10, 1000000),
-    _p('estimator.outlier_iterations', 'estimator', 'outlier_iterations',
-       'outlier rejection rounds', 'rounds', 0, 20),
-    _p('estimator.outlier_fraction', 'estimator', 'outlier_fraction',
-       'fraction of the inliers dropped per round, by largest chi2', '', 0.0, 0.49),
-    _p('estimator.min_samples', 'estimator', 'min_samples',
-       'fewest samples for an estimate', 'samples', 3, 100000),
-    _p('estimator.use_scan_covariance', 'node', 'use_scan_covariance',
-       'use PL-ICP covariances instead of estimating the noise from residuals'),
-    _p('estimator.refine_on_save', 'node', 'refine_on_save',
-       'maximum-likelihood refinement for the estimate ~/save writes'),
-    _p('estimator.matching_floor.translation', 'estimator', 'matching_floor_translation_m',
-       "prior 1 sigma of a scan-matching bias that every sample's laser motion shares, along "
-       'its x and y: its effect on the estimate is added to the covariance (a common bias does '
-       'not average out; 0: none)', 'm', 0.0, 0.01),
-    _p('estimator.matching_floor.rotation', 'estimator', 'matching_floor_rotation_rad',
-       '... of its rotation', 'rad', 0.0, 0.01),
-    _p('estimator.matching_floor.translation_fraction', 'estimator',
-       'matching_floor_translation_fraction',
-       "... in proportion to each sample's translation, a scale and a turn of it, each", '',
-       0.0, 0.1),
-    _p('estimator.matching_floor.rotation_fraction', 'estimator',
-       'matching_floor_rotation_fraction',
-       "... in proportion to each sample's rotation", '', 0.0, 0.1),
-    _p('estimator.matching_floor.translation_per_rotation', 'estimator',
-       'matching_floor_translation_per_rotation_m_rad',
-       "... of its x and y in proportion to each sample's rotation", 'm/rad', 0.0, 0.01),
-    _p('icp.max_correspondence_dist', 'icp', 'max_correspondence_dist_m',
-       'largest point-to-line distance of a correspondence', 'm', 0.001, 5.0),
-    _p('icp.max_iterations', 'icp', 'max_iterations', 'PL-ICP iterations before giving up',
-       'iterations', 1, 1000),
-    _p('icp.range_noise_std', 'icp', 'range_noise_std_m',
-       "the laser's range noise (1 sigma): line fits with more residual are bent (corners)",
-       'm', 0.0001, 1.0),
-    _p('scan.deskew', 'node', 'deskew', 'motion-compensate scans with odometry over the sweep'),
-    _p('scan.upside_down', 'node', 'upside_down',
-       'the laser is mounted upside down (roll pi, beams sweep clockwise seen from above): '
-       'scans are mirrored, the outputs add roll pi'),
-    _p('scan.min_range', 'scan', 'min_range_m',
-       'readings below max(range_min, this) are dropped', 'm', 0.0, 1000.0),
-    _p('scan.max_range', 'scan', 'max_range_m',
-       'readings above min(range_max, this) are dropped', 'm', 0.0, float('inf')),
-    _p('input.time_jump_messages', 'input', 'time_jump_messages',
-       'consecutive messages stamped before the last one (a bag looping), or far after it '
-       '(max(10 s, 100 periods): a clock step), that make a time jump; fewer are rejected on '
-       'their own', 'messages', 1, 1000),
-    _p('input.max_sweep', 'input', 'max_sweep_s',
-       'scans whose beams span more time than this are rejected (wrong timing fields)', 's',
-       0.0, 10.0),
-    _p('input.max_scan_lead', 'input', 'max_scan_lead_s',
-       'scans stamped more than this after the newest odometry are rejected (another clock)',
-       's', 0.0, 3600.0),
-    _p('input.max_beams', 'input', 'max_beams', 'scans with more beams are rejected', 'beams',
-       2, 10000000),
-    _p('input.min_angle_increment', 'input', 'min_angle_increment_rad',
-       'scans with a finer angle increment are rejected (broken geometry)', 'rad', 0.0, 0.1),
-    _p('input.quaternion_norm_tolerance', 'input', 'quaternion_norm_tolerance',
-       'odometry quaternions whose norm differs from 1 by more are rejected', '', 0.0, 1.0),
-    _p('time_offset.estimate', 'time_offset', 'estimate',
-       'estimate the laser-odometry time offset (laser stamp minus capture time) with the '
-       'six parameters'),
-    _p('time_offset.initial', 'time_offset', 'initial_s',
-       'time offset assumed until estimated (or for good with estimation off)', 's', -1.0, 1.0),
-    _p('time_offset.max', 'time_offset', 'max_s',
-       'the time offset is searched within +/- this; odometry is kept this long around each '
-       'keyframe; an estimate at its end is refused', 's', 0.0, 1.0),
-    _p('time_offset.max_std_inflation', 'time_offset', 'max_std_inflation',
-       'the time offset is determined once estimating it inflates no parameter sigma by more '
-       'than this fraction over a known offset', '', 0.0, 10.0),
-    _p('time_offset.drift_blocks', 'time_offset', 'drift_blocks',
-       'the final estimate checks the time offset on this many consecutive blocks of the '
-       'drive (below 2: never)', 'blocks', 0, 100),
-    _p('time_offset.drift_probability', 'time_offset', 'drift_probability',
-       'the blocks say the time offset drifts when their chi2 is beyond this quantile', '',
-       0.5, 0.999999),
-    _p('input.timeout', 'node', 'input_timeout_s',
-       'a needed input silent this long (wall time) is reported missing, with its topic, '
-       'publishers and what to set', 's', 0.5, 3600.0),
-    _p('base_frame', 'node', 'base_frame', 'robot base frame; Odometry child_frame_id'),
-    _p('laser_frame', 'node', 'laser_frame', "expected LaserScan frame_id ('' accepts any)"),
-    _p('executor', 'node', 'executor',
-       "rclpy executor of ros2 run: 'events' (EventsExecutor, far less CPU per message) or "
-       "'single' (SingleThreadedExecutor)", choices=('events', 'single')),
-    _p('worker.queue_size', 'node', 'queue_size',
-       'keyframes waiting for the ICP worker; more are dropped and counted', 'keyframes', 1, 10000),
-    _p('output.directory', 'node', 'output_directory',
-       "~/save writes into this directory; '' is $ROS_HOME/odom_laser_calib/<namespace>/<node "
-       "name> ($ROS_HOME defaults to ~/.ros)"),
-    _p('output.save_implausible', 'node', 'save_implausible',
-       '~/save writes a result that fails the plausibility gate (the diagnostics say why)'),
-    _p('convergence.target_std.wheel_radius', 'convergence', 'wheel_radius_std_m',
-       'converged once the 1 sigma of each wheel radius is below this', 'm', 1e-7, 1.0),
-    _p('convergence.target_std.wheel_base', 'convergence', 'wheel_base_std_m',
-       'converged once the 1 sigma of the wheel base is below this', 'm', 1e-7, 1.0),
-    _p('convergence.target_std.laser_position', 'convergence', 'laser_position_std_m',
-       'converged once the 1 sigma of the laser x and of its y are below this', 'm', 1e-7, 1.0),
-    _p('convergence.target_std.laser_yaw', 'convergence', 'laser_yaw_std_rad',
-       'converged once the 1 sigma of the laser yaw is below this', 'rad', 1e-7, 1.0),
-    _p('convergence.min_samples', 'convergence', 'min_samples',
-       'and once the estimate uses at least this many samples', 'samples', 10, 1000000),
-    _p('convergence.auto_save', 'convergence', 'auto_save',
-       'call ~/save by itself once the estimate has converged (and is plausible)'),
-    _p('paths.frame', 'node', 'paths_frame',
-       "frame of the ~/paths/* messages; '' is the odometry frame (the Odometry header.frame_id, "
-       "'odom' with joint states)"),
-    _p('tf.publish_calibrated', 'node', 'publish_calibrated_tf',
-       'publish a static transform base_frame -> <laser_frame>_calibrated with the estimate '
-       '(needs tf2_msgs)'),
-    _p('initial.laser_x', 'node', 'initial_laser_x_m',
-       'laser x guess for ICP predictions until the first estimate', 'm', -100.0, 100.0),
-    _p('initial.laser_y', 'node', 'initial_laser_y_m',
-       'laser y guess for ICP predictions until the first estimate', 'm', -100.0, 100.0),
-    _p('initial.laser_yaw', 'node', 'initial_laser_yaw_rad',
-       'laser yaw guess for ICP predictions until the first estimate', 'rad', -3.1416, 3.1416),
-)
-
-#: The drift monitor's parameters (``monitor_node``), besides :data:`MONITOR_INPUT_PARAMETERS`.
-MONITOR_PARAMETERS: tuple[ParamSpec, ...] = (
-    _p('monitor.reference', MONITOR_SECTION, 'reference',
-       'the calibration.yaml (or its directory) to compare with: a ~/save or bag result'),
-    _p('monitor.block', MONITOR_SECTION, 'block_s', 'data time of driving per test block',
-       's', 5.0, 3600.0),
-    _p('monitor.min_block_samples', MONITOR_SECTION, 'min_block_samples',
-       'a block closes only with at least this many samples', 'samples', 3, 100000),
-    _p('monitor.window', MONITOR_SECTION, 'window_s',
-       'the drift estimate covers this much driving, or the time since a change', 's',
-       60.0, 604800.0),
-    _p('monitor.history_blocks', MONITOR_SECTION, 'history_blocks',
-       'test blocks kept in memory (change time, accepted estimate)', 'blocks', 10, 1000000),
-    _p('monitor.false_alarms_per_hour', MONITOR_SECTION, 'false_alarms_per_hour',
-       'design rate of false alarms, all parameters together', '1/h', 1e-6, 10.0),
-    _p('monitor.detect.wheel_radius', MONITOR_SECTION, 'detect_radius_fraction',
-       'change of a wheel radius the test is tuned to, relative to the reference', '',
-       1e-4, 0.5),
-    _p('monitor.detect.wheel_base', MONITOR_SECTION, 'detect_base_fraction',
-       'change of the wheel base the test is tuned to, relative to the reference', '',
-       1e-4, 0.5),
-    _p('monitor.detect.laser_position', MONITOR_SECTION, 'detect_position_m',
-       'change of the laser x or y the test is tuned to', 'm', 1e-4, 1.0),
-    _p('monitor.detect.laser_yaw', MONITOR_SECTION, 'detect_yaw_rad',
-       'change of the laser yaw the test is tuned to', 'rad', 1e-5, 1.0),
-    _p('monitor.error_factor', MONITOR_SECTION, 'error_factor',
-       'a change this many times its design size is an ERROR (below: WARN)', '', 1.0, 1000.0),
-    _p('monitor.outlier_quantile', MONITOR_SECTION, 'outlier_quantile',
-       'samples beyond this chi2 (3 dof) quantile at their block\'s own fit are left out '
-       '(wheel slip, bad matches)', '', 0.9, 0.999999),
-    _p('monitor.max_outlier_fraction', MONITOR_SECTION, 'max_outlier_fraction',
-       'more outliers than this over the window: the reference does not fit (ERROR)', '',
-       0.05, 1.0),
-    _p('monitor.output_directory', MONITOR_SECTION, 'output_directory',
-       "where ~/accept writes the new calibration set (a new <save id>/ directory); '' is "
-       "the reference's directory"),
-)
-#: Sections and names of :data:`PARAMETERS` the calibration alone uses (solver, gate,
-#: convergence, saving, the time-offset estimate, the initial guess, paths and tf).
-_CALIBRATION_ONLY_SECTIONS = frozenset({'estimator', 'plausibility', 'time_offset',
-                                        'convergence'})
-_CALIBRATION_ONLY_PREFIXES = ('estimator.', 'output.', 'convergence.', 'time_offset.',
-                              'initial.', 'paths.', 'tf.')
-#: The inputs' parameters the monitor node declares, as the calibration node has them.
-def _monitor_input(spec: ParamSpec) -> ParamSpec:
-    """``spec`` as the monitor node declares it: ``keyframes.*`` default to
-    :data:`~odom_laser_calib.config.MONITOR_KEYFRAMES`."""
-    if spec.section != 'keyframes':
-        return spec
-    return dataclasses.replace(spec, default=getattr(MONITOR_KEYFRAMES, spec.field))
-
-
+#: The inputs' parameters the monitor node declares; its ``keyframes.*`` default to
+#: :data:`~odom_laser_calib.config.MONITOR_KEYFRAMES`.
 MONITOR_INPUT_PARAMETERS: tuple[ParamSpec, ...] = tuple(
-    _monitor_input(p) for p in PARAMETERS if p.section not in _CALIBRATION_ONLY_SECTIONS
-    and not p.name.startswith(_CALIBRATION_ONLY_PREFIXES))
-
-
+    spec for section in MONITOR_INPUT_SECTIONS for spec in section_parameters(
+        section, MONITOR_KEYFRAMES if section == 'keyframes' else SECTIONS[section]()))
 #: The calibration node's own parameters: a params file shared by both nodes may hold them;
 #: the monitor (node and command) accepts and ignores them.
 CALIBRATION_ONLY_PARAMETERS: tuple[ParamSpec, ...] = tuple(
-    p for p in PARAMETERS if p.name not in {m.name for m in MONITOR_INPUT_PARAMETERS})
+    p for p in PARAMETERS if p.section not in MONITOR_INPUT_SECTIONS)
 
 
 def build_monitor_configs(values: Mapping[str, Any]) -> tuple[dict[str, Any], MonitorConfig]:

@@ -10,7 +10,14 @@ import math
 import pytest
 
 from odom_laser_calib.io.params_file import ParamsFileError, parse_params
-from odom_laser_calib.parameters import PARAMETERS, ParamSpec, build_configs
+from odom_laser_calib.parameters import (
+    CALIBRATION_ONLY_PARAMETERS,
+    MONITOR_INPUT_PARAMETERS,
+    MONITOR_PARAMETERS,
+    PARAMETERS,
+    ParamSpec,
+    build_configs,
+)
 from odom_laser_calib.sim.config import SIM_PARAMETERS, SimConfig
 
 
@@ -51,6 +58,20 @@ def test_build_configs_of_nothing_is_every_default():
     configs = build_configs({})
     for spec in PARAMETERS:
         assert getattr(configs[spec.section], spec.field) == spec.default, spec.name
+
+
+def test_a_parameters_ros_prefix_is_its_config_section():
+    for spec in PARAMETERS + MONITOR_PARAMETERS:
+        prefix, dot, _ = spec.name.partition('.')
+        assert (prefix if dot else 'node') == spec.section, spec.name
+
+
+def test_the_monitor_leaves_out_the_solver_the_saves_and_the_outputs():
+    assert {p.section for p in CALIBRATION_ONLY_PARAMETERS} == {
+        'estimator', 'time_offset', 'output', 'convergence', 'paths', 'tf', 'initial'}
+    assert {p.name for p in MONITOR_INPUT_PARAMETERS}.isdisjoint(
+        p.name for p in CALIBRATION_ONLY_PARAMETERS)
+    assert len(MONITOR_INPUT_PARAMETERS) + len(CALIBRATION_ONLY_PARAMETERS) == len(PARAMETERS)
 
 
 # -- the params-file reader ----------------------------------------------------------------

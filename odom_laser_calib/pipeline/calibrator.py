@@ -102,27 +102,27 @@ class Calibrator:
                  on_sample: Callable[[MotionSample], None] | None = None) -> None:
         configs = build_configs({}) if configs is None else configs
         odo, node = configs['odometry'], configs['node']
-        self.odometry_config, self.node_config = odo, node
+        self.configs, self.odometry_config, self.node_config = configs, odo, node
         self.input_config, self.plausibility_config = configs['input'], configs['plausibility']
-        self.estimator_config = configs['estimator']
+        self.estimator_config = est = configs['estimator']
         self._keyframe_config, self._log = configs['keyframes'], log
         self.time_offset_config = offset = configs['time_offset']
         grid = edge_grid(offset)
         self._margin_s = 0.0 if grid is None else grid.half_width_s
         self.frontend = self._new_frontend()
         initial = np.array([odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
-                            odo.nominal_wheel_base_m, node.initial_laser_x_m,
-                            node.initial_laser_y_m, node.initial_laser_yaw_rad]) \
+                            odo.nominal_wheel_base_m, configs['initial'].laser_x_m,
+                            configs['initial'].laser_y_m, configs['initial'].laser_yaw_rad]) \
             if initial_params is None else np.asarray(initial_params, dtype=float)
         collector = SampleCollector(scan_config=configs['scan'], icp_config=configs['icp'],
-                                    max_samples=node.max_samples, deskew=node.deskew,
-                                    use_scan_covariance=node.use_scan_covariance,
+                                    max_samples=est.max_samples, deskew=configs['scan'].deskew,
+                                    use_scan_covariance=est.use_scan_covariance,
                                     edge_grid=grid)
         self.worker = CalibrationWorker(collector, self.estimator_config, time_offset=offset,
-                                        queue_size=node.queue_size,
-                                        update_period_s=node.update_period_s
+                                        queue_size=configs['worker'].queue_size,
+                                        update_period_s=est.update_period_s
                                         if periodic_estimates else math.inf,
-                                        update_min_growth=node.update_min_growth,
+                                        update_min_growth=est.update_min_growth,
                                         initial_params=initial, plausibility=self.plausibility,
                                         on_sample=on_sample, log=log)
         self._threaded = threaded
@@ -233,7 +233,7 @@ class Calibrator:
         if self.frozen:
             self.ignored['scans_while_frozen'] += 1
             return
-        if self.node_config.upside_down:
+        if self.configs['scan'].upside_down:
             scan = mirrored_scan(scan)
         self._submit(self.frontend.add_scan(scan))
 
@@ -293,15 +293,16 @@ class Calibrator:
 
     def context(self, *, source: str) -> CalibrationContext:
         """What the files record besides the result (see :func:`outputs.save_outputs`)."""
-        odo, node = self.odometry_config, self.node_config
+        odo, node, guess = self.odometry_config, self.node_config, self.configs['initial']
         return CalibrationContext(
             nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
             nominal_wheel_base_m=odo.nominal_wheel_base_m, base_frame=node.base_frame,
             laser_frame=self.laser_frame, samples_rejected=self.rejected_intervals(),
-            source=source, initial_laser_pose=(node.initial_laser_x_m, node.initial_laser_y_m,
-                                               node.initial_laser_yaw_rad),
-            upside_down=node.upside_down,
-            settings=(dataclasses.replace(self.estimator_config, refine=node.refine_on_save),
+            source=source, initial_laser_pose=(guess.laser_x_m, guess.laser_y_m,
+                                               guess.laser_yaw_rad),
+            upside_down=self.configs['scan'].upside_down,
+            settings=(dataclasses.replace(self.estimator_config,
+                                          refine=self.estimator_config.refine_on_save),
                       self.time_offset_config))
 
     def plausibility(self, result: CalibrationResult) -> Plausibility:
@@ -321,7 +322,7 @@ class Calibrator:
         """The estimate on all samples so far; ``refine`` defaults to
         ``estimator.refine_on_save``. Raises CalibrationError (DegenerateDataError says what
         to drive). Check :meth:`plausibility` before trusting it."""
-        refine = self.node_config.refine_on_save if refine is None else refine
+        refine = self.estimator_config.refine_on_save if refine is None else refine
         return self.final_estimate(self.samples(), refine=refine)
 
     def final_estimate(self, samples: list[MotionSample], *, refine: bool) -> CalibrationResult:

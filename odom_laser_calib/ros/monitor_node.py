@@ -89,7 +89,7 @@ class MonitorNode(Node):
                                       hint='monitor_node --help lists them all')
         configs, monitor = build_monitor_configs(self._params.values)
         reference, document = load_reference(monitor.reference)
-        self._odom_cfg, self._node_cfg = configs['odometry'], configs['node']
+        self._odom_cfg = configs['odometry']
         self._session = MonitorSession(configs, monitor, reference, document, threaded=True,
                                        log=self._log)
         try:
@@ -105,8 +105,8 @@ class MonitorNode(Node):
         self._scan_sub = self.create_subscription(LaserScan, 'scan', self._on_scan_bytes, SCAN_QOS,
                                                   raw=True, callback_group=self._inputs_group)
         self._inputs = InputMonitor(
-            self, source=self._odom_cfg.source, mode=self._node_cfg.odometry_reliability,
-            timeout_s=self._node_cfg.input_timeout_s, subscribe_odometry=self._subscribe_odometry,
+            self, source=self._odom_cfg.source, mode=self._odom_cfg.reliability,
+            timeout_s=configs['input'].timeout_s, subscribe_odometry=self._subscribe_odometry,
             scan_topic=lambda: self._scan_sub.topic_name,
             received=self._session.received_counts)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)

@@ -63,9 +63,9 @@ class CalibrationNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self)
         cfg = build_configs(self._params.values)
-        self._odom_cfg, self._node_cfg = cfg['odometry'], cfg['node']
+        self._odom_cfg, self._cfg = cfg['odometry'], cfg
         self._session = LiveSession(cfg, log=self._log)
-        self._results = ResultPublisher(self, self._odom_cfg, self._node_cfg,
+        self._results = ResultPublisher(self, cfg,
                                         set_results=self._params.set_results,
                                         laser_frame=lambda: self._session.laser_frame)
         self._published_sequence = -1
@@ -79,8 +79,8 @@ class CalibrationNode(Node):
         self._scan_sub = self.create_subscription(LaserScan, 'scan', self._on_scan_bytes, SCAN_QOS,
                                                   raw=True, callback_group=self._inputs_group)
         self._inputs = InputMonitor(
-            self, source=self._odom_cfg.source, mode=self._node_cfg.odometry_reliability,
-            timeout_s=self._node_cfg.input_timeout_s, subscribe_odometry=self._subscribe_odometry,
+            self, source=self._odom_cfg.source, mode=self._odom_cfg.reliability,
+            timeout_s=cfg['input'].timeout_s, subscribe_odometry=self._subscribe_odometry,
             scan_topic=lambda: self._scan_sub.topic_name,
             received=self._session.received_counts)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -207,7 +207,7 @@ class CalibrationNode(Node):
         return build_configs(values)['convergence']
 
     def _paths_frame(self) -> str:
-        return self._node_cfg.paths_frame or self._odom_frame or DEFAULT_ODOMETRY_FRAME
+        return self._cfg['paths'].frame or self._odom_frame or DEFAULT_ODOMETRY_FRAME
 
     # -- services --------------------------------------------------------------------------
     def _on_freeze(self, request: SetBool.Request, response: SetBool.Response
@@ -246,7 +246,7 @@ class CalibrationNode(Node):
         fqn = self.get_fully_qualified_name()
         request = SaveRequest(
             directory=self.output_directory(), name=fqn, source=f'{fqn} ~/save',
-            refine=self._node_cfg.refine_on_save,
+            refine=self._cfg['estimator'].refine_on_save,
             save_implausible=bool(self.get_parameter('output.save_implausible').value))
 
         def published(saved: LiveSaveResult) -> None:

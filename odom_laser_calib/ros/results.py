@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 from geometry_msgs.msg import PoseWithCovarianceStamped
@@ -18,7 +18,6 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan, PointCloud2
 from std_msgs.msg import Float64MultiArray
 
-from odom_laser_calib.config import NodeConfig, OdometryConfig
 from odom_laser_calib.core import se2
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
@@ -51,14 +50,15 @@ class ResultPublisher:
     result parameters (:meth:`NodeParameters.set_results`); ``laser_frame`` names the laser
     frame the calibrated transform is of."""
 
-    def __init__(self, node: Node, odometry: OdometryConfig, config: NodeConfig, *,
+    def __init__(self, node: Node, configs: Mapping[str, Any], *,
                  set_results: Callable[[list[Parameter]], None],
                  laser_frame: Callable[[], str]) -> None:
-        self._node, self._odom_cfg, self._cfg = node, odometry, config
+        self._node, self._odom_cfg, self._cfg = node, configs['odometry'], configs['node']
+        self._initial, self._upside_down = configs['initial'], configs['scan'].upside_down
         self._set_results, self._laser_frame = set_results, laser_frame
         self._lock = threading.Lock()
         self.generation = 0  # how many clear() calls so far
-        self._tf = tf_static_publisher(node, LATCHED) if config.publish_calibrated_tf \
+        self._tf = tf_static_publisher(node, LATCHED) if configs['tf'].publish_calibrated \
             else None
         self._calibration_pub = node.create_publisher(Float64MultiArray, '~/calibration',
                                                       LATCHED)
@@ -76,7 +76,7 @@ class ResultPublisher:
         """An estimate on the latched topics, /tf_static and the result parameters; not if
         a :meth:`clear` came since ``generation`` (the :attr:`generation` read before the
         estimate was: a reset in another thread must not be undone by an old estimate)."""
-        upside_down = self._cfg.upside_down
+        upside_down = self._upside_down
         with self._lock:
             if generation is not None and generation != self.generation:
                 return
@@ -142,10 +142,10 @@ class ResultPublisher:
         if not samples:
             return
         self._paths_key, self._paths_published_s = key, time.monotonic()
-        odo, cfg = self._odom_cfg, self._cfg
+        odo, guess = self._odom_cfg, self._initial
         before = (odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
-                  odo.nominal_wheel_base_m, cfg.initial_laser_x_m, cfg.initial_laser_y_m,
-                  cfg.initial_laser_yaw_rad)
+                  odo.nominal_wheel_base_m, guess.laser_x_m, guess.laser_y_m,
+                  guess.laser_yaw_rad)
         paths = laser_paths(MotionSamples.pack(samples, validate=False), before_params=before,
                             after_params=None if result is None else result.estimate.params,
                             inlier_mask=None if result is None else result.inlier_mask,
@@ -166,7 +166,7 @@ class ResultPublisher:
             return
         self._cloud_scan = scan
         data = laser_scan_to_data(scan)
-        if self._cfg.upside_down:
+        if self._upside_down:
             data = mirrored_scan(data)
         points = se2.transform_points(result.estimate.params[3:6], scan_points_m(data))
         self._cloud_pub.publish(cloud_message(points, frame_id=self._cfg.base_frame,

@@ -124,9 +124,9 @@ def bag_configs(configs: dict[str, Any], *,
     """``configs`` as a bag is calibrated with: re-estimating once the samples grew by
     ``update_min_growth`` or ``estimator.update_min_growth``, whichever is larger (see
     :data:`~odom_laser_calib.config.BAG_UPDATE_MIN_GROWTH`)."""
-    node = configs['node']
-    growth = max(node.update_min_growth, update_min_growth)
-    return {**configs, 'node': replace(node, update_min_growth=growth)}
+    estimator = configs['estimator']
+    growth = max(estimator.update_min_growth, update_min_growth)
+    return {**configs, 'estimator': replace(estimator, update_min_growth=growth)}
 
 
 def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
@@ -151,12 +151,12 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
                             threaded=False, log=log)
     feed = feed_bag(p, calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
                  joint_states_topic=joint_states_topic, progress=progress)
-    node = calibrator.node_config
     t0 = time.perf_counter()
     samples = calibrator.worker.samples()
     losses = explain_losses(calibrator.all_counts(), scans_received=calibrator.received['scan'])
     try:
-        result = calibrator.final_estimate(samples, refine=node.refine_on_save).recorded()
+        result = calibrator.final_estimate(
+            samples, refine=calibrator.estimator_config.refine_on_save).recorded()
     except TooFewSamplesError as exc:
         if losses.driving_helps:
             exc.add_note(_summary(feed, calibrator))

@@ -125,7 +125,7 @@ class LiveSession:
     @property
     def queue_capacity(self) -> int:
         """Keyframes the ICP queue holds."""
-        return self._calibrator.node_config.queue_size
+        return self._calibrator.configs['worker'].queue_size
 
     def received(self, stream: str | None = None) -> int:
         """Messages received on ``stream`` ('odometry', 'joint_states', 'scan'), or on all."""
@@ -183,12 +183,12 @@ class LiveSession:
         epoch, seen, advice = self._mounting
         if epoch == self.epoch and seen == len(samples):
             return advice, False
-        odo, node = self._calibrator.odometry_config, self._calibrator.node_config
+        odo, scan = self._calibrator.odometry_config, self._calibrator.configs['scan']
         signs = rotation_signs(MotionSamples.pack(samples, validate=False),
                                wheel_radius_m=odo.nominal_wheel_radius_m,
                                wheel_base_m=odo.nominal_wheel_base_m) if samples else None
         new = '' if signs is None else upside_down_advice(
-            signs, upside_down=node.upside_down, source=odo.source)
+            signs, upside_down=scan.upside_down, source=odo.source)
         self._mounting = (self.epoch, len(samples), new)
         return new, bool(new) and (new != advice or epoch != self.epoch)
 

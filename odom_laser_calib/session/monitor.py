@@ -41,7 +41,7 @@ def monitor_configs(configs: dict[str, Any], reference: Reference,
     rotations with them, so they must be those the reference was calibrated with)."""
     offset = dataclasses.replace(configs['time_offset'], estimate=False,
                                  initial_s=reference.time_offset_s)
-    node = dataclasses.replace(configs['node'], max_samples=MONITOR_MAX_SAMPLES)
+    estimator = dataclasses.replace(configs['estimator'], max_samples=MONITOR_MAX_SAMPLES)
     odometry = configs['odometry']
     nominal = (reference_doc or {}).get('nominal')
     if isinstance(nominal, Mapping):
@@ -50,7 +50,7 @@ def monitor_configs(configs: dict[str, Any], reference: Reference,
                 radius > 0 and base > 0:
             odometry = dataclasses.replace(odometry, nominal_wheel_radius_m=float(radius),
                                            nominal_wheel_base_m=float(base))
-    return {**configs, 'time_offset': offset, 'node': node, 'odometry': odometry}
+    return {**configs, 'time_offset': offset, 'estimator': estimator, 'odometry': odometry}
 
 
 @dataclass(frozen=True)

@@ -100,7 +100,7 @@ class _Progress:
 
     def __init__(self, session) -> None:
         self._session = session
-        self.queue_capacity = session.calibrator.node_config.queue_size
+        self.queue_capacity = session.calibrator.configs['worker'].queue_size
 
     def received(self) -> int:
         return sum(self._session.received_counts().values())
