@@ -48,13 +48,13 @@
     input.max_beams: 100000  # scans with more beams are rejected [beams]
     input.min_angle_increment: 0.0001  # scans with a finer angle increment are rejected (broken geometry) [rad]
     input.quaternion_norm_tolerance: 0.01  # odometry quaternions whose norm differs from 1 by more are rejected
+    input.timeout: 5.0  # a needed input silent this long (wall time) is reported missing, with its topic, publishers and what to set [s]
     time_offset.estimate: true  # estimate the laser-odometry time offset (laser stamp minus capture time) with the six parameters
     time_offset.initial: 0.0  # time offset assumed until estimated (or for good with estimation off) [s]
     time_offset.max: 0.3  # the time offset is searched within +/- this; odometry is kept this long around each keyframe; an estimate at its end is refused [s]
     time_offset.max_std_inflation: 0.05  # the time offset is determined once estimating it inflates no parameter sigma by more than this fraction over a known offset
     time_offset.drift_blocks: 4  # the final estimate checks the time offset on this many consecutive blocks of the drive (below 2: never) [blocks]
     time_offset.drift_probability: 0.999  # the blocks say the time offset drifts when their chi2 is beyond this quantile
-    input.timeout: 5.0  # a needed input silent this long (wall time) is reported missing, with its topic, publishers and what to set [s]
     base_frame: 'base_link'  # robot base frame; Odometry child_frame_id
     laser_frame: ''  # expected LaserScan frame_id ('' accepts any)
     executor: 'events'  # rclpy executor of ros2 run: 'events' (EventsExecutor, far less CPU per message) or 'single' (SingleThreadedExecutor)
