@@ -26,3 +26,14 @@ def installed_executable(name: str) -> Path | None:
         if path.is_file() and os.access(path, os.X_OK):
             return path
     return None
+
+
+def param_docs():
+    """scripts/gen_param_docs.py, which writes the parameter tables and params files, as a
+    module."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location('gen_param_docs',
+                                                  ROOT / 'scripts' / 'gen_param_docs.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

@@ -16,7 +16,8 @@ SIGMA_TOL = 4.0
 
 def _readme_example() -> str:
     readme = (ROOT / 'README.md').read_text()
-    section = readme[readme.index('## Python API'):readme.index('## Layout')]
+    section = readme[readme.index('## Python API'):]
+    section = section[:section.index('\n## ', 1)]
     return re.search(r'```python\n(.*?)```', section, re.S).group(1)
 
 

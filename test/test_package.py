@@ -7,7 +7,7 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
-from repo import ROOT, ROS_FACING, ROS_PACKAGES
+from repo import ROOT, ROS_FACING, ROS_PACKAGES, param_docs
 
 PACKAGE = ROOT / 'odom_laser_calib'
 #: Layers, lowest first: a module may import its own layer and the ones before it, never one
@@ -174,45 +174,39 @@ def test_setup_cfg_installs_scripts_where_ros2_run_finds_them():
     assert (ROOT / 'resource' / 'odom_laser_calib').is_file()
 
 
-def test_every_parameter_is_documented_in_the_readme_and_the_params_file():
+def test_the_parameter_docs_and_params_files_are_what_the_generator_writes():
+    """README.md's and doc/parameters.md's tables and config/*.yaml, from the one description
+    of each parameter (scripts/gen_param_docs.py write; doc/simulator.md's table needs rclpy:
+    test/sim/test_sim_node.py)."""
+    docs = param_docs()
+    names = tuple(n for n in (*docs.BLOCKS, *docs.FILES) if n != 'sim')
+    for path, text in docs.expected(names).items():
+        assert (ROOT / path).read_text() == text, \
+            f'{path} is not what scripts/gen_param_docs.py writes: run it with "write"'
+
+
+def test_the_params_files_read_back_as_every_default():
     import math
 
     import yaml
 
-    from odom_laser_calib.parameters import PARAMETERS, RESULT_PARAMETERS
+    from odom_laser_calib.parameters import (
+        MONITOR_INPUT_PARAMETERS,
+        MONITOR_PARAMETERS,
+        PARAMETERS,
+    )
 
-    readme = (ROOT / 'README.md').read_text()
-    params = yaml.safe_load((ROOT / 'config' / 'calibration.yaml').read_text())
-    values = params['/**']['ros__parameters']
-    assert set(values) == {p.name for p in PARAMETERS}
-    for p in PARAMETERS:
-        row = next((line for line in readme.splitlines() if line.startswith(f'| `{p.name}` |')),
-                   None)
-        assert row is not None, f'{p.name} missing from the README parameter table'
-        assert p.unit in row and p.description in row
-        default = values[p.name]
-        assert default == p.default or (isinstance(default, float) and math.isinf(default)
-                                        and math.isinf(p.default)), p.name
-    for name, _ in RESULT_PARAMETERS:
-        assert f'`{name}`' in readme
-
-
-def test_every_monitor_parameter_is_documented_in_the_readme_and_its_params_file():
-    import yaml
-
-    from odom_laser_calib.parameters import MONITOR_INPUT_PARAMETERS, MONITOR_PARAMETERS
-
-    params = yaml.safe_load((ROOT / 'config' / 'monitor.yaml').read_text())
-    values = params['/**']['ros__parameters']
-    specs = MONITOR_INPUT_PARAMETERS + MONITOR_PARAMETERS
-    assert values == {p.name: p.default for p in specs}
-    assert values['keyframes.min_translation'] == 0.5  # the monitor's own default
-    readme = (ROOT / 'README.md').read_text()
-    for p in MONITOR_PARAMETERS:
-        row = next((line for line in readme.splitlines() if line.startswith(f'| `{p.name}` |')),
-                   None)
-        assert row is not None, f'{p.name} missing from the README monitor parameter table'
-        assert f'| {p.unit} |' in row and p.description in row, row
+    for file, specs in (('calibration.yaml', PARAMETERS),
+                        ('monitor.yaml', MONITOR_INPUT_PARAMETERS + MONITOR_PARAMETERS)):
+        values = yaml.safe_load((ROOT / 'config' / file).read_text())['/**']['ros__parameters']
+        assert list(values) == [p.name for p in specs], file
+        for p in specs:
+            default = values[p.name]
+            assert type(default) is type(p.default), (file, p.name)
+            assert default == p.default or math.isinf(default) and math.isinf(p.default), \
+                (file, p.name)
+        if file == 'monitor.yaml':
+            assert values['keyframes.min_translation'] == 0.5  # the monitor's own default
 
 
 def test_launch_file_and_entry_points_are_installed():

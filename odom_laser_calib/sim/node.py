@@ -78,7 +78,7 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               2**63 - 1),
 )
 #: Where the unknown-name message sends a user for the valid names.
-PARAMETERS_HINT = 'The README section "Simulated robot" lists them all'
+PARAMETERS_HINT = 'doc/simulator.md lists them all'
 
 
 # --- messages ---

@@ -23,7 +23,7 @@ from rclpy.exceptions import InvalidParameterValueException  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from repo import ROOT, installed_executable
+from repo import ROOT, installed_executable, param_docs
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState, LaserScan  # noqa: E402
 
@@ -210,19 +210,11 @@ def test_an_int_is_taken_for_a_float_parameter(context):
         sim.destroy_node()
 
 
-def test_the_readme_documents_every_parameter_of_the_simulated_robot():
-    """The table in the README section "Simulated robot" is generated from the specs
-    (scripts/gen_param_docs.py readme)."""
-    from odom_laser_calib.sim.config import SIM_PARAMETERS
-    from odom_laser_calib.sim.node import NODE_PARAMETERS
-    readme = (ROOT / 'README.md').read_text()
-    section = readme[readme.index('## Simulated robot'):]
-    section = section[:section.index('\n## ', 1)]
-    for spec in NODE_PARAMETERS + SIM_PARAMETERS:
-        row = next((line for line in section.splitlines()
-                    if line.startswith(f'| `{spec.name}` |')), None)
-        assert row is not None, f'{spec.name} missing from the README (Simulated robot)'
-        assert f'| {spec.unit} |' in row and spec.description in row, spec.name
+def test_the_docs_table_of_the_simulated_robot_is_what_the_generator_writes():
+    """doc/simulator.md's table, from the specs (scripts/gen_param_docs.py write)."""
+    path, text = next(iter(param_docs().expected(('sim',)).items()))
+    assert (ROOT / path).read_text() == text, \
+        f'{path} is not what scripts/gen_param_docs.py writes: run it with "write"'
 
 
 def _simulated_robot_command() -> list[str]:
