@@ -265,7 +265,7 @@ class OdometryConfig:
         0.25, 'odometry.max_period', 'odometry whose median period is longer is refused (scans '
         'dropped, counted and warned about): its wheel speeds cannot be interpolated', 's',
         0.01, 10.0)
-    #: ``pipeline.odom_buffer.OdometryJumpFilter``: no differential-drive robot's wheel moves
+    #: ``pipeline.odom_input.OdometryJumpFilter``: no differential-drive robot's wheel moves
     #: at 36 km/h, while a pose 100 m off for one message implies 5 km/s.
     max_wheel_speed_mps: float = param(
         10.0, 'odometry.max_wheel_speed', 'an odometry message whose wheels would have moved '
@@ -298,7 +298,7 @@ class InputConfig:
     then odometry and the keyframe chain restart on the new timeline. Likewise forward: a
     stamp more than max(10 s, 100 of the stream's periods) after the last is rejected on its
     own, and ``time_jump_messages`` in a row are a jump forward (a clock step), not messages
-    lost (``pipeline.frontend.JUMP_AHEAD_MIN_S``).
+    lost (``pipeline.input_checks.JUMP_AHEAD_MIN_S``).
     """
 
     time_jump_messages: int = param(
