@@ -9,7 +9,6 @@ policy; the drift monitor has its own (the reference, never re-estimated:
 """
 from __future__ import annotations
 
-import math
 import threading
 from dataclasses import dataclass
 from typing import Callable, Protocol
@@ -38,23 +37,6 @@ class Prediction:
 
 
 @dataclass(frozen=True)
-class Outcome:
-    """A keyframe's outcome as the policy sees it: the sample it gave (or None), the samples
-    kept, the data stamp [ns] of its scan."""
-
-    sample: MotionSample | None
-    n_samples: int
-    stamp_ns: int
-
-
-class Gate(Protocol):
-    """The plausibility gate (:func:`~odom_laser_calib.core.plausibility.assess_plausibility`
-    with the nominal values)."""
-
-    def __call__(self, result: CalibrationResult) -> Plausibility: ...
-
-
-@dataclass(frozen=True)
 class EstimateState:
     """A consistent snapshot of the estimate. ``sequence`` increases with every
     *successful* estimate (and with a reset); ``error`` is the last estimator failure since
@@ -75,12 +57,11 @@ class Policy(Protocol):
 
     def state(self) -> EstimateState: ...
 
-    def wants_samples(self, outcome: Outcome) -> bool:
-        """Whether :meth:`after` needs all samples (an estimate is due)."""
-
-    def after(self, outcome: Outcome, samples: list[MotionSample]) -> float | None:
-        """After a keyframe (``samples``: all of them when :meth:`wants_samples`, else
-        empty); returns a δ [s] to settle the provisional keyframes at, or None."""
+    def after(self, sample: MotionSample | None, *, n_samples: int, stamp_ns: int,
+              samples: Callable[[], list[MotionSample]]) -> float | None:
+        """After a keyframe stamped ``stamp_ns`` that gave ``sample`` (or none), with
+        ``n_samples`` kept (``samples()`` copies them); returns a δ [s] to settle the
+        provisional keyframes at, or None."""
 
     def reset(self) -> None: ...
 
@@ -95,11 +76,11 @@ class LiveEstimate:
 
     def __init__(self, estimator: EstimatorConfig, time_offset: TimeOffsetConfig, *,
                  initial_params: NDArray[np.float64], update_period_s: float,
-                 update_min_growth: float, gate: Gate) -> None:
+                 update_min_growth: float,
+                 gate: Callable[[CalibrationResult], Plausibility]) -> None:
         self._estimator, self._time_offset = estimator, time_offset
         self._initial = np.asarray(initial_params, dtype=float)
-        self._update_period_ns = int(update_period_s * 1e9) if math.isfinite(update_period_s) \
-            else None
+        self._update_period_ns = int(update_period_s * 1e9)
         self._update_min_growth = update_min_growth
         self._gate = gate
         self._lock = threading.Lock()
@@ -141,24 +122,23 @@ class LiveEstimate:
                           provisional=self._time_offset.estimate and determined is None)
 
     # -- after each keyframe ---------------------------------------------------------------
-    def wants_samples(self, outcome: Outcome) -> bool:
-        """Due every update period of data time (data time going back, a bag looping, starts
-        the period again), once the samples grew enough; the period restarts then."""
-        stamp, last = outcome.stamp_ns, self._last_solve_ns
-        due = self._update_period_ns is not None and (
-            (last is None or stamp < last or stamp - last >= self._update_period_ns)
-            and outcome.n_samples - self._solved_n >= self._update_min_growth * self._solved_n)
-        if due:
-            self._last_solve_ns, self._solved_n = stamp, outcome.n_samples
-        return due
-
-    def after(self, outcome: Outcome, samples: list[MotionSample]) -> float | None:
-        if len(samples) < self._estimator.min_samples:
+    def after(self, sample: MotionSample | None, *, n_samples: int, stamp_ns: int,
+              samples: Callable[[], list[MotionSample]]) -> float | None:
+        """Re-estimates every update period of data time (data time going back, a bag
+        looping, starts the period again) once the samples grew enough; then returns the δ
+        to settle at, once it is determined."""
+        last = self._last_solve_ns
+        if not ((last is None or stamp_ns < last or stamp_ns - last >= self._update_period_ns)
+                and n_samples - self._solved_n >= self._update_min_growth * self._solved_n):
+            return None
+        self._last_solve_ns, self._solved_n = stamp_ns, n_samples
+        collected = samples()
+        if len(collected) < self._estimator.min_samples:
             return None
         with self._lock:
             epoch = self._epoch
         try:
-            result = self._calibrate(samples, self._estimator, quick=True)
+            result = self._calibrate(collected, self._estimator, quick=True)
         except CalibrationError as exc:
             self._publish(epoch, error=str(exc))
             return None
@@ -223,12 +203,9 @@ class FixedPrediction:
     def state(self) -> EstimateState:
         return EstimateState(0, None, None, '')
 
-    def wants_samples(self, outcome: Outcome) -> bool:
-        return False
-
-    def after(self, outcome: Outcome, samples: list[MotionSample]) -> float | None:
-        if outcome.sample is not None:
-            self._on_sample(outcome.sample)
+    def after(self, sample: MotionSample | None, **_: object) -> float | None:
+        if sample is not None:
+            self._on_sample(sample)
         return None
 
     def reset(self) -> None:

@@ -22,7 +22,7 @@ from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.pipeline.collector import SampleCollector
 from odom_laser_calib.pipeline.frontend import KeyframeJob, Logger, no_log
-from odom_laser_calib.pipeline.live_estimate import EstimateState, Outcome, Policy
+from odom_laser_calib.pipeline.live_estimate import EstimateState, Policy
 
 _STOP = object()
 
@@ -177,14 +177,12 @@ class CalibrationWorker:
             collector.process(job, prediction.params, time_offset_s=prediction.offset_s,
                               provisional=prediction.provisional)
             last = collector.samples[-1] if collector.samples else None
-            outcome = Outcome(None if last is before else last, len(collector.samples),
-                              job.scan.stamp_ns)
-            samples = list(collector.samples) if self.policy.wants_samples(outcome) else []
-            counts = dict(collector.counts)
+            n, counts = len(collector.samples), dict(collector.counts)
         with self._state_lock:
-            self._n_samples, self._counts = outcome.n_samples, counts
-            self._last_stamp_ns = outcome.stamp_ns
-        settle_s = self.policy.after(outcome, samples)
+            self._n_samples, self._counts = n, counts
+            self._last_stamp_ns = job.scan.stamp_ns
+        settle_s = self.policy.after(None if last is before else last, n_samples=n,
+                                     stamp_ns=job.scan.stamp_ns, samples=self.samples)
         if settle_s is not None:
             with self._collector_lock:
                 self._collector.settle_offset(self.policy.prediction().params, settle_s)
