@@ -250,7 +250,7 @@ class CalibrationNode(Node):
             save_implausible=bool(self.get_parameter('output.save_implausible').value))
 
         def published(saved: LiveSaveResult) -> None:
-            if saved.result is not None:
+            if saved.result is not None and saved.plausible:  # a forced save: files only
                 try:
                     self._results.publish(saved.result, saved.stamp_ns)
                 except Exception as exc:  # noqa: BLE001 - saved all the same: say why not

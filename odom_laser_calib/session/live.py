@@ -55,12 +55,15 @@ class SaveRequest:
 @dataclass(frozen=True)
 class LiveSaveResult:
     """``success`` and ``message`` (the calibration.yaml written, or why not and what to
-    do, as ``~/save`` answers); the saved ``result`` and the data stamp it is of."""
+    do, as ``~/save`` answers); the saved ``result``, the data stamp it is of, and whether
+    it passed the plausibility gate (``save_implausible`` writes one that did not: it is
+    the user's to inspect, never to publish)."""
 
     success: bool
     message: str
     result: CalibrationResult | None = None
     stamp_ns: int = 0
+    plausible: bool = False
 
 
 class LiveSession:
@@ -335,4 +338,8 @@ class LiveSession:
             self._last_save, self._save_froze = calibration, True
         self._log('info', f'saved {calibration} and {outcome.paths["samples"]} '
                   f'({result.n_inliers} of {result.n_samples} samples used)')
-        return LiveSaveResult(True, calibration, result, status.last_stamp_ns)
+        plausible = outcome.plausibility.ok
+        message = calibration if plausible else (
+            f'{calibration}: saved although implausible: {outcome.plausibility.summary()}; '
+            'not published')
+        return LiveSaveResult(True, message, result, status.last_stamp_ns, plausible)

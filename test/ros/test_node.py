@@ -124,7 +124,8 @@ def test_an_implausible_estimate_is_reported_not_published_and_saved_only_when_f
         tmp_path, stream):
     """The wheel diameter given as the nominal radius, with joint states (absolute wheel
     angles): the diagnostics say ERROR and what to check, ~/calibration stays silent, ~/save
-    refuses until output.save_implausible is set."""
+    refuses until output.save_implausible is set, and then writes the files but publishes
+    nothing (the result parameters, set before ~/save answers, stay NaN)."""
     reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     overrides = node_overrides(stream, tmp_path, **{'odometry.source': 'joint_states',
                                                 'odometry.nominal_wheel_radius': 0.1})
@@ -144,6 +145,12 @@ def test_an_implausible_estimate_is_reported_not_published_and_saved_only_when_f
         assert h.set_parameter('output.save_implausible', True)
         response = h.save()
         assert response.success, response.message
+        assert response.message.startswith(f'{tmp_path / "calibration.yaml"}: saved although '
+                                           'implausible: ') and 'not published' in response.message
+        assert (tmp_path / 'calibration.yaml').is_file()
+        assert math.isnan(h.get_parameters(['calibration.wheel_radius_left'])[
+            'calibration.wheel_radius_left'])
+        assert h.received['calibration'] == []
 
 
 def test_use_sim_time_with_clock(tmp_path, stream):

@@ -2,7 +2,9 @@
 the node feeds it: a save writes calibration.yaml and samples.jsonl and freezes the session;
 a save failing for any reason (an unwritable directory, a full disk, too few samples, an
 implausible result, an internal error) keeps the samples, leaves the session frozen or
-collecting as it found it and says what to do, and a later save succeeds."""
+collecting as it found it and says what to do, and a later save succeeds; a forced save of
+an implausible result is written and says that it is not plausible (so the node does not
+publish it)."""
 from __future__ import annotations
 
 import errno
@@ -27,6 +29,8 @@ SHORT_S = 3.0
 #: The wheel diameter given as the nominal radius [m]: with joint states (absolute wheel
 #: angles) the radii come out about half of it, which the plausibility gate refuses.
 DIAMETER_AS_RADIUS_M = 0.1
+#: The implausible radii are below this fraction of that nominal (0.49× / 0.51×).
+HALF_NOMINAL = 0.6
 
 
 @pytest.fixture(scope='module')
@@ -54,7 +58,7 @@ def test_a_save_writes_the_files_freezes_and_says_saved(session, stream, tmp_pat
     saved = save(session, tmp_path)
     assert saved.success, saved.message
     path = tmp_path / 'calibration.yaml'
-    assert saved.message == str(path)
+    assert saved.message == str(path) and saved.plausible
     doc = yaml.safe_load(path.read_text())
     assert [doc[n] for n in PARAM_NAMES] == pytest.approx(list(saved.result.estimate.params),
                                                           rel=1e-9)
@@ -125,7 +129,7 @@ def test_a_failed_save_keeps_the_samples_and_the_freeze_state_and_a_later_save_s
         for frozen in (False, True):
             session.freeze(frozen)
             failed = save(session, directory)
-            assert not failed.success and failed.result is None
+            assert not failed.success and failed.result is None and not failed.plausible
             assert failed.message.startswith('not saved: ')
             assert FAILURES[failure] in failed.message, failed.message
             assert f'{n} samples are kept' in failed.message, failed.message
@@ -145,8 +149,35 @@ def test_a_failed_save_keeps_the_samples_and_the_freeze_state_and_a_later_save_s
             n = session.worker_status().n_samples
         saved = save(session, tmp_path, save_implausible=failure == 'implausible')
         assert saved.success and saved.message.startswith(str(tmp_path / 'calibration.yaml'))
-        assert session.frozen
+        assert session.frozen and saved.plausible == (failure != 'implausible')
         samples, _ = read_samples(tmp_path / 'samples.jsonl')
         assert len(samples) == n >= saved.result.n_inliers
+    finally:
+        session.stop()
+
+
+def test_a_forced_implausible_save_is_written_and_says_it_is_not_plausible(stream, tmp_path):
+    """The files are the user's to inspect; ``plausible`` false is what keeps the node from
+    publishing the result on the latched ~/calibration, and the answer says so."""
+    session = _implausible_session(stream)
+    try:
+        feed(session, stream, source='joint_states')
+        status = session.worker_status()
+        assert status.plausibility is not None and not status.plausibility.ok
+        assert state(session)[0] == 'implausible'
+
+        saved = save(session, tmp_path, save_implausible=True)
+        assert saved.success and not saved.plausible
+        path = tmp_path / 'calibration.yaml'
+        assert saved.message.startswith(f'{path}: saved although implausible: ')
+        assert 'not the diameter' in saved.message and 'not published' in saved.message
+        doc = yaml.safe_load(path.read_text())
+        assert doc['wheel_radius_left'] < HALF_NOMINAL * DIAMETER_AS_RADIUS_M
+        assert doc['wheel_radius_right'] < HALF_NOMINAL * DIAMETER_AS_RADIUS_M
+        assert doc['wheel_radius_left'] == pytest.approx(saved.result.estimate.params[0],
+                                                         rel=1e-9)
+        samples, _ = read_samples(tmp_path / 'samples.jsonl')
+        assert len(samples) == status.n_samples
+        assert session.frozen and state(session)[1].startswith(f'saved {path}; ')
     finally:
         session.stop()
