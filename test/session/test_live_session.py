@@ -15,8 +15,9 @@ from odom_laser_calib.sim import SimConfig, generate
 from odom_laser_calib.sim.stream import ScanEvent
 
 DRIVE_S = 30.0
-#: The drive's parts: collecting until FREEZE_S, frozen until RESUME_S, collecting after [s].
-FREEZE_S, RESUME_S = 10.0, 20.0
+#: The drive's parts: collecting until FREEZE_S, frozen until RESUME_S, collecting after
+#: [s]; a pause shorter than frontend.JUMP_AHEAD_MIN_S, which would count as missing scans.
+FREEZE_S, RESUME_S = 10.0, 16.0
 #: Fewest samples a 10 s part of the drive gives (about 11 on seed 5).
 MIN_PART_SAMPLES = 5
 
