@@ -45,9 +45,14 @@ def session(stream):
     session.stop()
 
 
-def _implausible_session(stream):
+#: No estimate while collecting (the save makes its own): half the time of a feed.
+SAVE_ONLY = {'estimator.update_period': 3600.0}
+
+
+def _implausible_session(stream, **overrides):
     return live_session(stream, **{'odometry.source': 'joint_states',
-                                   'odometry.nominal_wheel_radius': DIAMETER_AS_RADIUS_M})
+                                   'odometry.nominal_wheel_radius': DIAMETER_AS_RADIUS_M},
+                        **overrides)
 
 
 def test_a_save_writes_the_files_freezes_and_says_saved(session, stream, tmp_path):
@@ -115,8 +120,8 @@ FAILURES = {
 @pytest.mark.parametrize('failure', list(FAILURES))
 def test_a_failed_save_keeps_the_samples_and_the_freeze_state_and_a_later_save_succeeds(
         failure, stream, tmp_path, monkeypatch):
-    session = _implausible_session(stream) if failure == 'implausible' else \
-        live_session(stream)
+    session = _implausible_session(stream, **SAVE_ONLY) if failure == 'implausible' else \
+        live_session(stream, **SAVE_ONLY)
     directory = _unwritable(tmp_path) if failure == 'unwritable_directory' else tmp_path
     writer = {'disk_full': _disk_full, 'internal_error': _broken}.get(failure)
     if writer is not None:
