@@ -1,12 +1,12 @@
 """Issue 17, a new user's first hour with the ros2 CLI, over real rclpy and DDS: no parameter
-and no save kills the node or loses samples; a failed ~/save restores the freeze state it
-found and says what to do; ~/reset leaves no old transform for a late /tf_static
-subscriber; convergence.min_samples applies while running; the calibration.* results are
-described and refused as results; the node uses only public rclpy API."""
+and no save kills the node; a failed ~/save answers what to do and the diagnostics show the
+freeze state it found (the session's saves, failed and not: test/session/test_live_save.py;
+~/reset and a late /tf_static subscriber: test_user_experience.py); convergence.min_samples
+applies while running; the calibration.* results are described and refused as results; the
+node uses only public rclpy API."""
 from __future__ import annotations
 
 import ast
-import errno
 import inspect
 import math
 import subprocess
@@ -15,18 +15,12 @@ import sys
 import pytest
 import rclpy
 import rclpy.node
-import yaml
-from geometry_msgs.msg import TransformStamped
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 from repo import ROOT
-from ros_harness import DOMAIN_ID, LATCHED, Harness, node_overrides
-from std_msgs.msg import Float64MultiArray
+from ros_harness import DOMAIN_ID, Harness, node_overrides
 
 import odom_laser_calib.ros.node_parameters as node_parameters
-import odom_laser_calib.ros.results as results_module
-import odom_laser_calib.session.save as save_module
-from odom_laser_calib.io.samples_file import read_samples
 from odom_laser_calib.parameters import RESULT_PARAMETERS
 from odom_laser_calib.ros.node import CalibrationNode
 from odom_laser_calib.sim.config import SimConfig
@@ -43,9 +37,6 @@ PLAY_RATE = 10.0
 MIN_DRIVE_SAMPLES = 20
 #: How long the diagnostics (twice a second) or a latched message may take to arrive [s].
 WAIT_S = 10.0
-#: After a latched ~/calibration reached a late subscriber, how long its /tf_static
-#: subscription (created with it) is given to receive an old transform [s].
-LATE_TF_GRACE_S = 1.0
 #: Convergence targets that any estimate of the drive meets [m, rad].
 LOOSE_TARGET = 1.0
 
@@ -135,7 +126,7 @@ def test_a_check_failing_unexpectedly_refuses_the_value_and_the_node_lives_on(tm
         assert h.save().success is False  # still answering services
 
 
-# -- 2. a failed ~/save restores the freeze state; no stale "saved" -------------------------
+# -- 2. a failed ~/save restores the freeze state ----------------------------------------------
 def test_a_failed_save_restores_the_freeze_state_it_found_and_says_what_to_do(tmp_path):
     with Harness({'output.directory': str(tmp_path)}) as h:
         response = h.save()  # no samples at all
@@ -150,79 +141,6 @@ def test_a_failed_save_restores_the_freeze_state_it_found_and_says_what_to_do(tm
         assert '~/freeze false' in response.message
         assert h.node.session.frozen
         assert _fresh_values(h)['state'] == 'frozen'
-
-
-def test_a_save_failing_for_any_reason_keeps_collecting_and_the_samples(tmp_path, stream,
-                                                                        monkeypatch):
-    """A disk that fills up while saving (an OSError from inside the writer, which no check
-    beforehand can see): the reply says so, the node collects again, the samples stay and a
-    later ~/save writes them all. After a manual freeze the status says nothing of the old
-    save but keeps last_save."""
-    real_save = save_module.save_outputs
-
-    def disk_full(*args, **kwargs):
-        raise OSError(errno.ENOSPC, 'No space left on device')
-
-    with Harness(node_overrides(stream, tmp_path / 'out')) as h:
-        collected = _drive(h, stream)
-        monkeypatch.setattr(save_module, 'save_outputs', disk_full)
-        response = h.save()
-        assert not response.success and 'No space left on device' in response.message
-        assert f'{collected} samples are kept' in response.message, response.message
-        assert 'collects again' in response.message, response.message
-        assert not h.node.session.frozen
-        assert h.node.session.worker_status().n_samples == collected
-
-        monkeypatch.setattr(save_module, 'save_outputs', real_save)
-        response = h.save()
-        assert response.success, response.message
-        samples, _ = read_samples(tmp_path / 'out' / 'samples.jsonl')
-        assert len(samples) == collected
-        assert yaml.safe_load(open(response.message))['samples_used'] <= collected
-        assert _fresh_values(h)['advice'].startswith(f'saved {response.message}')
-
-        assert h.freeze(False).success and h.freeze(True).success  # a freeze, not a save
-        values = _fresh_values(h)
-        assert values['state'] == 'frozen'
-        assert 'saved' not in values['advice'], values['advice']
-        assert values['last_save'] == response.message
-
-
-# -- 3. ~/reset and /tf_static --------------------------------------------------------------
-def _transform_stand_in(node, qos):
-    """tf.publish_calibrated's publisher with geometry_msgs/TransformStamped in place of
-    tf2_msgs/TFMessage (no wheel of tf2_msgs exists for this venv): what a late subscriber
-    of the transient-local /tf_static gets does not depend on the type."""
-    def first_transform(*, transforms):
-        return transforms[0]
-    return first_transform, node.create_publisher(TransformStamped, '/tf_static', qos)
-
-
-def test_after_reset_a_late_tf_static_subscriber_gets_no_old_transform(tmp_path, stream,
-                                                                       monkeypatch):
-    monkeypatch.setattr(results_module, 'tf_static_publisher', _transform_stand_in)
-    names = [name for name, _ in RESULT_PARAMETERS]
-    with Harness(node_overrides(stream, tmp_path, **{'tf.publish_calibrated': True})) as h:
-        _drive(h, stream)
-        assert h.wait_for(lambda: h.received['calibration'] and
-                          not math.isnan(h.received['calibration'][-1].data[0]), WAIT_S)
-        early = h.subscribe(TransformStamped, '/tf_static')
-        assert h.wait_for(lambda: early, WAIT_S), 'a late subscriber gets the estimate'
-        assert early[-1].child_frame_id == 'laser_calibrated'
-        estimate = h.get_parameters(names)
-        assert estimate['calibration.wheel_base'] == pytest.approx(
-            stream.truth['wheel_base'], abs=0.01)  # set by the node through public API
-
-        assert h.reset().success
-        late_tf = h.subscribe(TransformStamped, '/tf_static')
-        late_calibration = h.subscribe(Float64MultiArray, f'{h.fqn}/calibration', LATCHED)
-        assert h.wait_for(lambda: late_calibration, WAIT_S)
-        assert all(math.isnan(v) for v in late_calibration[-1].data)
-        h.wait_for(lambda: late_tf, LATE_TF_GRACE_S)
-        assert late_tf == [], 'a late subscriber got the old calibrated transform'
-        cleared = h.get_parameters(names)
-        assert math.isnan(cleared['calibration.wheel_base']) and \
-            cleared['calibration.samples'] == 0
 
 
 # -- 4. convergence.min_samples while running -----------------------------------------------

@@ -1,7 +1,8 @@
 """Long work off the executor: while ``~/save``'s final solve runs (made slow here), the node
 keeps taking scans, publishing /diagnostics and answering its other services, and the save
 still answers std_srvs/Trigger with the file it wrote: on the harness's
-SingleThreadedExecutor with data, and on main()'s EventsExecutor (a node process)."""
+SingleThreadedExecutor with data (and the same while ``~/reset`` waits for a long match),
+and on main()'s EventsExecutor (a node process)."""
 from __future__ import annotations
 
 import signal
@@ -31,8 +32,8 @@ DRIVE_S = 40.0
 SLOW_SOLVE_S = 3.0
 #: ~/freeze answers within this while the save solves [s].
 ANSWER_S = 0.5
-#: Scans published while the save solves, and /diagnostics expected meanwhile (one every
-#: 0.5 s: this many come well within the solve).
+#: Scans published while the save solves (and while the reset waits), and /diagnostics
+#: expected meanwhile (one every 0.5 s: this many come well within the solve).
 SCANS_DURING_SAVE = 20
 MIN_DIAGNOSTICS_DURING_SAVE = 2
 
@@ -42,75 +43,63 @@ def stream():
     return generate(DRIVE_S, SimConfig(seed=5))
 
 
-def test_a_slow_save_stops_neither_inputs_nor_diagnostics_nor_services(
-        tmp_path, stream, monkeypatch):
-    final_estimate = Calibrator.final_estimate
+def _answers_and_takes_scans(h: Harness, freeze: bool, scans: list) -> None:
+    """~/freeze answers within ANSWER_S, and every one of ``scans`` comes in."""
+    received = h.node.session.received('scan')
+    t0 = time.monotonic()
+    answer = h.freeze(freeze)
+    freeze_s = time.monotonic() - t0
+    assert answer.success and freeze_s < ANSWER_S, freeze_s
+    h.play(scans, rate=20.0, keep_up=False)
+    assert h.wait_for(lambda: h.node.session.received('scan') >= received + len(scans),
+                      1.0), (received, h.node.session.received('scan'))
 
-    def slow(self, samples, *, refine):
+
+def test_a_slow_save_and_a_slow_reset_stop_neither_inputs_nor_diagnostics_nor_services(
+        tmp_path, stream, monkeypatch):
+    """One node: while ~/save's final solve runs (made slow), scans come in, /diagnostics go
+    on and ~/freeze answers, and the save answers after with the file it wrote; then while
+    ~/reset waits for the match in progress, which a re-deskew can make last seconds (made to
+    here), the same, and the reset answers after with no sample left."""
+    final_estimate = Calibrator.final_estimate
+    worker_reset = CalibrationWorker.reset
+
+    def slow_solve(self, samples, *, refine):
         time.sleep(SLOW_SOLVE_S)
         return final_estimate(self, samples, refine=refine)
 
-    monkeypatch.setattr(Calibrator, 'final_estimate', slow)
+    def slow_reset(self):
+        time.sleep(SLOW_SOLVE_S)  # the collector lock held by a long match
+        worker_reset(self)
+
+    monkeypatch.setattr(Calibrator, 'final_estimate', slow_solve)
     events = list(stream)
     split = int(len(events) * 0.9)
-    with Harness(node_overrides(stream, tmp_path / 'out'), ) as h:
+    scans = [e for e in events[split:] if isinstance(e, ScanEvent)]
+    with Harness(node_overrides(stream, tmp_path / 'out')) as h:
         h.play(events[:split], rate=10.0)
-        client = h.driver.create_client(Trigger, f'{h.fqn}/save')
-        assert client.wait_for_service(timeout_sec=10.0)
-        saving = client.call_async(Trigger.Request())
+        save = h.driver.create_client(Trigger, f'{h.fqn}/save')
+        assert save.wait_for_service(timeout_sec=10.0)
+        saving = save.call_async(Trigger.Request())
         time.sleep(0.5)  # the save has frozen and is in its final solve
         assert not saving.done()
-        received = h.node.session.received('scan')
         diagnostics = len(h.received['diagnostics'])
-
-        t0 = time.monotonic()
-        answer = h.freeze(True)
-        freeze_s = time.monotonic() - t0
-        assert answer.success and freeze_s < ANSWER_S, freeze_s
-
-        scans = [e for e in events[split:] if isinstance(e, ScanEvent)][:SCANS_DURING_SAVE]
-        h.play(scans, rate=20.0, keep_up=False)
-        assert h.wait_for(lambda: h.node.session.received('scan') >= received + len(scans),
-                          1.0), (received, h.node.session.received('scan'))
+        _answers_and_takes_scans(h, True, scans[:SCANS_DURING_SAVE])
         assert h.wait_for(lambda: len(h.received['diagnostics']) - diagnostics >=
                           MIN_DIAGNOSTICS_DURING_SAVE, SLOW_SOLVE_S)
         assert not saving.done()  # all the above happened while the save solved
-
         response = h.wait(saving, 30.0)
         assert response.success, response.message
         assert Path(response.message).name == 'calibration.yaml'
         assert Path(response.message).is_file()
 
-
-def test_a_reset_waiting_for_a_long_match_stops_neither_inputs_nor_services(
-        tmp_path, stream, monkeypatch):
-    """~/reset drops the worker's samples once the match in progress ends, which a
-    re-deskew can make last seconds (made to here): meanwhile scans come in and ~/freeze
-    answers; the reset answers after, and no estimate is left."""
-    worker_reset = CalibrationWorker.reset
-
-    def slow(self):
-        time.sleep(SLOW_SOLVE_S)  # the collector lock held by a long match
-        worker_reset(self)
-
-    events = list(stream)
-    split = int(len(events) * 0.9)
-    with Harness(node_overrides(stream, tmp_path / 'out')) as h:
-        h.play(events[:split], rate=10.0)
-        monkeypatch.setattr(CalibrationWorker, 'reset', slow)
-        client = h.driver.create_client(Trigger, f'{h.fqn}/reset')
-        assert client.wait_for_service(timeout_sec=10.0)
-        resetting = client.call_async(Trigger.Request())
+        monkeypatch.setattr(CalibrationWorker, 'reset', slow_reset)
+        reset = h.driver.create_client(Trigger, f'{h.fqn}/reset')
+        assert reset.wait_for_service(timeout_sec=10.0)
+        resetting = reset.call_async(Trigger.Request())
         time.sleep(0.5)  # the reset waits for the match
         assert not resetting.done()
-        received = h.node.session.received('scan')
-        t0 = time.monotonic()
-        answer = h.freeze(False)
-        assert answer.success and time.monotonic() - t0 < ANSWER_S, time.monotonic() - t0
-        scans = [e for e in events[split:] if isinstance(e, ScanEvent)][:SCANS_DURING_SAVE]
-        h.play(scans, rate=20.0, keep_up=False)
-        assert h.wait_for(lambda: h.node.session.received('scan') >= received + len(scans),
-                          1.0), (received, h.node.session.received('scan'))
+        _answers_and_takes_scans(h, False, scans[-SCANS_DURING_SAVE:])
         assert not resetting.done()  # all the above happened while the reset waited
         response = h.wait(resetting, 30.0)
         assert response.success, response.message

@@ -29,6 +29,8 @@ from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, generate
 SIGMA_TOL = 4.0
 DRIVE_S = 60.0
 RESULT_NAMES = [f'calibration.{n}' for n in PARAM_NAMES]
+#: Enough of the drive for an estimate that the plausibility gate can refuse [s].
+IMPLAUSIBLE_DRIVE_S = 30.0
 
 
 @pytest.fixture(scope='module')
@@ -129,8 +131,9 @@ def test_an_implausible_estimate_is_reported_not_published_and_saved_only_when_f
     reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     overrides = node_overrides(stream, tmp_path, **{'odometry.source': 'joint_states',
                                                 'odometry.nominal_wheel_radius': 0.1})
+    t0 = stream.events[0].stamp_ns
     with Harness(overrides, odometry_source='joint_states', scan_qos=reliable) as h:
-        h.play(stream, rate=10.0)
+        h.play([ev for ev in stream if ev.stamp_ns - t0 < IMPLAUSIBLE_DRIVE_S * 1e9], rate=10.0)
         assert h.wait_for(lambda: h.node.session.worker_status().result is not None, 10.0)
         h.received['diagnostics'].clear()
         assert h.wait_for(lambda: h.received['diagnostics'], 5.0)
@@ -229,24 +232,6 @@ def test_bad_input_is_counted_and_a_failed_save_loses_nothing(tmp_path, stream):
         assert int(values.get('rejected.interval_odometry_gap', 0)) + \
             int(values.get('rejected.scan_odometry_gap', 0)) + \
             int(values.get('rejected.scan_odometry_timeout', 0)) >= 1, values
-
-
-def test_freeze_resume_and_reset(tmp_path, stream):
-    events = [ev for ev in stream if (ev.stamp_ns - stream.events[0].stamp_ns) < 20e9]
-    with Harness(node_overrides(stream, tmp_path)) as h:
-        assert h.freeze(True).success
-        h.play(events[:len(events) // 2], rate=10.0)
-        # Frozen: the scans arrive (and are counted) but nothing is collected.
-        assert h.wait_for(lambda: h.node.session.ignored('scans_while_frozen') >= 50, 5.0)
-        assert h.node.session.worker_status().n_samples == 0
-        assert h.freeze(False).success
-        h.play(events[len(events) // 2:], rate=10.0)
-        assert h.wait_for(lambda: h.node.session.worker_status().n_samples > 5, 10.0)
-        response = h.reset()
-        assert response.success
-        assert h.node.session.worker_status().n_samples == 0
-        response = h.save()
-        assert not response.success and 'motion samples' in response.message
 
 
 def test_params_file_is_read_as_with_ros2_run(tmp_path):

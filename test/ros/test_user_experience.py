@@ -10,15 +10,18 @@ import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Path
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_harness import Harness, node_overrides
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 
+import odom_laser_calib.ros.results as results_module
 from odom_laser_calib.core import se2
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.io.samples_file import read_samples
+from odom_laser_calib.parameters import RESULT_PARAMETERS
 from odom_laser_calib.sim.config import SimConfig
 from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, generate
 
@@ -32,6 +35,15 @@ PATH_TOL_M = 2e-3
 BEST_EFFORT = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: convergence.min_samples for the 60 s drives (about 85 samples; the default is 100).
 MIN_SAMPLES = 40
+#: The freeze and reset test: collecting until FREEZE_S, frozen until RESUME_S (a pause
+#: shorter than a jump of the scans' timeline), collecting until RESET_DRIVE_S [s of data].
+FREEZE_S, RESUME_S, RESET_DRIVE_S = 4.0, 10.0, 30.0
+#: Scans the sensor-data QoS (best effort) may really lose on a loaded machine, as a
+#: fraction of those published.
+TRANSPORT_LOSS_FRACTION = 0.05
+#: After a latched ~/calibration reached a late subscriber, how long its /tf_static
+#: subscription (created with it) is given to receive an old transform [s].
+LATE_TF_GRACE_S = 1.0
 
 
 @pytest.fixture(scope='module')
@@ -40,8 +52,13 @@ def stream():
 
 
 def _first_seconds(stream, seconds: float) -> list:
+    return _seconds(stream, 0.0, seconds)
+
+
+def _seconds(stream, start_s: float, end_s: float) -> list:
+    """The events from ``start_s`` to ``end_s`` of the drive [s after its first event]."""
     t0 = stream.events[0].stamp_ns
-    return [ev for ev in stream if ev.stamp_ns - t0 < seconds * 1e9]
+    return [ev for ev in stream if start_s * 1e9 <= ev.stamp_ns - t0 < end_s * 1e9]
 
 
 def _mirrored(events) -> list:
@@ -166,31 +183,62 @@ def _check_paths(paths: dict[str, Path], samples, stream, doc, inliers) -> None:
     assert end['odometry_after'] < end['odometry_before'], end
 
 
-# -- 2. and 5. stale results after ~/reset; the diagnostics faults ---------------------------
-def test_reset_leaves_no_stale_estimate_and_frozen_scans_are_ignored(tmp_path, stream):
-    events = list(stream)
-    with Harness(node_overrides(stream, **{'output.directory': str(tmp_path)})) as h:
+# -- 2. and 5. ~/freeze and ~/reset as the topics, parameters and diagnostics show them ------
+def _transform_stand_in(node, qos):
+    """tf.publish_calibrated's publisher with geometry_msgs/TransformStamped in place of
+    tf2_msgs/TFMessage (no wheel of tf2_msgs exists for this venv): what a late subscriber
+    of the transient-local /tf_static gets does not depend on the type."""
+    def first_transform(*, transforms):
+        return transforms[0]
+    return first_transform, node.create_publisher(TransformStamped, '/tf_static', qos)
+
+
+def test_freeze_and_reset_as_the_topics_parameters_and_diagnostics_show_them(
+        tmp_path, stream, monkeypatch):
+    """The wiring of the session's freeze and reset (their logic: test/session): scans of a
+    freeze mid-drive are ignored.scans_while_frozen in /diagnostics, not missing; after
+    ~/reset, late subscribers of the latched ~/calibration and ~/laser_pose get NaN and one
+    of /tf_static no old transform, the result parameters are NaN, the status says 0
+    samples."""
+    monkeypatch.setattr(results_module, 'tf_static_publisher', _transform_stand_in)
+    parts = [_seconds(stream, lo, hi) for lo, hi in
+             ((0.0, FREEZE_S), (FREEZE_S, RESUME_S), (RESUME_S, RESET_DRIVE_S))]
+    n_frozen = sum(isinstance(ev, ScanEvent) for ev in parts[1])
+    n_scans = sum(isinstance(ev, ScanEvent) for part in parts for ev in part)
+    names = [name for name, _ in RESULT_PARAMETERS]
+    with Harness(node_overrides(stream, tmp_path, **{'tf.publish_calibrated': True})) as h:
+        h.play(parts[0], rate=10.0)
         assert h.freeze(True).success
-        h.play(events[:len(events) // 8], rate=10.0)
-        assert h.wait_for(lambda: int(h.values().get('ignored.scans_while_frozen', 0)) >= 10,
-                          WAIT_S), h.values()
+        h.play(parts[1], rate=10.0)
+        assert h.wait_for(lambda: int(h.values().get('ignored.scans_while_frozen', 0)) >=
+                          (1 - TRANSPORT_LOSS_FRACTION) * n_frozen, WAIT_S), h.values()
         status = h.status()
         keys = [kv.key for kv in status.values]
         assert len(keys) == len(set(keys)), keys
         assert status.message.startswith('frozen: ') and 'frozen: frozen' not in status.message
         assert not any(k.startswith('rejected.') and 'frozen' in k for k in keys)
         assert h.freeze(False).success
-        h.play(events[len(events) // 8:], rate=10.0)
-        assert h.wait_for(lambda: h.received['calibration'], WAIT_S), h.values()
-        assert not math.isnan(h.get_parameters(['calibration.wheel_base'])['calibration.wheel_base'])
+        h.play(parts[2], rate=10.0)
+        assert h.wait_for(lambda: h.received['calibration'] and
+                          not math.isnan(h.received['calibration'][-1].data[0]), WAIT_S)
+        values = h.values()
+        assert int(values.get('missing.scan', 0)) <= TRANSPORT_LOSS_FRACTION * n_scans, values
+        early = h.subscribe(TransformStamped, '/tf_static')
+        assert h.wait_for(lambda: early, WAIT_S), 'a late subscriber gets the estimate'
+        assert early[-1].child_frame_id == 'laser_calibrated'
+        assert h.get_parameters(names)['calibration.wheel_base'] == pytest.approx(
+            stream.truth['wheel_base'], abs=0.01)  # set by the node through public API
+
         assert h.reset().success
         late = h.subscribe(Float64MultiArray, f'{h.fqn}/calibration')
-        from geometry_msgs.msg import PoseWithCovarianceStamped
         late_pose = h.subscribe(PoseWithCovarianceStamped, f'{h.fqn}/laser_pose')
+        late_tf = h.subscribe(TransformStamped, '/tf_static')
         assert h.wait_for(lambda: late and late_pose, WAIT_S)
         assert len(late[-1].data) == 42 and all(math.isnan(v) for v in late[-1].data)
         assert math.isnan(late_pose[-1].pose.pose.position.x)
-        got = h.get_parameters(['calibration.wheel_base', 'calibration.samples'])
+        h.wait_for(lambda: late_tf, LATE_TF_GRACE_S)
+        assert late_tf == [], 'a late subscriber got the old calibrated transform'
+        got = h.get_parameters(names)
         assert math.isnan(got['calibration.wheel_base']) and got['calibration.samples'] == 0
         assert h.wait_for(lambda: h.values().get('samples_collected') == '0', WAIT_S)
         assert h.status().message.startswith('collecting: 0 samples so far')
