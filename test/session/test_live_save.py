@@ -107,7 +107,7 @@ def _broken(*args, **kwargs):
     raise RuntimeError('unexpected in the writer')
 
 
-#: name → (what the failure says, how the test brings it about).
+#: Each failure, and what its answer says of it.
 FAILURES = {
     'unwritable_directory': 'output.directory',
     'disk_full': 'No space left on device',
