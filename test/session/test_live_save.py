@@ -1,7 +1,7 @@
 """``~/save`` of the live session (session/live.py) without DDS, on a simulated drive fed as
 the node feeds it: a save writes calibration.yaml and samples.jsonl and freezes the session;
-a save failing for any reason (an unwritable directory, a full disk, too few samples, an
-implausible result, an internal error) keeps the samples, leaves the session frozen or
+a save failing for any reason (an unwritable directory, a full disk, an internal error,
+too few samples, an implausible result) keeps the samples, leaves the session frozen or
 collecting as it found it and says what to do, and a later save succeeds; a forced save of
 an implausible result is written and says that it is not plausible (so the node does not
 publish it)."""
@@ -49,10 +49,9 @@ def session(stream):
 SAVE_ONLY = {'estimator.update_period': 3600.0}
 
 
-def _implausible_session(stream, **overrides):
+def _implausible_session(stream):
     return live_session(stream, **{'odometry.source': 'joint_states',
-                                   'odometry.nominal_wheel_radius': DIAMETER_AS_RADIUS_M},
-                        **overrides)
+                                   'odometry.nominal_wheel_radius': DIAMETER_AS_RADIUS_M})
 
 
 def test_a_save_writes_the_files_freezes_and_says_saved(session, stream, tmp_path):
@@ -107,72 +106,82 @@ def _broken(*args, **kwargs):
     raise RuntimeError('unexpected in the writer')
 
 
-#: Each failure, and what its answer says of it.
-FAILURES = {
-    'unwritable_directory': 'output.directory',
-    'disk_full': 'No space left on device',
-    'internal_error': 'internal error RuntimeError: unexpected in the writer',
-    'too_few_samples': 'motion samples',
-    'implausible': 'ros2 param set /odom_laser_calib output.save_implausible true',
-}
+def _fails_as_it_found_it(session, directory, says: str) -> None:
+    """A save into ``directory`` fails, saying ``says`` and what to do, while collecting and
+    while frozen: the samples stay, the session is left as it was, nothing is written."""
+    n = session.worker_status().n_samples
+    assert n > 0
+    for frozen in (False, True):
+        session.freeze(frozen)
+        failed = save(session, directory)
+        assert not failed.success and failed.result is None and not failed.plausible
+        assert failed.message.startswith('not saved: ') and says in failed.message, \
+            failed.message
+        assert f'{n} samples are kept' in failed.message, failed.message
+        assert session.frozen == frozen
+        assert ('stays frozen' in failed.message and '~/freeze false' in failed.message) \
+            if frozen else ('collects again' in failed.message), failed.message
+        assert session.worker_status().n_samples == len(session.samples()) == n
+        assert not (directory / 'calibration.yaml').exists()
+        state_, advice, _ = state(session)
+        assert (state_ == 'frozen') == frozen and not advice.startswith('saved')
 
 
-@pytest.mark.parametrize('failure', list(FAILURES))
-def test_a_failed_save_keeps_the_samples_and_the_freeze_state_and_a_later_save_succeeds(
-        failure, stream, tmp_path, monkeypatch):
-    session = _implausible_session(stream, **SAVE_ONLY) if failure == 'implausible' else \
-        live_session(stream, **SAVE_ONLY)
-    directory = _unwritable(tmp_path) if failure == 'unwritable_directory' else tmp_path
-    writer = {'disk_full': _disk_full, 'internal_error': _broken}.get(failure)
-    if writer is not None:
-        monkeypatch.setattr(save_module, 'save_outputs', writer)
+def _saves_every_sample(session, directory, **kwargs):
+    saved = save(session, directory, **kwargs)
+    assert saved.success and saved.message.startswith(str(directory / 'calibration.yaml'))
+    assert session.frozen
+    samples, _ = read_samples(directory / 'samples.jsonl')
+    assert len(samples) == session.worker_status().n_samples >= saved.result.n_inliers
+    return saved
+
+
+def test_a_save_failing_to_write_keeps_the_samples_and_the_freeze_state(
+        stream, tmp_path, monkeypatch):
+    """An unwritable directory, a disk that fills up while writing, an error nobody
+    expected; then a save that can write has every sample."""
+    session = live_session(stream, **SAVE_ONLY)
     try:
-        feed(session, seconds(stream, 0.0, SHORT_S) if failure == 'too_few_samples' else stream,
-             source='joint_states' if failure == 'implausible' else 'odom')
-        n = session.worker_status().n_samples
-        assert n > 0
-        for frozen in (False, True):
-            session.freeze(frozen)
-            failed = save(session, directory)
-            assert not failed.success and failed.result is None and not failed.plausible
-            assert failed.message.startswith('not saved: ')
-            assert FAILURES[failure] in failed.message, failed.message
-            assert f'{n} samples are kept' in failed.message, failed.message
-            assert session.frozen == frozen
-            assert ('stays frozen' in failed.message and '~/freeze false' in failed.message) \
-                if frozen else ('collects again' in failed.message), failed.message
-            assert session.worker_status().n_samples == len(session.samples()) == n
-            assert not list(tmp_path.rglob('calibration.yaml'))
-            state_, advice, _ = state(session)
-            assert (state_ == 'frozen') == frozen and not advice.startswith('saved')
-
-        # What the message says to do, done: the next save writes every sample.
+        feed(session, stream)
+        _fails_as_it_found_it(session, _unwritable(tmp_path), 'output.directory')
+        for writer, says in ((_disk_full, 'No space left on device'),
+                             (_broken, 'internal error RuntimeError: unexpected in the writer')):
+            monkeypatch.setattr(save_module, 'save_outputs', writer)
+            _fails_as_it_found_it(session, tmp_path / 'out', says)
         monkeypatch.undo()
-        if failure == 'too_few_samples':
-            session.freeze(False)
-            feed(session, seconds(stream, SHORT_S))
-            n = session.worker_status().n_samples
-        saved = save(session, tmp_path, save_implausible=failure == 'implausible')
-        assert saved.success and saved.message.startswith(str(tmp_path / 'calibration.yaml'))
-        assert session.frozen and saved.plausible == (failure != 'implausible')
-        samples, _ = read_samples(tmp_path / 'samples.jsonl')
-        assert len(samples) == n >= saved.result.n_inliers
+        assert _saves_every_sample(session, tmp_path / 'out').plausible
     finally:
         session.stop()
 
 
-def test_a_forced_implausible_save_is_written_and_says_it_is_not_plausible(stream, tmp_path):
-    """The files are the user's to inspect; ``plausible`` false is what keeps the node from
-    publishing the result on the latched ~/calibration, and the answer says so."""
+def test_a_save_of_too_few_samples_keeps_them_and_the_freeze_state(stream, tmp_path):
+    session = live_session(stream, **SAVE_ONLY)
+    try:
+        feed(session, seconds(stream, 0.0, SHORT_S))
+        _fails_as_it_found_it(session, tmp_path, 'motion samples')
+        session.freeze(False)  # keep driving, as the answer says
+        feed(session, seconds(stream, SHORT_S))
+        assert _saves_every_sample(session, tmp_path).plausible
+    finally:
+        session.stop()
+
+
+def test_an_implausible_result_is_refused_then_forced_written_and_not_plausible(
+        stream, tmp_path):
+    """Refused as the other failures are; with save_implausible the files are the user's
+    to inspect, and ``plausible`` false is what keeps the node from publishing the result
+    on the latched ~/calibration; the answer says so."""
     session = _implausible_session(stream)
     try:
         feed(session, stream, source='joint_states')
         status = session.worker_status()
         assert status.plausibility is not None and not status.plausibility.ok
         assert state(session)[0] == 'implausible'
+        _fails_as_it_found_it(
+            session, tmp_path, 'ros2 param set /odom_laser_calib output.save_implausible true')
 
-        saved = save(session, tmp_path, save_implausible=True)
-        assert saved.success and not saved.plausible
+        saved = _saves_every_sample(session, tmp_path, save_implausible=True)
+        assert not saved.plausible
         path = tmp_path / 'calibration.yaml'
         assert saved.message.startswith(f'{path}: saved although implausible: ')
         assert 'not the diameter' in saved.message and 'not published' in saved.message
@@ -181,8 +190,6 @@ def test_a_forced_implausible_save_is_written_and_says_it_is_not_plausible(strea
         assert doc['wheel_radius_right'] < HALF_NOMINAL * DIAMETER_AS_RADIUS_M
         assert doc['wheel_radius_left'] == pytest.approx(saved.result.estimate.params[0],
                                                          rel=1e-9)
-        samples, _ = read_samples(tmp_path / 'samples.jsonl')
-        assert len(samples) == status.n_samples
-        assert session.frozen and state(session)[1].startswith(f'saved {path}; ')
+        assert state(session)[1].startswith(f'saved {path}; ')
     finally:
         session.stop()
