@@ -124,7 +124,7 @@ def test_best_effort_odometry_renamed_node_own_directory_auto_save(tmp_path, str
     with Harness(overrides, ros_args=ros_args, odom_qos=BEST_EFFORT,
                  odom_topic='/robot1/odom', scan_topic='/robot1/scan') as h:
         assert h.fqn == '/robot1/calib'
-        h.play(stream, rate=5.0)
+        h.play(stream, rate=10.0)
         saved = tmp_path / 'ros_home' / 'odom_laser_calib' / 'robot1' / 'calib'
         assert h.wait_for(lambda: h.values().get('last_save'), WAIT_S), h.values()
         status = h.status()
