@@ -16,7 +16,8 @@ from odom_laser_calib.sim.stream import ScanEvent
 
 DRIVE_S = 30.0
 #: The drive's parts: collecting until FREEZE_S, frozen until RESUME_S, collecting after
-#: [s]; a pause shorter than frontend.JUMP_AHEAD_MIN_S, which would count as missing scans.
+#: [s]. The pause is shorter than frontend.JUMP_AHEAD_MIN_S (a longer one is a jump of the
+#: scans' timeline), so that scans counted missing over it would show.
 FREEZE_S, RESUME_S = 10.0, 16.0
 #: Fewest samples a 10 s part of the drive gives (about 11 on seed 5).
 MIN_PART_SAMPLES = 5
