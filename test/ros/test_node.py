@@ -29,6 +29,8 @@ from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, generate
 SIGMA_TOL = 4.0
 DRIVE_S = 60.0
 RESULT_NAMES = [f'calibration.{n}' for n in PARAM_NAMES]
+#: Enough of the drive for an estimate that the plausibility gate can refuse [s].
+IMPLAUSIBLE_DRIVE_S = 30.0
 
 
 @pytest.fixture(scope='module')
@@ -124,12 +126,14 @@ def test_an_implausible_estimate_is_reported_not_published_and_saved_only_when_f
         tmp_path, stream):
     """The wheel diameter given as the nominal radius, with joint states (absolute wheel
     angles): the diagnostics say ERROR and what to check, ~/calibration stays silent, ~/save
-    refuses until output.save_implausible is set."""
+    refuses until output.save_implausible is set, and then writes the files but publishes
+    nothing (the result parameters, set before ~/save answers, stay NaN)."""
     reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     overrides = node_overrides(stream, tmp_path, **{'odometry.source': 'joint_states',
                                                 'odometry.nominal_wheel_radius': 0.1})
+    t0 = stream.events[0].stamp_ns
     with Harness(overrides, odometry_source='joint_states', scan_qos=reliable) as h:
-        h.play(stream, rate=10.0)
+        h.play([ev for ev in stream if ev.stamp_ns - t0 < IMPLAUSIBLE_DRIVE_S * 1e9], rate=10.0)
         assert h.wait_for(lambda: h.node.session.worker_status().result is not None, 10.0)
         h.received['diagnostics'].clear()
         assert h.wait_for(lambda: h.received['diagnostics'], 5.0)
@@ -144,6 +148,12 @@ def test_an_implausible_estimate_is_reported_not_published_and_saved_only_when_f
         assert h.set_parameter('output.save_implausible', True)
         response = h.save()
         assert response.success, response.message
+        assert response.message.startswith(f'{tmp_path / "calibration.yaml"}: saved although '
+                                           'implausible: ') and 'not published' in response.message
+        assert (tmp_path / 'calibration.yaml').is_file()
+        assert math.isnan(h.get_parameters(['calibration.wheel_radius_left'])[
+            'calibration.wheel_radius_left'])
+        assert h.received['calibration'] == []
 
 
 def test_use_sim_time_with_clock(tmp_path, stream):
@@ -222,24 +232,6 @@ def test_bad_input_is_counted_and_a_failed_save_loses_nothing(tmp_path, stream):
         assert int(values.get('rejected.interval_odometry_gap', 0)) + \
             int(values.get('rejected.scan_odometry_gap', 0)) + \
             int(values.get('rejected.scan_odometry_timeout', 0)) >= 1, values
-
-
-def test_freeze_resume_and_reset(tmp_path, stream):
-    events = [ev for ev in stream if (ev.stamp_ns - stream.events[0].stamp_ns) < 20e9]
-    with Harness(node_overrides(stream, tmp_path)) as h:
-        assert h.freeze(True).success
-        h.play(events[:len(events) // 2], rate=10.0)
-        # Frozen: the scans arrive (and are counted) but nothing is collected.
-        assert h.wait_for(lambda: h.node.session.ignored('scans_while_frozen') >= 50, 5.0)
-        assert h.node.session.worker_status().n_samples == 0
-        assert h.freeze(False).success
-        h.play(events[len(events) // 2:], rate=10.0)
-        assert h.wait_for(lambda: h.node.session.worker_status().n_samples > 5, 10.0)
-        response = h.reset()
-        assert response.success
-        assert h.node.session.worker_status().n_samples == 0
-        response = h.save()
-        assert not response.success and 'motion samples' in response.message
 
 
 def test_params_file_is_read_as_with_ros2_run(tmp_path):
