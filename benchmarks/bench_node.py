@@ -57,10 +57,10 @@ def feed(node: CalibrationNode, events) -> tuple[int, int]:
     n_odom = n_scan = 0
     for ev in events:
         if isinstance(ev, OdomEvent):
-            node._on_odom(odometry_message(ev))
+            node._inputs.take_odometry(odometry_message(ev))
             n_odom += 1
         elif isinstance(ev, ScanEvent):
-            node._on_scan(laser_scan_message(ev.scan))
+            node._inputs.take_scan(laser_scan_message(ev.scan))
             n_scan += 1
     return n_odom, n_scan
 
@@ -77,8 +77,9 @@ def cpu_per_data_second(seconds: float, context: Context) -> None:
     node = make_node(context, cfg)
     try:
         cpu0, wall0 = time.process_time(), time.perf_counter()
+        inputs = node._inputs
         for is_odometry, data in messages:
-            (node._on_odom_bytes if is_odometry else node._on_scan_bytes)(data)
+            (inputs._odometry_bytes if is_odometry else inputs._scan_bytes)(data)
         callbacks_cpu = time.process_time() - cpu0
         node.session.wait_idle(600.0)
         cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
@@ -109,8 +110,7 @@ def serve_floor(kind: str) -> None:
     from rclpy.node import Node
     from sensor_msgs.msg import LaserScan
 
-    from odom_laser_calib.ros.node import SCAN_QOS
-    from odom_laser_calib.ros.subscriptions import ODOMETRY_QUEUE_DEPTH
+    from odom_laser_calib.ros.inputs import ODOMETRY_QUEUE_DEPTH, SCAN_QOS
 
     rclpy.init()
     node = Node('bench_floor')

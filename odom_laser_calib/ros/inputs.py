@@ -1,16 +1,27 @@
-"""The facts of the node's input streams, read from the ROS graph, for
-:mod:`odom_laser_calib.ros.input_watch`, and the node's watch over them
-(:class:`InputMonitor`)."""
+"""Both nodes' inputs (:class:`NodeInputs`): the scan and odometry (or joint states)
+subscriptions, each message handed to the session, and the watch over them (the facts of each
+stream read from the ROS graph, for :mod:`odom_laser_calib.ros.input_watch`); and the log the
+pipeline writes to (warnings throttled per text).
+
+The subscriptions take the serialised bytes (raw), read by :mod:`odom_laser_calib.ros.cdr`:
+rclpy's own deserialisation cost more than all the calibration's work at 40 Hz x 1081 beams
+and 100 Hz odometry (benchmarks/bench_node.py); bytes it cannot read are counted
+(``<stream>_undecodable``) and warned of.
+"""
 from __future__ import annotations
 
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
+from nav_msgs.msg import Odometry
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState, LaserScan
 
+from odom_laser_calib.ros.cdr import CdrError, read_message
 from odom_laser_calib.ros.input_watch import (
     BEST_EFFORT,
     RELIABLE,
@@ -19,6 +30,28 @@ from odom_laser_calib.ros.input_watch import (
     describe_stream,
     stream_problem,
 )
+
+#: Odometry messages the subscription buffers while the node is busy (10 s at 100 Hz).
+ODOMETRY_QUEUE_DEPTH = 1000
+#: Sensor-data QoS (best effort, so best-effort drivers are received) with room for a few
+#: seconds of scans at 40 Hz while the node is busy; the default depth 5 loses scans then.
+SCAN_QOS = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
+                      durability=qos_profile_sensor_data.durability,
+                      history=qos_profile_sensor_data.history)
+#: Repeated warnings are logged at most this often [s].
+LOG_THROTTLE_S = 5.0
+
+
+def log_to(node: Node, level: str, message: str) -> None:
+    """The pipeline's and the session's log: warnings throttled per message text (data
+    can repeat a fault at the scan rate)."""
+    logger = node.get_logger()
+    if level == 'warn':
+        logger.warning(message, throttle_duration_sec=LOG_THROTTLE_S)
+    elif level == 'error':
+        logger.error(message)
+    else:
+        logger.info(message)
 
 
 @dataclass(frozen=True)
@@ -86,29 +119,86 @@ def stream_facts(node: Node, *, kind_key: str, topic: str, reliability: str, rec
                        silent_s=silent_s, same_type_topics=same, alternative=alternative)
 
 
-class InputMonitor:
-    """Is each needed input arriving? ``source`` is odometry.source; ``mode`` is
-    odometry.reliability ('auto' subscribes best effort once a best-effort odometry
-    publisher appears: a reliable subscription never receives from one);
-    ``subscribe_odometry(reliability)`` makes the odometry subscription; ``scan_topic()``
-    the scan subscription's topic; ``received()`` the messages per stream;
-    ``warn(key, message)`` a throttled warning."""
+class NodeInputs:
+    """The inputs of both nodes, in one callback group: scans on ``scan``; odometry on
+    ``odom`` (nav_msgs/Odometry) or ``joint_states`` (sensor_msgs/JointState) as ``source``
+    (odometry.source) says, reliable or best effort as ``mode`` (odometry.reliability; 'auto'
+    subscribes best effort once a best-effort odometry publisher appears: a reliable
+    subscription never receives from one). Each message goes to ``session``'s
+    ``add_odometry_message``, ``add_joint_state_message`` or ``add_scan_message``, a problem
+    it reports to a throttled warning; ``on_pose(frame_id, pose)`` gets each odometry pose
+    the session accepted. :meth:`watch` says whether each input arrives."""
 
-    def __init__(self, node: Node, *, source: str, mode: str, timeout_s: float,
-                 subscribe_odometry: Callable[[str], object], scan_topic: Callable[[], str],
-                 received: Callable[[], dict[str, int]]) -> None:
-        self._node, self._source, self._mode, self._timeout_s = node, source, mode, timeout_s
-        self._subscribe, self._scan_topic, self._received = subscribe_odometry, scan_topic, \
-            received
+    def __init__(self, node: Node, session: Any, *, source: str, mode: str, timeout_s: float,
+                 on_pose: Callable[[str, tuple], None] | None = None) -> None:
+        self._node, self._session, self._on_pose = node, session, on_pose
+        self._source, self._mode, self._timeout_s = source, mode, timeout_s
+        self._group = MutuallyExclusiveCallbackGroup()
+        self.latest_scan: LaserScan | None = None
+        self.scan_subscription = node.create_subscription(
+            LaserScan, 'scan', self._scan_bytes, SCAN_QOS, callback_group=self._group,
+            raw=True)
         self.reliability = BEST_EFFORT if mode == 'best_effort' else RELIABLE
-        self.odometry_subscription = subscribe_odometry(self.reliability)
+        self.odometry_subscription = self._subscribe_odometry(self.reliability)
         self._started_s = time.monotonic()
         self._last_arrival_s: dict[str, float] = {}
         self._warned_at: dict[str, float] = {}
 
-    def arrived(self, stream: str) -> None:
-        """A message of ``stream`` ('odometry' or 'scan') arrived now."""
-        self._last_arrival_s[stream] = time.monotonic()
+    def _subscribe_odometry(self, reliability: str) -> Any:
+        qos = QoSProfile(depth=ODOMETRY_QUEUE_DEPTH, reliability=(
+            ReliabilityPolicy.BEST_EFFORT if reliability == BEST_EFFORT
+            else ReliabilityPolicy.RELIABLE))
+        if self._source == 'odom':
+            return self._node.create_subscription(Odometry, 'odom', self._odometry_bytes, qos,
+                                                  callback_group=self._group, raw=True)
+        return self._node.create_subscription(JointState, 'joint_states',
+                                              self._joint_states_bytes, qos,
+                                              callback_group=self._group, raw=True)
+
+    def _read(self, data: bytes, msg_type: type, stream: str) -> Any | None:
+        """The message in ``data``, or None after counting ``<stream>_undecodable`` and
+        warning."""
+        try:
+            return read_message(data, msg_type)
+        except CdrError as exc:
+            self._session.count(f'{stream}_undecodable')
+            self._warn(f'{exc}: message ignored')
+            return None
+
+    def _odometry_bytes(self, data: bytes) -> None:
+        msg = self._read(data, Odometry, 'odom')
+        if msg is not None:
+            self.take_odometry(msg)
+
+    def _joint_states_bytes(self, data: bytes) -> None:
+        msg = self._read(data, JointState, 'joint_states')
+        if msg is not None:
+            self.take_joint_states(msg)
+
+    def _scan_bytes(self, data: bytes) -> None:
+        msg = self._read(data, LaserScan, 'scan')
+        if msg is not None:
+            self.take_scan(msg)
+
+    def take_odometry(self, msg: Odometry) -> None:
+        self._last_arrival_s['odometry'] = time.monotonic()
+        problem, pose = self._session.add_odometry_message(msg)
+        if pose is not None and self._on_pose is not None:
+            self._on_pose(str(msg.header.frame_id), pose)
+        self._warn(problem)
+
+    def take_joint_states(self, msg: JointState) -> None:
+        self._last_arrival_s['odometry'] = time.monotonic()
+        self._warn(self._session.add_joint_state_message(msg))
+
+    def take_scan(self, msg: LaserScan) -> None:
+        self._last_arrival_s['scan'] = time.monotonic()
+        self.latest_scan = msg
+        self._warn(self._session.add_scan_message(msg))
+
+    def _warn(self, problem: str) -> None:
+        if problem:
+            self._node.get_logger().warning(problem, throttle_duration_sec=LOG_THROTTLE_S)
 
     def warn_throttled(self, key: str, message: str, period_s: float) -> None:
         now = time.monotonic()
@@ -119,12 +209,12 @@ class InputMonitor:
     def watch(self, *, frozen: bool, throttle_s: float) -> tuple[dict[str, str], list[str]]:
         """Status lines and problems of the needed inputs ('' problems while ``frozen``);
         warns (throttled) about each missing one."""
-        received = self._received()
+        received = self._session.received_counts()
         now = time.monotonic()
         descriptions, problems = {}, []
         for stream, kind in (('odometry', self._source), ('scan', 'scan')):
             topic = self.odometry_subscription.topic_name if stream == 'odometry' else \
-                self._scan_topic()
+                self.scan_subscription.topic_name
             silent = now - self._last_arrival_s.get(stream, self._started_s)
             reliability = self.reliability if stream == 'odometry' else BEST_EFFORT
             count = received.get('joint_states' if kind == 'joint_states' else stream, 0)
@@ -148,7 +238,7 @@ class InputMonitor:
                                   if p.reliability == BEST_EFFORT}))
         self._node.destroy_subscription(self.odometry_subscription)
         self.reliability = BEST_EFFORT
-        self.odometry_subscription = self._subscribe(BEST_EFFORT)
+        self.odometry_subscription = self._subscribe_odometry(BEST_EFFORT)
         self._node.get_logger().info(f'{facts.topic} has a best-effort publisher ({nodes}): '
                                      'subscribed best effort (odometry.reliability auto)')
         return True

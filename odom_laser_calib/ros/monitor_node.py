@@ -2,9 +2,8 @@
 
 A thin adapter over a :class:`~odom_laser_calib.session.monitor.MonitorSession`, which runs
 the pipeline with the reference calibration (``monitor.reference``) and tests each block of
-samples against it. The inputs are those of :mod:`odom_laser_calib.ros.node` (serialised
-bytes read by :mod:`odom_laser_calib.ros.cdr`, the input watch of
-:mod:`odom_laser_calib.ros.inputs`, the same QoS and one callback group). A timer (steady
+samples against it. The inputs are those of :mod:`odom_laser_calib.ros.node`
+(:class:`~odom_laser_calib.ros.inputs.NodeInputs`). A timer (steady
 clock) publishes ``/diagnostics`` and, with each new drift state, ``~/drift``
 (:mod:`odom_laser_calib.ros.monitor_results`), and logs each new alarm once; ``~/accept``
 writes the monitor's estimate as a new calibration set (the old one stays) and ``~/reset``
@@ -13,14 +12,12 @@ starts the test afresh.
 from __future__ import annotations
 
 import sys
-from typing import Any, Callable
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -36,16 +33,10 @@ from odom_laser_calib.parameters import (
     build_monitor_configs,
 )
 from odom_laser_calib.ros.conversions import diagnostics_message
-from odom_laser_calib.ros.inputs import InputMonitor
+from odom_laser_calib.ros.inputs import LOG_THROTTLE_S, NodeInputs, log_to
 from odom_laser_calib.ros.monitor_results import DRIFT_QOS, AlarmLog, drift_array
-from odom_laser_calib.ros.node import PUBLISH_PERIOD_S, SCAN_QOS
+from odom_laser_calib.ros.node import PUBLISH_PERIOD_S
 from odom_laser_calib.ros.node_parameters import RESULT_NAMES, NodeParameters, shown
-from odom_laser_calib.ros.subscriptions import (
-    LOG_THROTTLE_S,
-    log_to,
-    read_bytes,
-    subscribe_odometry,
-)
 from odom_laser_calib.ros.usage import monitor_usage
 from odom_laser_calib.ros.util import run_node
 from odom_laser_calib.session.monitor import MonitorSession
@@ -100,15 +91,10 @@ class MonitorNode(Node):
         self._published: DriftState | None = None
         self._alarms = AlarmLog()
 
-        self._inputs_group = MutuallyExclusiveCallbackGroup()
         services = MutuallyExclusiveCallbackGroup()
-        self._scan_sub = self.create_subscription(LaserScan, 'scan', self._on_scan_bytes, SCAN_QOS,
-                                                  raw=True, callback_group=self._inputs_group)
-        self._inputs = InputMonitor(
-            self, source=self._odom_cfg.source, mode=self._node_cfg.odometry_reliability,
-            timeout_s=self._node_cfg.input_timeout_s, subscribe_odometry=self._subscribe_odometry,
-            scan_topic=lambda: self._scan_sub.topic_name,
-            received=self._session.received_counts)
+        self._inputs = NodeInputs(
+            self, self._session, source=self._odom_cfg.source,
+            mode=self._node_cfg.odometry_reliability, timeout_s=self._node_cfg.input_timeout_s)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._drift_pub = self.create_publisher(Float64MultiArray, '~/drift', DRIFT_QOS)
         self.create_service(Trigger, '~/accept', self._on_accept, callback_group=services)
@@ -136,6 +122,7 @@ class MonitorNode(Node):
         return self._session
 
     _odom_sub = property(lambda self: self._inputs.odometry_subscription)
+    _scan_sub = property(lambda self: self._inputs.scan_subscription)
 
     def _check_accept_directory(self, given: bool) -> None:
         """Where ~/accept writes: a ``monitor.output_directory`` it cannot use is refused
@@ -150,42 +137,12 @@ class MonitorNode(Node):
             self.get_logger().warning(f'~/accept could not write beside the reference: {exc}; '
                                       'set monitor.output_directory')
 
-    def _subscribe_odometry(self, reliability: str):
-        return subscribe_odometry(self, source=self._odom_cfg.source, reliability=reliability,
-                                  on_odometry=self._on_odom_bytes,
-                                  on_joint_states=self._on_joint_states_bytes,
-                                  group=self._inputs_group)
-
     def _log(self, level: str, message: str) -> None:
         log_to(self, level, message)
 
     def destroy_node(self) -> None:
         self._session.stop()
         super().destroy_node()
-
-    # -- inputs: as ros/node.py ------------------------------------------------------------
-    def _on_bytes(self, data: bytes, msg_type: type, stream: str,
-                  handle: Callable[[Any], str]) -> None:
-        msg = read_bytes(data, msg_type, stream=stream, count=self._session.count,
-                         warn=self._warn)
-        if msg is None:
-            return
-        self._inputs.arrived('scan' if stream == 'scan' else 'odometry')
-        self._warn(handle(msg))
-
-    def _on_odom_bytes(self, data: bytes) -> None:
-        self._on_bytes(data, Odometry, 'odom',
-                       lambda msg: self._session.add_odometry_message(msg)[0])
-
-    def _on_joint_states_bytes(self, data: bytes) -> None:
-        self._on_bytes(data, JointState, 'joint_states', self._session.add_joint_state_message)
-
-    def _on_scan_bytes(self, data: bytes) -> None:
-        self._on_bytes(data, LaserScan, 'scan', self._session.add_scan_message)
-
-    def _warn(self, problem: str) -> None:
-        if problem:
-            self.get_logger().warning(problem, throttle_duration_sec=LOG_THROTTLE_S)
 
     # -- outputs ---------------------------------------------------------------------------
     def _on_timer(self) -> None:

@@ -1,14 +1,14 @@
 """The ROS 2 calibration node: live calibration during teleop; freeze and save by service.
 
 A thin adapter over a :class:`~odom_laser_calib.session.live.LiveSession`, which owns the
-calibration. Subscriptions take the serialised bytes (read by :mod:`odom_laser_calib.ros.cdr`)
-and hand them to the session (keyframe selection, cheap); matching and solving run in its
-threads. A timer (wall clock) publishes ``~/calibration``, ``~/laser_pose``, ``~/paths/*``,
-``~/scan_calibrated``, ``/diagnostics`` and the read-only ``calibration.*`` parameters
-(:mod:`odom_laser_calib.ros.results`), watches the inputs (:mod:`odom_laser_calib.ros.inputs`)
-and the convergence; services ``~/save``, ``~/freeze`` and ``~/reset`` control it. ``~/save``
-and ``convergence.auto_save`` run in the session's thread: the executor goes on meanwhile,
-and ``~/save`` answers when the files are written (:mod:`odom_laser_calib.ros.deferred`).
+calibration. The subscriptions (:mod:`odom_laser_calib.ros.inputs`) hand the messages to the
+session (keyframe selection, cheap); matching and solving run in its threads. A timer (wall
+clock) publishes ``~/calibration``, ``~/laser_pose``, ``~/paths/*``, ``~/scan_calibrated``,
+``/diagnostics`` and the read-only ``calibration.*`` parameters
+(:mod:`odom_laser_calib.ros.results`), watches the inputs and the convergence; services
+``~/save``, ``~/freeze`` and ``~/reset`` control it. ``~/save`` and ``convergence.auto_save``
+run in the session's thread: the executor goes on meanwhile, and ``~/save`` answers when the
+files are written (:mod:`odom_laser_calib.ros.deferred`).
 """
 from __future__ import annotations
 
@@ -17,12 +17,9 @@ import threading
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from sensor_msgs.msg import JointState, LaserScan
 from std_srvs.srv import SetBool, Trigger
 
 from odom_laser_calib.config import ConvergenceConfig
@@ -30,15 +27,9 @@ from odom_laser_calib.core.convergence import assess_convergence
 from odom_laser_calib.parameters import NODE_NAME, PARAMETERS, build_configs
 from odom_laser_calib.ros.conversions import diagnostics_message
 from odom_laser_calib.ros.deferred import Deferred, create_deferred_service
-from odom_laser_calib.ros.inputs import InputMonitor
+from odom_laser_calib.ros.inputs import LOG_THROTTLE_S, NodeInputs, log_to
 from odom_laser_calib.ros.node_parameters import NodeParameters
 from odom_laser_calib.ros.results import ResultPublisher
-from odom_laser_calib.ros.subscriptions import (
-    LOG_THROTTLE_S,
-    log_to,
-    read_bytes,
-    subscribe_odometry,
-)
 from odom_laser_calib.ros.usage import calibration_usage
 from odom_laser_calib.ros.util import run_node
 from odom_laser_calib.session.live import LiveSaveResult, LiveSession, SaveRequest
@@ -46,11 +37,6 @@ from odom_laser_calib.session.paths import PoseHistory
 
 #: Output timer period [s] (wall clock): new estimates are published this often at most.
 PUBLISH_PERIOD_S = 0.5
-#: Sensor-data QoS (best effort, so best-effort drivers are received) with room for a few
-#: seconds of scans at 40 Hz while the node is busy; the default depth 5 loses scans then.
-SCAN_QOS = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
-                      durability=qos_profile_sensor_data.durability,
-                      history=qos_profile_sensor_data.history)
 #: Frame of the paths with joint states, when paths.frame is '' (REP 105).
 DEFAULT_ODOMETRY_FRAME = 'odom'
 
@@ -72,17 +58,12 @@ class CalibrationNode(Node):
         self._odom_frame = ''
         self._poses = PoseHistory()
         self._poses_lock = threading.Lock()  # input callbacks add, the timer reads
-        self._latest_scan: LaserScan | None = None
 
-        self._inputs_group = MutuallyExclusiveCallbackGroup()
         services = MutuallyExclusiveCallbackGroup()
-        self._scan_sub = self.create_subscription(LaserScan, 'scan', self._on_scan_bytes, SCAN_QOS,
-                                                  raw=True, callback_group=self._inputs_group)
-        self._inputs = InputMonitor(
-            self, source=self._odom_cfg.source, mode=self._node_cfg.odometry_reliability,
-            timeout_s=self._node_cfg.input_timeout_s, subscribe_odometry=self._subscribe_odometry,
-            scan_topic=lambda: self._scan_sub.topic_name,
-            received=self._session.received_counts)
+        self._inputs = NodeInputs(
+            self, self._session, source=self._odom_cfg.source,
+            mode=self._node_cfg.odometry_reliability, timeout_s=self._node_cfg.input_timeout_s,
+            on_pose=self._on_pose)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         create_deferred_service(self, Trigger, '~/save', self._on_save, callback_group=services)
         self.create_service(SetBool, '~/freeze', self._on_freeze, callback_group=services)
@@ -107,16 +88,11 @@ class CalibrationNode(Node):
         return self._session
 
     _odom_sub = property(lambda self: self._inputs.odometry_subscription)
+    _scan_sub = property(lambda self: self._inputs.scan_subscription)
 
     def output_directory(self) -> str:
         """Where ~/save writes (``output.directory``, '' being the node's own directory)."""
         return self._params.output_directory()
-
-    def _subscribe_odometry(self, reliability: str):
-        return subscribe_odometry(self, source=self._odom_cfg.source, reliability=reliability,
-                                  on_odometry=self._on_odom_bytes,
-                                  on_joint_states=self._on_joint_states_bytes,
-                                  group=self._inputs_group)
 
     def _log(self, level: str, message: str) -> None:
         log_to(self, level, message)
@@ -125,47 +101,11 @@ class CalibrationNode(Node):
         self._session.stop()
         super().destroy_node()
 
-    # -- inputs ----------------------------------------------------------------------------
-    # The subscriptions deliver serialised bytes (raw=True), read by ros/cdr.py: rclpy's own
-    # deserialisation cost more than all the calibration's work at 40 Hz x 1081 beams and
-    # 100 Hz odometry (benchmarks/bench_node.py).
-    def _on_bytes(self, data: bytes, msg_type: type, stream: str,
-                  handle: Callable[[Any], None]) -> None:
-        msg = read_bytes(data, msg_type, stream=stream, count=self._session.count,
-                         warn=self._warn)
-        if msg is not None:
-            handle(msg)
-
-    def _on_odom_bytes(self, data: bytes) -> None:
-        self._on_bytes(data, Odometry, 'odom', self._on_odom)
-
-    def _on_joint_states_bytes(self, data: bytes) -> None:
-        self._on_bytes(data, JointState, 'joint_states', self._on_joint_states)
-
-    def _on_scan_bytes(self, data: bytes) -> None:
-        self._on_bytes(data, LaserScan, 'scan', self._on_scan)
-
-    def _on_odom(self, msg: Odometry) -> None:
-        self._inputs.arrived('odometry')
-        problem, pose = self._session.add_odometry_message(msg)
-        if pose is not None:  # the robot's poses place the paths where it drove
-            self._odom_frame = self._odom_frame or str(msg.header.frame_id)
-            with self._poses_lock:
-                self._poses.add(*pose)
-        self._warn(problem)
-
-    def _on_joint_states(self, msg: JointState) -> None:
-        self._inputs.arrived('odometry')
-        self._warn(self._session.add_joint_state_message(msg))
-
-    def _on_scan(self, msg: LaserScan) -> None:
-        self._inputs.arrived('scan')
-        self._latest_scan = msg
-        self._warn(self._session.add_scan_message(msg))
-
-    def _warn(self, problem: str) -> None:
-        if problem:
-            self.get_logger().warning(problem, throttle_duration_sec=LOG_THROTTLE_S)
+    def _on_pose(self, frame: str, pose: tuple) -> None:
+        """An accepted odometry pose: the robot's poses place the paths where it drove."""
+        self._odom_frame = self._odom_frame or frame
+        with self._poses_lock:
+            self._poses.add(*pose)
 
     # -- outputs: reads snapshots only, never waits for a match ------------------------------
     def _on_timer(self) -> None:
@@ -186,7 +126,7 @@ class CalibrationNode(Node):
                 anchor = self._poses.at(samples[0].start_ns) if samples and \
                     frame == self._odom_frame and samples[0].start_ns is not None else None
             self._results.publish_paths(key, samples, result, frame=frame, anchor=anchor)
-        self._results.publish_cloud(result, self._latest_scan)
+        self._results.publish_cloud(result, self._inputs.latest_scan)
         if convergence is not None and convergence.converged and session.auto_save_due(
                 bool(self.get_parameter('convergence.auto_save').value)):
             self._request_save(self._auto_saved)
