@@ -10,9 +10,10 @@ Run: .venv/bin/python benchmarks/bench_node.py [--seconds 60] [--hour-seconds 36
    by the seconds of data. This is what a robot's computer pays. ``--floor`` adds the same
    for a node that only subscribes (taking the bytes, then rclpy's messages): the part no
    Python node can avoid.
-2. The pipeline alone: the node's subscription callbacks called with pre-serialised messages as
-   fast as they go, the ICP worker matching and re-estimating beside them; process CPU time
-   divided by the seconds of data (the rclpy executor's dispatch is not in it).
+2. The pipeline alone: the node's subscription callbacks called with messages deserialised
+   from pre-serialised bytes as fast as they go, the ICP worker matching and re-estimating
+   beside them; process CPU time divided by the seconds of data (the rclpy executor's
+   dispatch is not in it).
 3. Memory after an hour of simulated driving (10 Hz × 360 beams, 50 Hz odometry, generated
    in chunks): resident set size before and after, and the samples kept.
 """
@@ -28,9 +29,11 @@ import time
 from pathlib import Path
 
 import rclpy
+from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import LaserScan
 
 from odom_laser_calib.ros.node import CalibrationNode
 from odom_laser_calib.sim import LIDAR_270_40HZ, SimConfig
@@ -69,7 +72,7 @@ def cpu_per_data_second(seconds: float, context: Context) -> None:
     cfg = SimConfig(**LIDAR_270_40HZ, odom_rate_hz=100.0)
     t = time.perf_counter()
     stream = generate(seconds, cfg)
-    # Serialised, as the node's raw subscriptions deliver them (the node reads the bytes).
+    # Serialised, as DDS delivers them: rclpy's deserialisation is counted.
     messages = [(True, serialize_message(odometry_message(e))) if isinstance(e, OdomEvent)
                 else (False, serialize_message(laser_scan_message(e.scan)))
                 for e in stream if isinstance(e, (OdomEvent, ScanEvent))]
@@ -79,7 +82,10 @@ def cpu_per_data_second(seconds: float, context: Context) -> None:
         cpu0, wall0 = time.process_time(), time.perf_counter()
         inputs = node._inputs
         for is_odometry, data in messages:
-            (inputs._odometry_bytes if is_odometry else inputs._scan_bytes)(data)
+            if is_odometry:
+                inputs.take_odometry(deserialize_message(data, Odometry))
+            else:
+                inputs.take_scan(deserialize_message(data, LaserScan))
         callbacks_cpu = time.process_time() - cpu0
         node.session.wait_idle(600.0)
         cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
@@ -102,13 +108,11 @@ def _process_cpu_s(pid: int) -> float:
 def serve_floor(kind: str) -> None:
     """The floor of any Python node: one that subscribes to the same topics, with the same
     QoS and executor as calibration_node, and does nothing with the messages. ``kind``
-    'raw': the serialised bytes (as calibration_node takes them); 'objects': rclpy's
-    deserialised messages."""
-    from nav_msgs.msg import Odometry
+    'raw': the serialised bytes; 'objects': rclpy's deserialised messages (as
+    calibration_node takes them)."""
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
-    from sensor_msgs.msg import LaserScan
 
     from odom_laser_calib.ros.inputs import ODOMETRY_QUEUE_DEPTH, SCAN_QOS
 

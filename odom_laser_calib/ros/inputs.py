@@ -3,10 +3,11 @@ subscriptions, each message handed to the session, and the watch over them (the 
 stream read from the ROS graph, for :mod:`odom_laser_calib.ros.input_watch`); and the log the
 pipeline writes to (warnings throttled per text).
 
-The subscriptions take the serialised bytes (raw), read by :mod:`odom_laser_calib.ros.cdr`:
-rclpy's own deserialisation cost more than all the calibration's work at 40 Hz x 1081 beams
-and 100 Hz odometry (benchmarks/bench_node.py); bytes it cannot read are counted
-(``<stream>_undecodable``) and warned of.
+The subscriptions take rclpy's messages: at 40 Hz x 1081-beam scans and 100 Hz odometry the
+node takes 0.7 % of a core more than when it read the serialised bytes itself (4.1 % against
+3.4 %, medians of seven 60 s runs each, benchmarks/bench_node.py --dds-seconds 60): not worth
+a CDR reader of its own. A message the rmw cannot deserialise never reaches a callback: it is
+dropped unseen, so it cannot be counted; a stream of only such messages shows as silent.
 """
 from __future__ import annotations
 
@@ -21,7 +22,6 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState, LaserScan
 
-from odom_laser_calib.ros.cdr import CdrError, read_message
 from odom_laser_calib.ros.input_watch import (
     BEST_EFFORT,
     RELIABLE,
@@ -136,8 +136,7 @@ class NodeInputs:
         self._group = MutuallyExclusiveCallbackGroup()
         self.latest_scan: LaserScan | None = None
         self.scan_subscription = node.create_subscription(
-            LaserScan, 'scan', self._scan_bytes, SCAN_QOS, callback_group=self._group,
-            raw=True)
+            LaserScan, 'scan', self.take_scan, SCAN_QOS, callback_group=self._group)
         self.reliability = BEST_EFFORT if mode == 'best_effort' else RELIABLE
         self.odometry_subscription = self._subscribe_odometry(self.reliability)
         self._started_s = time.monotonic()
@@ -149,36 +148,11 @@ class NodeInputs:
             ReliabilityPolicy.BEST_EFFORT if reliability == BEST_EFFORT
             else ReliabilityPolicy.RELIABLE))
         if self._source == 'odom':
-            return self._node.create_subscription(Odometry, 'odom', self._odometry_bytes, qos,
-                                                  callback_group=self._group, raw=True)
+            return self._node.create_subscription(Odometry, 'odom', self.take_odometry, qos,
+                                                  callback_group=self._group)
         return self._node.create_subscription(JointState, 'joint_states',
-                                              self._joint_states_bytes, qos,
-                                              callback_group=self._group, raw=True)
-
-    def _read(self, data: bytes, msg_type: type, stream: str) -> Any | None:
-        """The message in ``data``, or None after counting ``<stream>_undecodable`` and
-        warning."""
-        try:
-            return read_message(data, msg_type)
-        except CdrError as exc:
-            self._session.count(f'{stream}_undecodable')
-            self._warn(f'{exc}: message ignored')
-            return None
-
-    def _odometry_bytes(self, data: bytes) -> None:
-        msg = self._read(data, Odometry, 'odom')
-        if msg is not None:
-            self.take_odometry(msg)
-
-    def _joint_states_bytes(self, data: bytes) -> None:
-        msg = self._read(data, JointState, 'joint_states')
-        if msg is not None:
-            self.take_joint_states(msg)
-
-    def _scan_bytes(self, data: bytes) -> None:
-        msg = self._read(data, LaserScan, 'scan')
-        if msg is not None:
-            self.take_scan(msg)
+                                              self.take_joint_states, qos,
+                                              callback_group=self._group)
 
     def take_odometry(self, msg: Odometry) -> None:
         self._last_arrival_s['odometry'] = time.monotonic()
