@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 from carmen import DATA_DIR
 
-from odom_laser_calib.io.cdr import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
+from odom_laser_calib.io.bag import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
 
 #: Mines rover: encoder ticks per wheel turn, and the line layout (README).
 ROVER_TICKS_PER_TURN = 2000

@@ -2,22 +2,24 @@
 ``rosbags``.
 
 :class:`InputBag` resolves the odometry (or joint states) and scan topics and yields their
-messages in bag order (log time). No rclpy: rosbag2 messages of the three input types are
-read from their CDR bytes by :mod:`odom_laser_calib.io.cdr` (the node's reader), anything
-else by ``rosbags`` (same field names as rclpy's). Running the calibration over them is
+messages in bag order (log time), deserialised by ``rosbags`` (no rclpy; the field names of
+rclpy's messages). Running the calibration over them is
 :func:`odom_laser_calib.session.bag.calibrate_bag`'s. Every failure is a :class:`BagError`
 (a CalibrationError) saying what is wrong.
 """
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
 from odom_laser_calib.errors import CalibrationError
-from odom_laser_calib.io import cdr
-from odom_laser_calib.io.cdr import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
 
+#: The message types the calibration reads, by their full ROS 2 names.
+LASER_SCAN_TYPE = 'sensor_msgs/msg/LaserScan'
+ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
+JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 
 
 class BagError(CalibrationError):
@@ -46,6 +48,14 @@ class UnusableMessagesError(BagError):
 
 
 # -- reading -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic of a bag: its message types (ROS 2 spelling) and messages."""
+
+    types: frozenset[str]
+    count: int
+
+
 def _normalise_type(msgtype: str | None) -> str | None:
     """``nav_msgs/Odometry`` (ROS 1 spelling) → ``nav_msgs/msg/Odometry``."""
     if msgtype is None:
@@ -54,8 +64,8 @@ def _normalise_type(msgtype: str | None) -> str | None:
     return f'{parts[0]}/msg/{parts[1]}' if len(parts) == 2 else msgtype
 
 
-def _bag_paths(path: Path) -> list[Path]:
-    """The path AnyReader wants: a rosbag2 directory (also given one of its storage files) or
+def _bag_path(path: Path) -> Path:
+    """The path a reader opens: a rosbag2 directory (also given one of its storage files) or
     a ROS 1 ``.bag`` file. Raises BagReadError."""
     if not path.exists():
         raise BagReadError(f'bag {path} does not exist')
@@ -63,11 +73,11 @@ def _bag_paths(path: Path) -> list[Path]:
         if not (path / 'metadata.yaml').is_file():
             raise BagReadError(f'{path} is a directory without metadata.yaml: not a rosbag2 bag '
                                '(for a bag without one, run `ros2 bag reindex` on it)')
-        return [path]
+        return path
     if path.suffix == '.bag':
-        return [path]
+        return path
     if path.suffix in ('.db3', '.mcap') and (path.parent / 'metadata.yaml').is_file():
-        return [path.parent]
+        return path.parent
     try:
         with path.open('rb') as f:
             magic = f.read(13)
@@ -79,15 +89,15 @@ def _bag_paths(path: Path) -> list[Path]:
                        'a ROS 1 .bag file')
 
 
-def _topic_listing(topics: Mapping[str, Any]) -> str:
+def _topic_listing(topics: Mapping[str, TopicInfo]) -> str:
     if not topics:
         return 'the bag has no topics'
-    rows = [f'  {name}  [{info.msgtype or "several types"}]  {info.msgcount} messages'
-            for name, info in sorted(topics.items())]
+    rows = [f'  {name}  [{next(iter(info.types)) if len(info.types) == 1 else "several types"}]'
+            f'  {info.count} messages' for name, info in sorted(topics.items())]
     return 'topics in the bag:\n' + '\n'.join(rows)
 
 
-def _resolve_topic(name: str, topics: Mapping[str, Any], expected: str, role: str,
+def _resolve_topic(name: str, topics: Mapping[str, TopicInfo], expected: str, role: str,
                    bag: Path) -> str:
     candidates = [name] + ([name.lstrip('/')] if name.startswith('/') else [f'/{name}'])
     found = next((c for c in candidates if c in topics), None)
@@ -95,13 +105,10 @@ def _resolve_topic(name: str, topics: Mapping[str, Any], expected: str, role: st
         raise MissingTopicError(f'{role} topic {name} is not in bag {bag}; '
                                 f'{_topic_listing(topics)}')
     info = topics[found]
-    types = {_normalise_type(c.msgtype) for c in info.connections} or \
-        {_normalise_type(info.msgtype)}
-    if types != {expected}:
+    if info.types != {expected}:
         raise WrongMessageTypeError(f'{role} topic {found} in bag {bag} has type '
-                                    f'{", ".join(sorted(t or "?" for t in types))}; expected '
-                                    f'{expected}')
-    if info.msgcount == 0:
+                                    f'{", ".join(sorted(info.types))}; expected {expected}')
+    if info.count == 0:
         raise EmptyBagError(f'{role} topic {found} in bag {bag} has no messages; '
                             f'{_topic_listing(topics)}')
     return found
@@ -117,35 +124,46 @@ def _read_error(path: Path, exc: BaseException) -> BagReadError:
     return BagReadError(f'cannot read bag {path}: {text}')
 
 
-def _messages(reader: Any, connections: list[Any], path: Path) -> Iterator[tuple[Any, Any]]:
-    """(connection, deserialised message) in log-time order; read errors become
-    BagReadError (and only they: the caller's own exceptions pass unchanged)."""
-    from rosbags.highlevel import AnyReaderError
+class _RosbagsReader:
+    """A bag read with rosbags: ``topics`` (name → :class:`TopicInfo`), ``messages(names)``
+    ((topic, message) of those topics in log-time order) and ``close()``."""
 
+    def __init__(self, path: Path) -> None:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        # Bags that embed no message definitions (rosbag2 before Iron) use Jazzy's.
+        self._reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        self._reader.open()
+        self.topics = {name: TopicInfo(frozenset(_normalise_type(c.msgtype) or '?'
+                                                 for c in info.connections), info.msgcount)
+                       for name, info in self._reader.topics.items()}
+
+    def messages(self, names: list[str]) -> Iterator[tuple[str, Any]]:
+        topics = self._reader.topics
+        connections = [c for name in names for c in topics[name].connections]
+        deserialize = self._reader.deserialize
+        for connection, _log_ns, raw in self._reader.messages(connections=connections):
+            yield connection.topic, deserialize(raw, connection.msgtype)
+
+    def close(self) -> None:
+        self._reader.close()
+
+
+def open_bag_reader(path: Path) -> tuple[Any, tuple[type[BaseException], ...]]:
+    """A reader of the bag at ``path`` (:class:`_RosbagsReader`'s interface) and what its
+    reads raise. Raises BagReadError."""
+    bag = _bag_path(path)
+    try:
+        from rosbags.highlevel import AnyReaderError
+    except ImportError as exc:
+        raise BagReadError('reading bags needs the rosbags package: '
+                           'pip install rosbags==0.11.9') from exc
     errors = (AnyReaderError,) + _READ_ERRORS
-    iterator = reader.messages(connections=connections)
-    deserialize = reader.deserialize
-    # rosbag2 holds CDR: the three input types are read by io/cdr.py, anything it cannot
-    # read (and ROS 1's serialisation) by rosbags.
-    parsers = cdr.PARSERS if reader.is2 else {}
-    while True:
-        try:
-            connection, _log_ns, raw = next(iterator)
-            parse = parsers.get(connection.msgtype)
-            msg = None
-            if parse is not None:
-                try:
-                    msg = parse(raw)
-                except cdr.CdrError:
-                    pass
-            if msg is None:
-                msg = deserialize(raw, connection.msgtype)
-        except StopIteration:
-            return
-        except errors as exc:
-            raise _read_error(path, exc) from exc
-        yield connection, msg
-
+    try:
+        return _RosbagsReader(bag), errors
+    except errors as exc:
+        raise _read_error(path, exc) from exc
 
 
 def default_output_directory(bag_path: str | os.PathLike[str]) -> Path:
@@ -177,28 +195,14 @@ class InputBag:
         self.wheel_topic = self.scan_topic = ''
         self.total = 0
         self._reader: Any = None
-        self._connections: list[Any] = []
+        self._errors: tuple[type[BaseException], ...] = ()
 
     def __enter__(self) -> 'InputBag':
-        try:
-            from rosbags.highlevel import AnyReader, AnyReaderError
-            from rosbags.typesys import Stores, get_typestore
-        except ImportError as exc:
-            raise BagReadError('reading bags needs the rosbags package: '
-                               'pip install rosbags==0.11.9') from exc
         path = self.path
-        try:
-            # Bags that embed no message definitions (rosbag2 before Iron) use Jazzy's.
-            reader = AnyReader(_bag_paths(path),
-                               default_typestore=get_typestore(Stores.ROS2_JAZZY))
-            reader.open()
-        except BagError:
-            raise
-        except (AnyReaderError,) + _READ_ERRORS as exc:
-            raise _read_error(path, exc) from exc
+        reader, self._errors = open_bag_reader(path)
         try:
             topics = reader.topics
-            if reader.message_count == 0:
+            if not sum(info.count for info in topics.values()):
                 raise EmptyBagError(f'bag {path} has no messages; {_topic_listing(topics)}')
             wheels, scans = self._names
             if self._joint_states:
@@ -212,9 +216,7 @@ class InputBag:
             reader.close()
             raise
         self._reader = reader
-        self._connections = topics[self.wheel_topic].connections + \
-            topics[self.scan_topic].connections
-        self.total = sum(c.msgcount for c in self._connections)
+        self.total = topics[self.wheel_topic].count + topics[self.scan_topic].count
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -223,6 +225,14 @@ class InputBag:
             self._reader = None
 
     def messages(self) -> Iterator[tuple[str, Any]]:
-        """(topic, message) of the two topics in log-time order."""
-        for connection, msg in _messages(self._reader, self._connections, self.path):
-            yield connection.topic, msg
+        """(topic, message) of the two topics in log-time order; read errors become
+        BagReadError (and only they: the caller's own exceptions pass unchanged)."""
+        iterator = self._reader.messages([self.wheel_topic, self.scan_topic])
+        while True:
+            try:
+                topic, msg = next(iterator)
+            except StopIteration:
+                return
+            except self._errors as exc:
+                raise _read_error(self.path, exc) from exc
+            yield topic, msg

@@ -29,7 +29,7 @@ import yaml
 
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.bag_truth import TRUTH_KEY, truth_sidecar_path
-from odom_laser_calib.io.cdr import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
+from odom_laser_calib.io.bag import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
 from odom_laser_calib.sim import Event, JointEvent, OdomEvent, ScanEvent, SimConfig, SimStream
 from odom_laser_calib.sim.config import POSE_COVARIANCE_DIAG, TWIST_COVARIANCE_DIAG
 

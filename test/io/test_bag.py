@@ -11,11 +11,9 @@ import numpy as np
 import pytest
 import yaml
 
-import odom_laser_calib.io.bag as bag_module
 from odom_laser_calib.cli.bag import ProgressBar
 from odom_laser_calib.cli.main import EXIT_BAD_INPUT, EXIT_OK, EXIT_UNSOLVABLE, main
 from odom_laser_calib.core.likelihood import PARAM_NAMES
-from odom_laser_calib.io import cdr
 from odom_laser_calib.io.bag import (
     BagReadError,
     EmptyBagError,
@@ -108,35 +106,6 @@ def test_bag_gives_the_live_pipelines_estimate(bags, stream):
     assert run.result.n_samples == live.n_samples
     diff = (run.result.estimate.params - live.estimate.params) / live.estimate.std
     assert np.all(np.abs(diff) < SAME_AS_LIVE_TOL_SIGMA), diff
-
-
-def test_bag_reads_its_input_messages_from_their_bytes(bags, monkeypatch):
-    """rosbag2 messages of the three input types go through io/cdr.py, not rosbags'
-    deserialiser (the whole point: 2-3 s of a 20-minute bag)."""
-    calls = {name: 0 for name in cdr.PARSERS}
-
-    def counting(name, parse):
-        def wrapper(data):
-            calls[name] += 1
-            return parse(data)
-        return wrapper
-
-    monkeypatch.setattr(cdr, 'PARSERS', {
-        name: counting(name, parse) for name, parse in cdr.PARSERS.items()})
-    run = calibrate_bag(bags['mcap'], build_configs({}))
-    assert calls[bag_module.ODOMETRY_TYPE] == run.messages['/odom'] > 0
-    assert calls[bag_module.LASER_SCAN_TYPE] == run.messages['/scan'] > 0
-
-
-def test_bytes_io_cdr_cannot_read_go_to_rosbags(bags, monkeypatch):
-    """Bytes io/cdr.py refuses are read by rosbags instead: the same estimate."""
-    def refuse(data):
-        raise cdr.CdrError('refused by the test')
-
-    expected = calibrate_bag(bags['sqlite3'], build_configs({})).result.estimate.params
-    monkeypatch.setattr(cdr, 'PARSERS', {name: refuse for name in cdr.PARSERS})
-    got = calibrate_bag(bags['sqlite3'], build_configs({})).result.estimate.params
-    np.testing.assert_array_equal(got, expected)
 
 
 def test_joint_states_source(bags, stream):
