@@ -23,9 +23,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- rosbags (the bag and simulate-bag commands, and the tests): rosdep has no system
-       package for it, only this pip key; see the README, "For ROS 2 users". -->
-  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- No bag library: the bag commands read bags with rosbags where it is importable (a
+       venv), else with rosbag2_py (ROS 2's own), and say how to get one where neither is. -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <!-- Started by launch/calibration.launch.py with rviz:=true (not imported). -->

@@ -8,9 +8,10 @@ ROS_PACKAGES = frozenset({'rclpy', 'sensor_msgs', 'nav_msgs', 'geometry_msgs', '
                           'std_srvs', 'diagnostic_msgs', 'builtin_interfaces', 'rosgraph_msgs',
                           'rcl_interfaces', 'tf2_msgs', 'tf2_ros', 'launch', 'launch_ros',
                           'launch_testing', 'ament_index_python', 'rosidl_parser',
-                          'rosidl_runtime_py'})
+                          'rosidl_runtime_py', 'rosbag2_py'})
 #: The package's adapters: the only modules of it that may import those.
-ROS_FACING = ('odom_laser_calib.ros', 'odom_laser_calib.sim.node', 'odom_laser_calib.cli.demo')
+ROS_FACING = ('odom_laser_calib.ros', 'odom_laser_calib.sim.node', 'odom_laser_calib.cli.demo',
+              'odom_laser_calib.io.rosbag2_py_reader')
 
 
 def installed_executable(name: str) -> Path | None:

@@ -24,7 +24,7 @@ PUBLIC_FOR_SIM: dict[str, frozenset[str] | None] = {
     'odom_laser_calib.parameters': None,
     'odom_laser_calib.matching.scan': frozenset({'LaserScanData'}),
     'odom_laser_calib.io.bag': frozenset({'ODOMETRY_TYPE', 'JOINT_STATE_TYPE',
-                                          'LASER_SCAN_TYPE'}),
+                                          'LASER_SCAN_TYPE', 'GET_ROSBAGS'}),
     'odom_laser_calib.io.bag_truth': frozenset({'TRUTH_KEY', 'truth_sidecar_path',
                                                 'read_truth'}),
     'odom_laser_calib.ros.util': frozenset({'descriptor', 'run_node'}),

@@ -5,8 +5,10 @@ Every import (at any depth, lazy ones too, and the module names given to
 (``odom_laser_calib/``, ``launch/``) and of the tests (``test/``) is mapped from its top-level
 module to a rosdep key by :data:`MODULE_KEYS`. Installed code needs an ``exec_depend`` (or
 ``depend``); tests need one of those or a ``test_depend``. A declared key that no import uses
-fails too, unless :data:`NOT_IMPORTED` gives the reason. ``setup.py`` (built by the
-ament_python build type) and ``scripts/`` (developer tools, not installed) are not walked.
+fails too, unless :data:`NOT_IMPORTED` gives the reason. The bag libraries are optional
+(:data:`OPTIONAL`): not declared (rosdep has rosbags only as a pip key, which Ubuntu 24.04
+refuses), imported only by the bag modules, which say how to get one. ``setup.py`` (built by
+the ament_python build type) and ``scripts/`` (developer tools, not installed) are not walked.
 """
 from __future__ import annotations
 
@@ -44,8 +46,12 @@ MODULE_KEYS = {
     'cv2': 'python3-opencv',
     'yaml': 'python3-yaml',
     'pytest': 'python3-pytest',
-    # rosdep has no system package for rosbags, only this pip key (rosdep/python.yaml).
-    'rosbags': 'python3-rosbags-pip',
+}
+#: Optional imports: not declared; the installed files that may import them (the tests run
+#: in the venv, which has rosbags: requirements.txt).
+OPTIONAL = {
+    'rosbags': {'odom_laser_calib/io/bag.py', 'odom_laser_calib/sim/bag.py'},
+    'rosbag2_py': {'odom_laser_calib/io/rosbag2_py_reader.py'},
 }
 #: Declared dependencies that no Python import uses, and why they are declared.
 NOT_IMPORTED = {
@@ -110,9 +116,13 @@ def test_every_import_has_a_declared_dependency_of_the_right_kind():
     declared = _declared()
     code = {m: files for d in CODE_DIRS for m, files in _third_party_imports(d).items()}
     tests = _third_party_imports(TEST_DIR)
-    unmapped = sorted((set(code) | set(tests)) - set(MODULE_KEYS))
+    unmapped = sorted((set(code) | set(tests)) - set(MODULE_KEYS) - set(OPTIONAL))
     assert not unmapped, f'add these imports to MODULE_KEYS with their rosdep key: {unmapped}'
-    wrong = []
+    wrong = [f'{module} (optional) imported in {sorted(set(files) - OPTIONAL[module])}'
+             for module, files in sorted(code.items())
+             if module in OPTIONAL and not set(files) <= OPTIONAL[module]]
+    code = {m: files for m, files in code.items() if m not in OPTIONAL}
+    tests = {m: files for m, files in tests.items() if m not in OPTIONAL}
     for module, files in sorted(code.items()):
         key = MODULE_KEYS[module]
         if not declared.get(key, set()) & set(EXEC_TAGS):
@@ -128,6 +138,8 @@ def test_every_import_has_a_declared_dependency_of_the_right_kind():
 def test_every_declared_dependency_is_used():
     used = {MODULE_KEYS[m] for d in CODE_DIRS + (TEST_DIR,) for m in _third_party_imports(d)
             if m in MODULE_KEYS}
+    pip_keys = sorted(key for key in _declared() if key.endswith('-pip'))
+    assert not pip_keys, f'{pip_keys}: rosdep would call pip, refused on Ubuntu 24.04 (PEP 668)'
     unused = sorted(set(_declared()) - used - set(NOT_IMPORTED))
     assert not unused, f'declared in package.xml but never imported: {unused} (drop them, or ' \
         'say in NOT_IMPORTED why they are needed)'
@@ -136,11 +148,12 @@ def test_every_declared_dependency_is_used():
 
 
 def test_the_table_sees_the_imports_it_maps():
-    """The walk is not blind: the package's own imports of numpy, rclpy, cv2 and rosbags and the
-    launch file's of launch_ros are found, in the files that make them."""
+    """The walk is not blind: the package's own imports of numpy, rclpy, cv2 and the bag
+    libraries and the launch file's of launch_ros are found, in the files that make them."""
     code = _third_party_imports('odom_laser_calib')
-    assert {'numpy', 'rclpy', 'cv2', 'rosbags', 'yaml', 'sensor_msgs'} <= set(code)
-    assert 'odom_laser_calib/io/bag.py' in code['rosbags']  # a lazy import inside a function
+    assert {'numpy', 'rclpy', 'cv2', 'yaml', 'sensor_msgs'} | set(OPTIONAL) <= set(code)
+    assert {module: set(files) for module, files in code.items() if module in OPTIONAL} == \
+        OPTIONAL  # the lazy imports inside functions too
     assert 'launch/calibration.launch.py' in _third_party_imports('launch')['launch_ros']
     assert {'pytest', 'rosbags'} <= set(_third_party_imports(TEST_DIR))
     tree = ast.parse("import a.b\nfrom c.d import e\ndef f():\n    import g\n"

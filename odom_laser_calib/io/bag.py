@@ -1,11 +1,11 @@
-"""Reading a recorded bag's calibration inputs: rosbag2 (sqlite3, mcap) or ROS 1, with
-``rosbags``.
+"""Reading a recorded bag's calibration inputs: rosbag2 (sqlite3, mcap) or ROS 1.
 
 :class:`InputBag` resolves the odometry (or joint states) and scan topics and yields their
-messages in bag order (log time), deserialised by ``rosbags`` (no rclpy; the field names of
-rclpy's messages). Running the calibration over them is
-:func:`odom_laser_calib.session.bag.calibrate_bag`'s. Every failure is a :class:`BagError`
-(a CalibrationError) saying what is wrong.
+messages in bag order (log time), read by ``rosbags`` where it can be imported (a venv; no
+rclpy), else by ROS 2's own ``rosbag2_py`` (:mod:`odom_laser_calib.io.rosbag2_py_reader`,
+rosbag2 bags only); the messages have rclpy's field names either way. Running the
+calibration over them is :func:`odom_laser_calib.session.bag.calibrate_bag`'s. Every failure
+is a :class:`BagError` (a CalibrationError) saying what is wrong.
 """
 from __future__ import annotations
 
@@ -20,6 +20,10 @@ from odom_laser_calib.errors import CalibrationError
 LASER_SCAN_TYPE = 'sensor_msgs/msg/LaserScan'
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
+#: How to get rosbags, the bag library of the venv (reads and writes every format), and ROS
+#: 2's own reader (rosbag2 bags).
+GET_ROSBAGS = 'pip install rosbags==0.11.9 in a venv'
+GET_ROSBAG2_PY = 'sudo apt install ros-jazzy-rosbag2-py, then source /opt/ros/jazzy/setup.bash'
 
 
 class BagError(CalibrationError):
@@ -40,6 +44,10 @@ class WrongMessageTypeError(BagError):
 
 class EmptyBagError(BagError):
     """The bag, or a topic the calibration needs, has no messages."""
+
+
+class NoBagReaderError(BagError):
+    """Neither bag library can be imported (or the bag needs rosbags); says how to get one."""
 
 
 class UnusableMessagesError(BagError):
@@ -114,8 +122,10 @@ def _resolve_topic(name: str, topics: Mapping[str, TopicInfo], expected: str, ro
     return found
 
 
-#: What rosbags raises for unreadable or corrupt bags, besides its AnyReaderError.
-_READ_ERRORS: tuple[type[BaseException], ...] = (OSError, ValueError, KeyError, EOFError)
+#: What the bag libraries raise for unreadable or corrupt bags, besides rosbags'
+#: AnyReaderError (rosbag2_py raises RuntimeError).
+_READ_ERRORS: tuple[type[BaseException], ...] = (OSError, ValueError, KeyError, EOFError,
+                                                 RuntimeError)
 
 
 def _read_error(path: Path, exc: BaseException) -> BagReadError:
@@ -151,19 +161,34 @@ class _RosbagsReader:
 
 
 def open_bag_reader(path: Path) -> tuple[Any, tuple[type[BaseException], ...]]:
-    """A reader of the bag at ``path`` (:class:`_RosbagsReader`'s interface) and what its
-    reads raise. Raises BagReadError."""
+    """A reader of the bag at ``path`` (:class:`_RosbagsReader`'s interface): rosbags' where
+    it can be imported, else rosbag2_py's; and what its reads raise. Raises BagReadError, and
+    NoBagReaderError saying how to get a reader."""
     bag = _bag_path(path)
     try:
         from rosbags.highlevel import AnyReaderError
-    except ImportError as exc:
-        raise BagReadError('reading bags needs the rosbags package: '
-                           'pip install rosbags==0.11.9') from exc
-    errors = (AnyReaderError,) + _READ_ERRORS
+        reader_type, errors = _RosbagsReader, (AnyReaderError,) + _READ_ERRORS
+    except ImportError:
+        reader_type, errors = _ros_reader(path, bag), _READ_ERRORS
     try:
-        return _RosbagsReader(bag), errors
+        return reader_type(bag), errors
     except errors as exc:
         raise _read_error(path, exc) from exc
+
+
+def _ros_reader(path: Path, bag: Path) -> type:
+    """rosbag2_py's reader, for a rosbag2 bag where rosbags cannot be imported. Raises
+    NoBagReaderError."""
+    if bag.suffix == '.bag':
+        raise NoBagReaderError(f'{path} is a ROS 1 bag: reading it needs rosbags '
+                               f'({GET_ROSBAGS})')
+    try:
+        from odom_laser_calib.io.rosbag2_py_reader import Rosbag2PyReader
+    except ImportError as exc:
+        raise NoBagReaderError(f'reading bags needs rosbags ({GET_ROSBAGS}) or ROS 2\'s '
+                               f'rosbag2_py ({GET_ROSBAG2_PY}); neither can be imported'
+                               ) from exc
+    return Rosbag2PyReader
 
 
 def default_output_directory(bag_path: str | os.PathLike[str]) -> Path:

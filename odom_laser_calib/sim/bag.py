@@ -29,7 +29,12 @@ import yaml
 
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.bag_truth import TRUTH_KEY, truth_sidecar_path
-from odom_laser_calib.io.bag import JOINT_STATE_TYPE, LASER_SCAN_TYPE, ODOMETRY_TYPE
+from odom_laser_calib.io.bag import (
+    GET_ROSBAGS,
+    JOINT_STATE_TYPE,
+    LASER_SCAN_TYPE,
+    ODOMETRY_TYPE,
+)
 from odom_laser_calib.sim import Event, JointEvent, OdomEvent, ScanEvent, SimConfig, SimStream
 from odom_laser_calib.sim.config import POSE_COVARIANCE_DIAG, TWIST_COVARIANCE_DIAG
 
@@ -153,12 +158,15 @@ def write_sim_bag(path: str | os.PathLike[str], events_or_stream: SimStream | It
     selects the odometry topics written. ``fmt``: 'sqlite3' or 'mcap' write a rosbag2
     directory, 'ros1' a ``.bag`` file. Raises SimBagError.
     """
-    from rosbags.rosbag1 import Writer as Writer1
-    from rosbags.rosbag1 import WriterError as WriterError1
-    from rosbags.rosbag2 import StoragePlugin
-    from rosbags.rosbag2 import Writer as Writer2
-    from rosbags.rosbag2 import WriterError as WriterError2
-    from rosbags.typesys import Stores, get_typestore
+    try:
+        from rosbags.rosbag1 import Writer as Writer1
+        from rosbags.rosbag1 import WriterError as WriterError1
+        from rosbags.rosbag2 import StoragePlugin
+        from rosbags.rosbag2 import Writer as Writer2
+        from rosbags.rosbag2 import WriterError as WriterError2
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError as exc:
+        raise SimBagError(f'writing bags needs rosbags ({GET_ROSBAGS})') from exc
 
     p = Path(path)
     _check_path(p, fmt)

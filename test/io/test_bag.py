@@ -3,9 +3,11 @@ ROS 1 bags, read back through the node's pipeline, checked against the ground tr
 errors for unusable bags and params files; the ``bag`` and ``simulate-bag`` verbs."""
 from __future__ import annotations
 
+import builtins
 import dataclasses
 import io
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -15,9 +17,14 @@ from odom_laser_calib.cli.bag import ProgressBar
 from odom_laser_calib.cli.main import EXIT_BAD_INPUT, EXIT_OK, EXIT_UNSOLVABLE, main
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.io.bag import (
+    LASER_SCAN_TYPE,
+    ODOMETRY_TYPE,
     BagReadError,
     EmptyBagError,
+    InputBag,
     MissingTopicError,
+    NoBagReaderError,
+    TopicInfo,
     UnusableMessagesError,
     WrongMessageTypeError,
     default_output_directory,
@@ -106,6 +113,73 @@ def test_bag_gives_the_live_pipelines_estimate(bags, stream):
     assert run.result.n_samples == live.n_samples
     diff = (run.result.estimate.params - live.estimate.params) / live.estimate.std
     assert np.all(np.abs(diff) < SAME_AS_LIVE_TOL_SIGMA), diff
+
+
+def _without(monkeypatch, *libraries: str) -> None:
+    """Importing ``libraries`` (and their submodules) fails, as where they are not
+    installed; the ROS reader module is imported afresh."""
+    real_import = builtins.__import__
+
+    def refusing(name, *args, **kwargs):
+        if name.split('.')[0] in libraries:
+            raise ImportError(f'No module named {name!r} (the test)')
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, '__import__', refusing)
+    monkeypatch.delitem(sys.modules, 'odom_laser_calib.io.rosbag2_py_reader', raising=False)
+
+
+class _StandInReader:
+    """In place of rosbag2_py's reader (not installable here): what it was opened with."""
+
+    opened: list = []
+    fails = False
+
+    def __init__(self, path):
+        if self.fails:
+            raise RuntimeError('failed to open the storage (the test)')
+        self.opened.append(path)
+        self.topics = {'/odom': TopicInfo(frozenset({ODOMETRY_TYPE}), 3),
+                       '/scan': TopicInfo(frozenset({LASER_SCAN_TYPE}), 2)}
+
+    def messages(self, names):
+        return iter(())
+
+    def close(self):
+        pass
+
+
+def test_without_rosbags_rosbag2_bags_are_read_by_rosbag2_py(bags, monkeypatch):
+    module = type(sys)('odom_laser_calib.io.rosbag2_py_reader')
+    module.Rosbag2PyReader = _StandInReader
+    _without(monkeypatch, 'rosbags')
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    monkeypatch.setattr(_StandInReader, 'opened', [])
+    storage_file = next(bags['mcap'].glob('*.mcap'))
+    with InputBag(storage_file, joint_states=False) as bag:
+        assert bag.total == 5 and list(bag.messages()) == []
+    assert _StandInReader.opened == [bags['mcap']]  # the bag's directory
+    monkeypatch.setattr(_StandInReader, 'fails', True)
+    with pytest.raises(BagReadError, match='cannot read bag .*: RuntimeError: failed to open'):
+        InputBag(bags['mcap'], joint_states=False).__enter__()
+
+
+def test_without_a_bag_library_the_bag_verbs_say_in_one_line_how_to_get_one(
+        bags, tmp_path, monkeypatch, capsys):
+    _without(monkeypatch, 'rosbags', 'rosbag2_py')
+    with pytest.raises(NoBagReaderError):
+        InputBag(bags['sqlite3'], joint_states=False).__enter__()
+    for args, expected in (
+            (['bag', str(bags['sqlite3'])], "reading bags needs rosbags (pip install "
+             "rosbags==0.11.9 in a venv) or ROS 2's rosbag2_py (sudo apt install "
+             'ros-jazzy-rosbag2-py'),
+            (['bag', str(bags['ros1'])], 'is a ROS 1 bag: reading it needs rosbags (pip '
+             'install rosbags==0.11.9 in a venv)'),
+            (['simulate-bag', str(tmp_path / 'new')], 'writing bags needs rosbags (pip '
+             'install rosbags==0.11.9 in a venv)')):
+        assert main(args) == EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+        assert expected in err and err.count('\n') == 1, err
 
 
 def test_joint_states_source(bags, stream):
