@@ -85,6 +85,10 @@ NOISE_WARMUP_SAMPLES = 50
 REFERENCE_NOISE_SAMPLES = 50
 #: Floors of the per-component noise [m, m, rad].
 MIN_NOISE_STD = np.array([1e-5, 1e-5, 1e-6])
+#: The outlier gate stays within this many times the reference's noise level (when it has
+#: one): samples that do not fit at all (another robot's reference: radii ×2) must not teach
+#: the running level that they are normal and then pass as evidence of a drift [-].
+MAX_NOISE_RATIO = 10.0
 
 
 def alarm_threshold(config: MonitorConfig) -> float:
@@ -304,6 +308,8 @@ class DriftMonitor:
         noise = ref.noise_std
         self._noise_var = None if noise is None else np.maximum(
             np.asarray(noise, dtype=float), MIN_NOISE_STD) ** 2
+        self._gate_cap = None if self._noise_var is None else \
+            MAX_NOISE_RATIO * np.sqrt(self._noise_var)
         #: Squared residuals (N, 3) of the last samples, for the noise level; the
         #: reference's level stands for REFERENCE_NOISE_SAMPLES of them.
         self._squares: deque[NDArray[np.float64]] = deque(maxlen=NOISE_MEMORY_SAMPLES)
@@ -356,6 +362,8 @@ class DriftMonitor:
         self._update_noise(e_now)
         std = np.sqrt(self._noise_var)
         gate = np.sqrt(before) if known and before is not None else std
+        if self._gate_cap is not None:
+            gate = np.minimum(gate, self._gate_cap)
         chi2 = np.sum((e_now / gate) ** 2, axis=1)
         inlier = chi2 <= self._chi2_cut
         jw = (jac / std[None, :, None]) * inlier[:, None, None]
@@ -375,9 +383,12 @@ class DriftMonitor:
         self.n_blocks += 1
         self.n_samples += block.n_samples
         self.n_outliers += block.n_outliers
-        if len(self._squares) >= NOISE_WARMUP_SAMPLES + block.n_samples or \
-                len(self._squares) == NOISE_MEMORY_SAMPLES:
-            self._test(block)  # else the noise level is not known well enough yet
+        fits = block.n_outliers <= self.config.max_outlier_fraction * block.n_samples
+        if fits and (len(self._squares) >= NOISE_WARMUP_SAMPLES + block.n_samples or
+                     len(self._squares) == NOISE_MEMORY_SAMPLES):
+            # Else the noise level is not known well enough yet, or most of the block does
+            # not fit the reference at all: no evidence of a drift (the status says so).
+            self._test(block)
         self._state = self._make_state(end_ns)
         return self._state
 

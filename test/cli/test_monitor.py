@@ -56,11 +56,15 @@ DRIFT_SIGMA_TOL = 4.0
 DESIGN_DISPLAY = (0.25, 0.25, 0.5, 1.0, 1.0, 0.25)
 #: Fewest pixels of exactly an element's colour for it to count as drawn.
 MIN_COLOUR_PIXELS = 40
+#: The simulated robot's noise level (σ_x, σ_y [m], σ_θ [rad]) as its calibration found it.
+SIM_NOISE_STD = (1.2e-3, 1.15e-3, 3.2e-4)
+#: Another robot's reference: the wheel radii this many times the truth.
+OTHER_ROBOT_RADIUS_FACTOR = 2.0
 #: A table cell: drift ± σ in display units, with an optional alarm mark.
 CELL = re.compile(r'^([+-]\d+\.\d+)(?: %| cm|°) ± (\d+\.\d+)(?: %| cm|°)(?: ([!*]))?$')
 
 
-def _reference_yaml(path, values, nominal):
+def _reference_yaml(path, values, nominal, noise=None):
     params = [values[n] for n in PARAM_NAMES]
     doc = parameter_document(params, np.diag(np.square(REFERENCE_STD)),
                              nominal_wheel_radius_m=nominal['wheel_radius'],
@@ -68,6 +72,8 @@ def _reference_yaml(path, values, nominal):
                              laser_frame='laser', upside_down=False, samples_used=500,
                              samples_rejected=0)
     doc = {'save_id': '20261201T100000Z-abc123', **doc}
+    if noise is not None:
+        doc['noise'] = dict(zip(('std_x', 'std_y', 'std_theta'), noise), estimated=True)
     path.write_text(calibration_yaml(doc), encoding='utf-8')
     return path
 
@@ -84,8 +90,14 @@ def drive(tmp_path_factory):
                       f'      block: {BLOCK_S}\n      min_block_samples: {MIN_BLOCK_SAMPLES}\n')
     truth = config.truth()
     wrong = dict(truth, laser_yaw=truth['laser_yaw'] + math.radians(YAW_OFFSET_DEG))
+    other = dict(truth, **{k: OTHER_ROBOT_RADIUS_FACTOR * truth[k]
+                           for k in ('wheel_radius_left', 'wheel_radius_right')})
     return {'root': root, 'bag': bag, 'params': params,
             'truth': _reference_yaml(root / 'truth.yaml', truth, config.nominal()),
+            'truth_noise': _reference_yaml(root / 'truth_noise.yaml', truth, config.nominal(),
+                                           SIM_NOISE_STD),
+            'other_robot': _reference_yaml(root / 'other_robot.yaml', other, config.nominal(),
+                                           SIM_NOISE_STD),
             'wrong_yaw': _reference_yaml(root / 'wrong_yaw.yaml', wrong, config.nominal())}
 
 
@@ -180,6 +192,20 @@ def test_wrong_reference_exits_3_and_names_laser_yaw_with_the_drift(runs):
     assert not any(c.endswith((RAISED_MARK, AFTER_ALARM_MARK)) for r in rows for c in r[1:6])
     assert (any(NOT_OBSERVABLE in r for r in rows)
             == ('-- not observable in this driving' in out))
+
+
+def test_another_robot_s_reference_is_not_fitting_with_no_alarm(drive):
+    """Radii ×2: most samples do not fit at all; their residuals must not teach the noise
+    level that they are normal and then pass as a wheel or laser drift. The truth with the
+    same noise level stays OK."""
+    code, out, err = _monitor(drive, 'other_robot')
+    assert code == EXIT_DRIFT, err
+    status = next(line for line in out.splitlines() if line.startswith('status: '))
+    assert status.startswith('status: ERROR (not_fitting): '), status
+    assert 'alarms: none' in out, out
+    code, out, err = _monitor(drive, 'truth_noise')
+    assert code == EXIT_OK, out + err
+    assert 'status: OK (monitoring)' in out and 'alarms: none' in out
 
 
 def test_every_thins_the_table_but_keeps_the_alarm_and_the_last_row(drive, runs):
