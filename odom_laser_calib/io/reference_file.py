@@ -22,6 +22,13 @@ from odom_laser_calib.io.calibration_file import calibration_yaml, parameter_doc
 
 #: The file of a calibration set.
 CALIBRATION_FILE = 'calibration.yaml'
+#: The largest time offset a reference may hold [s]: far beyond any estimate's range
+#: (``time_offset.max_s``), a value beyond it is a corrupt file.
+MAX_TIME_OFFSET_S = 10.0
+#: A laser yaw beyond π by more than this is refused (a saved yaw is wrapped) [rad].
+YAW_TOLERANCE_RAD = 1e-9
+#: Relative tolerance of the covariance's symmetry and of its negative eigenvalues [-].
+COVARIANCE_RTOL = 1e-9
 #: A save id's UTC time: ``20261218T150102Z-3f9a1c``.
 _SAVE_TIME = re.compile(r'^(\d{4})(\d{2})(\d{2})T(\d{2})(\d{2})(\d{2})Z')
 
@@ -51,13 +58,29 @@ def made_from_save_id(save_id: str) -> str:
     return f'{y}-{mo}-{d} {h}:{mi} UTC'
 
 
-def _number(doc: Mapping[str, Any], key: str, path: Path) -> float:
+def _number(doc: Mapping[str, Any], key: str, path: Path, *, what: str = '') -> float:
+    """``doc[key]`` as a finite float; ReferenceFileError naming ``what + key`` if not."""
     value = doc.get(key)
     if isinstance(value, bool) or not isinstance(value, (int, float)) or \
             not math.isfinite(float(value)):
-        raise ReferenceFileError(f'{path}: {key} is {value!r}, not a finite number: is this '
-                                 "an odom_laser_calib calibration.yaml?")
+        raise ReferenceFileError(f'{path}: {what}{key} is {value!r}, not a finite number: is '
+                                 "this an odom_laser_calib calibration.yaml?")
     return float(value)
+
+
+def _covariance_problem(cov: np.ndarray) -> str:
+    """'' for a covariance (symmetric, positive semi-definite, not zero), else what it is."""
+    scale = float(np.max(np.abs(cov)))
+    if scale == 0.0:
+        return 'is all zeros'
+    if np.any(np.diag(cov) < 0.0):
+        return f'has a negative diagonal ({np.diag(cov).min():g})'
+    if np.max(np.abs(cov - cov.T)) > COVARIANCE_RTOL * scale:
+        return 'is not symmetric'
+    lowest = float(np.linalg.eigvalsh(cov)[0])
+    if lowest < -COVARIANCE_RTOL * scale:
+        return f'is not positive semi-definite (eigenvalue {lowest:g})'
+    return ''
 
 
 def reference_from_document(doc: Any, path: Path) -> Reference:
@@ -77,16 +100,35 @@ def reference_from_document(doc: Any, path: Path) -> Reference:
     if cov.shape != (6, 6) or not np.all(np.isfinite(cov)):
         raise ReferenceFileError(f'{path}: covariance is not a finite 6x6 matrix '
                                  f'(shape {cov.shape})')
+    problem = _covariance_problem(cov)
+    if problem:
+        raise ReferenceFileError(f'{path}: covariance {problem}: is this the calibration.yaml '
+                                 'that was saved?')
+    if abs(params[5]) > math.pi + YAW_TOLERANCE_RAD:
+        raise ReferenceFileError(f'{path}: laser_yaw is {float(params[5]):g} rad, outside [-pi, pi] '
+                                 '(a saved yaw is wrapped)')
+    std = doc.get('std')
+    if isinstance(std, Mapping):
+        for name in PARAM_NAMES:
+            if name in std and not _number(std, name, path, what='std.') >= 0.0:
+                raise ReferenceFileError(f'{path}: std.{name} is {std[name]!r}, not >= 0')
     noise = doc.get('noise') if isinstance(doc.get('noise'), Mapping) else {}
     try:
-        std = tuple(float(noise[k]) for k in ('std_x', 'std_y', 'std_theta'))
-        noise_std = std if all(math.isfinite(v) and v > 0.0 for v in std) else None
+        noise_values = tuple(float(noise[k]) for k in ('std_x', 'std_y', 'std_theta'))
+        noise_std = noise_values if all(math.isfinite(v) and v > 0.0 for v in noise_values) \
+            else None
     except (KeyError, TypeError, ValueError):
         noise_std = None
     offset = doc.get('time_offset') if isinstance(doc.get('time_offset'), Mapping) else {}
-    delta = offset.get('value', 0.0)
-    delta_s = float(delta) if isinstance(delta, (int, float)) and \
-        math.isfinite(float(delta)) else 0.0
+    delta_s = _number(offset, 'value', path, what='time_offset.') if 'value' in offset else 0.0
+    if abs(delta_s) > MAX_TIME_OFFSET_S:
+        raise ReferenceFileError(f'{path}: time_offset.value is {delta_s:g} s, beyond '
+                                 f'{MAX_TIME_OFFSET_S:g} s: not a time offset of a calibration')
+    nominal = doc.get('nominal') if isinstance(doc.get('nominal'), Mapping) else {}
+    for key in ('wheel_radius', 'wheel_base'):
+        if not _number(nominal, key, path, what='nominal.') > 0.0:
+            raise ReferenceFileError(f'{path}: nominal.{key} is {nominal[key]!r}, not positive '
+                                     '(the odometry is read with it)')
     save_id = str(doc.get('save_id') or '')
     made = made_from_save_id(save_id)
     if not made:

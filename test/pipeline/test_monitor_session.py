@@ -170,3 +170,45 @@ def test_a_reference_with_a_negative_radius_or_a_bad_covariance_is_refused(tmp_p
     (tmp_path / 'calibration.yaml').write_text(yaml.safe_dump(doc))
     with pytest.raises(ReferenceFileError, match='6x6'):
         read_reference(tmp_path)
+
+
+def _indefinite() -> list:
+    cov = np.diag(REFERENCE_STD ** 2)
+    cov[0, 1] = cov[1, 0] = 1e-6  # |off-diagonal| far above the diagonals' product
+    return cov.tolist()
+
+
+def _asymmetric() -> list:
+    cov = np.diag(REFERENCE_STD ** 2)
+    cov[3, 4] = 1e-7
+    return cov.tolist()
+
+
+def _negative_diagonal() -> list:
+    cov = np.diag(REFERENCE_STD ** 2)
+    cov[2, 2] = -1e-8
+    return cov.tolist()
+
+
+@pytest.mark.parametrize('change, words', [
+    ({'covariance': _indefinite()}, 'not positive semi-definite'),
+    ({'covariance': _asymmetric()}, 'not symmetric'),
+    ({'covariance': np.zeros((6, 6)).tolist()}, 'all zeros'),
+    ({'covariance': _negative_diagonal()}, 'negative diagonal'),
+    ({'std': {'laser_x': float('nan')}}, 'std.laser_x is nan'),
+    ({'std': {'wheel_base': -1e-3}}, 'std.wheel_base is -0.001, not >= 0'),
+    ({'laser_yaw': 100.0}, r'laser_yaw is 100 rad, outside \[-pi, pi\]'),
+    ({'time_offset': {'value': 1e9}}, 'time_offset.value is 1e\\+09 s, beyond 10 s'),
+    ({'time_offset': {'value': 'soon'}}, "time_offset.value is 'soon'"),
+    ({'nominal': {'wheel_radius': -0.05, 'wheel_base': 0.3}}, 'nominal.wheel_radius is -0.05'),
+    ({'nominal': {'wheel_base': 0.3}}, 'nominal.wheel_radius is None'),
+    ({'nominal': None}, 'nominal.wheel_radius is None'),
+])
+def test_a_reference_with_impossible_values_is_refused_in_one_line(tmp_path, change, words):
+    doc = {**_document(TRUTH), **change}
+    path = tmp_path / 'calibration.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ReferenceFileError, match=words) as raised:
+        read_reference(path)
+    assert '\n' not in str(raised.value) and str(path) in str(raised.value)
+
