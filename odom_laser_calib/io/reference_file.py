@@ -22,6 +22,9 @@ from odom_laser_calib.io.calibration_file import calibration_yaml, parameter_doc
 
 #: The file of a calibration set.
 CALIBRATION_FILE = 'calibration.yaml'
+#: A reference larger than this is refused before it is read: a calibration.yaml is a few kB,
+#: and YAML of 100 MB takes a minute and half a GB to parse [bytes].
+MAX_REFERENCE_BYTES = 1 << 20
 #: The largest time offset a reference may hold [s]: far beyond any estimate's range
 #: (``time_offset.max_s``), a value beyond it is a corrupt file.
 MAX_TIME_OFFSET_S = 10.0
@@ -147,6 +150,11 @@ def read_reference(path: str | os.PathLike[str]) -> tuple[Reference, dict[str, A
     if p.is_dir():
         p = p / CALIBRATION_FILE
     try:
+        size = p.stat().st_size
+        if size > MAX_REFERENCE_BYTES:
+            raise ReferenceFileError(f'{p} is {size / 1e6:.1f} MB, not a calibration.yaml '
+                                     f'(a few kB; at most {MAX_REFERENCE_BYTES >> 20} MiB '
+                                     f'is read): {_WHAT_TO_GIVE}')
         text = p.read_text(encoding='utf-8')
     except OSError as exc:  # os_error_text's advice is for writing: only what the OS said
         code = f' [{errno.errorcode[exc.errno]}]' if exc.errno in errno.errorcode else ''

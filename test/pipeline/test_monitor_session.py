@@ -13,7 +13,11 @@ import yaml
 
 from odom_laser_calib.config import MonitorConfig
 from odom_laser_calib.core.likelihood import PARAM_NAMES
-from odom_laser_calib.io.reference_file import ReferenceFileError, read_reference
+from odom_laser_calib.io.reference_file import (
+    MAX_REFERENCE_BYTES,
+    ReferenceFileError,
+    read_reference,
+)
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.session.monitor import MonitorSession, monitor_configs
 from odom_laser_calib.session.status import ERROR, OK
@@ -212,3 +216,12 @@ def test_a_reference_with_impossible_values_is_refused_in_one_line(tmp_path, cha
         read_reference(path)
     assert '\n' not in str(raised.value) and str(path) in str(raised.value)
 
+
+def test_a_reference_over_the_size_limit_is_refused_before_it_is_parsed(tmp_path):
+    path = tmp_path / 'calibration.yaml'
+    text = yaml.safe_dump(_document(TRUTH))
+    path.write_text(text + '#' * (MAX_REFERENCE_BYTES - len(text)))
+    assert read_reference(path)[0].params.tolist() == pytest.approx(TRUTH.tolist())
+    path.write_text(text + '#' * (MAX_REFERENCE_BYTES + 1 - len(text)))
+    with pytest.raises(ReferenceFileError, match=r'MB, not a calibration.yaml'):
+        read_reference(path)
