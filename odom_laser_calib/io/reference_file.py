@@ -6,6 +6,7 @@ import errno
 import math
 import os
 import re
+import shutil
 import time
 from pathlib import Path
 from typing import Any, Mapping
@@ -13,11 +14,18 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from odom_laser_calib.config import OutputConfig
 from odom_laser_calib.core.drift import DriftState, Reference
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.errors import CalibrationError
-from odom_laser_calib.io.atomic import expand_path, new_save_id, write_file_set
+from odom_laser_calib.io.atomic import (
+    OutputPathError,
+    check_file_set_targets,
+    expand_path,
+    fsync_directory,
+    new_save_id,
+    os_error_text,
+    write_text_atomic,
+)
 from odom_laser_calib.io.calibration_file import calibration_yaml, parameter_document
 
 #: The file of a calibration set.
@@ -206,16 +214,26 @@ def accepted_document(accepted: Reference, previous: Reference, state: DriftStat
 
 
 def write_accepted(directory: str | os.PathLike[str], accepted: Reference, previous: Reference,
-                   state: DriftState, previous_doc: Mapping[str, Any], *,
-                   config: OutputConfig = OutputConfig()) -> Path:
+                   state: DriftState, previous_doc: Mapping[str, Any]) -> Path:
     """Write the accepted calibration as a new set ``<directory>/<save id>/calibration.yaml``;
-    returns its path. Nothing existing is changed. Raises OutputPathError."""
+    returns its path. The set is written into ``.<save id>.tmp/`` beside it and renamed at
+    the end: a failed or killed write leaves no ``<save id>/`` (a kill, a hidden ``.tmp``).
+    Nothing existing is changed. Raises OutputPathError."""
     save_id = new_save_id()
-    document = accepted_document(accepted, previous, state, previous_doc, save_id=save_id)
-    target = expand_path(directory) / save_id
-
-    def write(staging: Path) -> None:
-        (staging / CALIBRATION_FILE).write_text(calibration_yaml(document), encoding='utf-8')
-
-    paths = write_file_set(target, (CALIBRATION_FILE,), write, save_id=save_id, config=config)
-    return paths[CALIBRATION_FILE]
+    out = check_file_set_targets(directory, ())
+    staging, target = out / f'.{save_id}.tmp', out / save_id
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        staging.mkdir()
+        try:
+            document = accepted_document(accepted, previous, state, previous_doc,
+                                         save_id=save_id)
+            write_text_atomic(staging / CALIBRATION_FILE, calibration_yaml(document))
+            fsync_directory(staging)
+            os.rename(staging, target)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)  # gone after the rename
+        fsync_directory(out)
+    except OSError as exc:
+        raise OutputPathError(f'cannot write into {out}: {os_error_text(exc)}') from exc
+    return target / CALIBRATION_FILE

@@ -3,9 +3,12 @@ status against a right and a wrong reference, accepting a new calibration set, a
 reference file's errors."""
 from __future__ import annotations
 
+import dataclasses
+import errno
 import math
 import os
 import re
+import threading
 
 import numpy as np
 import pytest
@@ -13,6 +16,7 @@ import yaml
 
 from odom_laser_calib.config import MonitorConfig
 from odom_laser_calib.core.likelihood import PARAM_NAMES
+from odom_laser_calib.io import reference_file
 from odom_laser_calib.io.reference_file import (
     MAX_REFERENCE_BYTES,
     ReferenceFileError,
@@ -37,19 +41,29 @@ YAW_ERROR_RAD = math.radians(2.0)
 Z_TOLERANCE = 4.0
 
 
-def _document(params: np.ndarray) -> dict:
+#: The simulator's noise level (σ_x, σ_y [m], σ_θ [rad]) as a calibration of it finds it.
+SIM_NOISE_STD = (1.2e-3, 1.15e-3, 3.2e-4)
+#: Another robot's reference: the wheel radii this many times the truth.
+OTHER_ROBOT_RADIUS_FACTOR = 2.0
+#: How long a threaded session may take to answer an accept [s].
+ANSWER_TIMEOUT_S = 30.0
+
+
+def _document(params: np.ndarray, noise: tuple[float, float, float] | None = None) -> dict:
     doc = {n: float(v) for n, v in zip(PARAM_NAMES, params)}
     doc['covariance'] = np.diag(REFERENCE_STD ** 2).tolist()
     doc['save_id'] = '20261201T100000Z-abcdef'
     doc['frames'] = {'base': 'base_link', 'laser': 'laser'}
     doc['nominal'] = {'wheel_radius': SIM.nominal_wheel_radius_m,
                       'wheel_base': SIM.nominal_wheel_base_m}
+    if noise is not None:
+        doc['noise'] = dict(zip(('std_x', 'std_y', 'std_theta'), noise))
     return doc
 
 
-def _write(path, params: np.ndarray):
+def _write(path, params: np.ndarray, noise: tuple[float, float, float] | None = None):
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump(_document(params)))
+    path.write_text(yaml.safe_dump(_document(params, noise)))
     return path
 
 
@@ -120,6 +134,9 @@ def test_accepting_writes_a_new_set_and_keeps_the_old(wrong):
     assert abs(new.params[5] - TRUTH[5]) < Z_TOLERANCE * math.sqrt(new.covariance[5, 5])
     assert doc['monitor']['previous']['file'] == old.source
     assert wrong.reference.source == str(answer.path)
+    # The set is its file alone, and nothing is left beside it (written aside, renamed).
+    assert os.listdir(answer.path.parent) == ['calibration.yaml']
+    assert not [n for n in os.listdir(answer.path.parent.parent) if n.endswith('.tmp')]
     assert wrong.state() is None  # monitoring afresh against the new set
     assert 'last_accepted' in dict(wrong.report().values)
 
@@ -138,6 +155,29 @@ def test_accepting_before_a_block_or_into_an_unwritable_place_fails_and_goes_on(
     answer = stuck.accept()
     assert not answer.success and 'still monitoring' in answer.message
     assert stuck.state() is not None and stuck.reference is right.reference
+
+
+def _stuck_with(drift_of: MonitorSession, directory, *, threaded: bool = False
+                ) -> MonitorSession:
+    """A session writing into ``directory`` with the drift state of ``drift_of``, without
+    driving again."""
+    session = MonitorSession(build_configs({}), dataclasses.replace(
+        MONITOR, output_directory=str(directory)), drift_of.reference, threaded=threaded)
+    session._drift = drift_of._drift
+    return session
+
+
+def test_a_failed_write_leaves_no_set_directory_and_goes_on(right, tmp_path, monkeypatch):
+    def full_disk(document):
+        raise OSError(errno.ENOSPC, 'No space left on device')
+
+    monkeypatch.setattr(reference_file, 'calibration_yaml', full_disk)
+    session = _stuck_with(right, tmp_path / 'out')
+    answer = session.accept()
+    assert not answer.success and 'No space left on device' in answer.message, answer.message
+    assert '\n' not in answer.message and 'still monitoring' in answer.message
+    assert os.listdir(tmp_path / 'out') == []
+    assert session.reference is right.reference
 
 
 def test_the_monitor_takes_the_reference_s_time_offset_and_nominal_values(right):
