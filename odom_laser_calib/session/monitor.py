@@ -26,7 +26,11 @@ from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.reference_file import made_from_save_id, write_accepted
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
-from odom_laser_calib.session.monitor_status import monitor_status
+from odom_laser_calib.session.monitor_status import (
+    does_not_fit,
+    monitor_status,
+    not_fitting_text,
+)
 from odom_laser_calib.session.status import CalibrationStatus
 
 #: Samples the pipeline keeps: the monitor takes each as it comes, these only bound memory.
@@ -173,7 +177,8 @@ class MonitorSession:
 
     def accept(self) -> AcceptResult:
         """Write the reference moved by the current drift estimate as a new calibration set
-        and monitor against it from now on. Nothing is lost on failure: the monitor goes on
+        and monitor against it from now on; refused while the samples do not fit the
+        reference at all (``not_fitting``: another robot's, or a gross change). Nothing is lost on failure: the monitor goes on
         against the old reference."""
         with self._drift_lock:
             state, previous = self._drift.state(), self._reference
@@ -181,6 +186,9 @@ class MonitorSession:
                 return AcceptResult(False, 'nothing to accept yet: no block of driving has '
                                     f'been tested ({self._drift.pending_samples} samples '
                                     f'pending, a block needs {self.config.block_s:g} s)')
+            if does_not_fit(state, self.config):
+                return AcceptResult(False, f'not accepted: {not_fitting_text(state, previous)}; '
+                                    f'still monitoring against {previous.source}')
             accepted = self._drift.accepted()
             directory = self.output_directory()
             try:

@@ -53,6 +53,21 @@ def alarm_sentence(p: ParameterDrift, alarm: Alarm, reference: Reference, *,
     return text
 
 
+def does_not_fit(state: DriftState, config: MonitorConfig) -> bool:
+    """The state is ``not_fitting``: more of the window's samples are outliers than
+    ``monitor.max_outlier_fraction``."""
+    return state.window_outlier_fraction > config.max_outlier_fraction
+
+
+def not_fitting_text(state: DriftState, reference: Reference) -> str:
+    """E.g. "85 % of the samples of the last 9 min do not fit the calibration of … at all:
+    a wheel or the laser changed grossly, or it is not this robot's calibration"."""
+    return (f'{100.0 * state.window_outlier_fraction:.0f} % of the samples of the last '
+            f'{state.window_s / 60.0:.0f} min do not fit the calibration of '
+            f'{reference.made or reference.source} at all: a wheel or the laser changed '
+            'grossly, or it is not this robot\'s calibration')
+
+
 def parameter_value(p: ParameterDrift) -> str:
     """One parameter's line: drift ± σ and z, or why it cannot be seen."""
     if not p.observable:
@@ -110,12 +125,9 @@ def monitor_status(state: DriftState | None, reference: Reference, config: Monit
     ]
     blind = [CAUSES[p.name][0] for p in state.parameters if not p.observable]
     alarmed = [p for p in state.parameters if p.alarm is not None]
-    if state.window_outlier_fraction > config.max_outlier_fraction:
+    if does_not_fit(state, config):
         level, name = ERROR, 'not_fitting'
-        summary = (f'{100.0 * state.window_outlier_fraction:.0f} % of the samples of the last '
-                   f'{state.window_s / 60.0:.0f} min do not fit the calibration of '
-                   f'{reference.made or reference.source} at all: a wheel or the laser '
-                   'changed grossly, or it is not this robot\'s calibration: recalibrate')
+        summary = f'{not_fitting_text(state, reference)}: recalibrate'
     elif alarmed:
         big = any(abs(p.change) >= config.error_factor * p.design_size for p in alarmed)
         level, name = (ERROR if big else WARN), 'drift'

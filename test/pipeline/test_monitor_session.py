@@ -180,6 +180,20 @@ def test_a_failed_write_leaves_no_set_directory_and_goes_on(right, tmp_path, mon
     assert session.reference is right.reference
 
 
+def test_accept_is_refused_while_the_samples_do_not_fit(events, tmp_path):
+    """Another robot's reference (radii ×2): not_fitting, and ~/accept writes nothing."""
+    params = TRUTH.copy()
+    params[:2] *= OTHER_ROBOT_RADIUS_FACTOR
+    path = _write(tmp_path / 'other' / 'calibration.yaml', params, noise=SIM_NOISE_STD)
+    session = _monitor(events, path)
+    report = session.report()
+    assert (report.level, report.state) == (ERROR, 'not_fitting'), report.summary
+    answer = session.accept()
+    assert not answer.success and 'do not fit the calibration' in answer.message
+    assert 'still monitoring' in answer.message and '\n' not in answer.message
+    assert os.listdir(path.parent) == ['calibration.yaml'] and not session.accepted
+
+
 def test_the_monitor_takes_the_reference_s_time_offset_and_nominal_values(right):
     reference, doc = right.reference, {'nominal': {'wheel_radius': 0.07, 'wheel_base': 0.5}}
     configs = monitor_configs(build_configs({}), reference, doc)
