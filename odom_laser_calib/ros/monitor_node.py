@@ -36,6 +36,7 @@ from odom_laser_calib.parameters import (
     build_monitor_configs,
 )
 from odom_laser_calib.ros.conversions import diagnostics_message
+from odom_laser_calib.ros.deferred import Deferred, create_deferred_service
 from odom_laser_calib.ros.inputs import InputMonitor
 from odom_laser_calib.ros.monitor_results import DRIFT_QOS, AlarmLog, drift_array
 from odom_laser_calib.ros.node import PUBLISH_PERIOD_S, SCAN_QOS
@@ -48,7 +49,7 @@ from odom_laser_calib.ros.subscriptions import (
 )
 from odom_laser_calib.ros.usage import monitor_usage
 from odom_laser_calib.ros.util import run_node
-from odom_laser_calib.session.monitor import MonitorSession
+from odom_laser_calib.session.monitor import AcceptResult, MonitorSession
 
 #: The monitor node's parameters: the inputs' (as the calibration node has them) and its own.
 MONITOR_SPECS = MONITOR_INPUT_PARAMETERS + MONITOR_PARAMETERS
@@ -111,7 +112,8 @@ class MonitorNode(Node):
             received=self._session.received_counts)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._drift_pub = self.create_publisher(Float64MultiArray, '~/drift', DRIFT_QOS)
-        self.create_service(Trigger, '~/accept', self._on_accept, callback_group=services)
+        create_deferred_service(self, Trigger, '~/accept', self._on_accept,
+                                callback_group=services)
         self.create_service(Trigger, '~/reset', self._on_reset, callback_group=services)
         # Steady clock: the diagnostics go on (and say what is missing) when no data and no
         # /clock arrive; they are stamped with the node's clock.
@@ -203,15 +205,20 @@ class MonitorNode(Node):
             self.get_logger().warning(report.summary)
 
     # -- services --------------------------------------------------------------------------
-    def _on_accept(self, request: Trigger.Request, response: Trigger.Response
-                   ) -> Trigger.Response:
-        """Write the reference moved by the drift as a new set; monitor against it."""
+    def _on_accept(self, request: Trigger.Request, response: Trigger.Response) -> Deferred:
+        """Write the reference moved by the drift as a new set, in the session's thread (not
+        the executor's); answered when done (see :meth:`MonitorSession.accept`)."""
         del request
-        result = self._session.accept()
-        response.success, response.message = result.success, result.message
-        if result.success:
-            self.get_logger().info(f'~/accept: {result.message}')
-        return response
+        answer = Deferred()
+
+        def done(result: AcceptResult) -> None:
+            response.success, response.message = result.success, result.message
+            if result.success:
+                self.get_logger().info(f'~/accept: {result.message}')
+            answer.complete(response)
+
+        self._session.request_accept(done)
+        return answer
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:

@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import queue
 import threading
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -33,6 +35,8 @@ from odom_laser_calib.session.monitor_status import (
 )
 from odom_laser_calib.session.status import CalibrationStatus
 
+#: How long :meth:`MonitorSession.stop` waits for an accept in progress [s].
+STOP_TIMEOUT_S = 5.0
 #: Samples the pipeline keeps: the monitor takes each as it comes, these only bound memory.
 MONITOR_MAX_SAMPLES = 200
 
@@ -91,8 +95,19 @@ class MonitorSession:
                                      threaded=threaded,
                                      log=log, initial_params=reference.params,
                                      periodic_estimates=False, on_sample=self._on_sample)
+        #: ``~/accept`` requests for the session's thread (threaded only): their ``done``.
+        self._jobs: queue.Queue | None = queue.Queue() if threaded else None
+        if self._jobs is not None:
+            self._thread = threading.Thread(target=self._run, daemon=True,
+                                            name='odom_laser_calib_monitor_session')
+            self._thread.start()
 
     def stop(self) -> None:
+        """End the session's thread (an accept in progress gets :data:`STOP_TIMEOUT_S`) and
+        the pipeline."""
+        if self._jobs is not None:
+            self._jobs.put(None)
+            self._thread.join(STOP_TIMEOUT_S)
         self.calibrator.stop()
 
     # -- inputs (any thread) ----------------------------------------------------------------
@@ -175,31 +190,48 @@ class MonitorSession:
             return Path(os.path.expanduser(self.config.output_directory))
         return Path(self._reference.source).parent if self._reference.source else Path('.')
 
+    def request_accept(self, done: Callable[[AcceptResult], None]) -> None:
+        """Queue :meth:`accept` for the session's thread (a threaded session; else it runs
+        here); ``done`` is called there with the result. Accepts run one after the other."""
+        if self._jobs is None:
+            done(self.accept())
+        else:
+            self._jobs.put(done)
+
+    def _run(self) -> None:
+        assert self._jobs is not None
+        while (done := self._jobs.get()) is not None:
+            try:
+                done(self.accept())
+            except Exception as exc:  # noqa: BLE001 - the thread serves the next accept
+                self._log('warn', f'after ~/accept: {exc!r}\n{traceback.format_exc()}')
+
     def accept(self) -> AcceptResult:
         """Write the reference moved by the current drift estimate as a new calibration set
         and monitor against it from now on; refused while the samples do not fit the
-        reference at all (``not_fitting``: another robot's, or a gross change). Nothing is lost on failure: the monitor goes on
-        against the old reference."""
+        reference at all (``not_fitting``: another robot's, or a gross change). The files
+        are written without the drift lock (the worker goes on). Nothing is lost on failure:
+        the monitor goes on against the old reference."""
         with self._drift_lock:
             state, previous = self._drift.state(), self._reference
-            if state is None:
-                return AcceptResult(False, 'nothing to accept yet: no block of driving has '
-                                    f'been tested ({self._drift.pending_samples} samples '
-                                    f'pending, a block needs {self.config.block_s:g} s)')
-            if does_not_fit(state, self.config):
-                return AcceptResult(False, f'not accepted: {not_fitting_text(state, previous)}; '
-                                    f'still monitoring against {previous.source}')
+            pending = self._drift.pending_samples
             accepted = self._drift.accepted()
-            directory = self.output_directory()
-            try:
-                path = write_accepted(directory, accepted, previous, state,
-                                      self._reference_doc)
-            except CalibrationError as exc:
-                return AcceptResult(False, f'not accepted: {exc}; still monitoring against '
-                                    f'{previous.source}')
-            accepted = dataclasses.replace(accepted, source=str(path),
-                                           save_id=path.parent.name,
-                                           made=made_from_save_id(path.parent.name))
+        if state is None:
+            return AcceptResult(False, 'nothing to accept yet: no block of driving has been '
+                                f'tested ({pending} samples pending, a block needs '
+                                f'{self.config.block_s:g} s)')
+        if does_not_fit(state, self.config):
+            return AcceptResult(False, f'not accepted: {not_fitting_text(state, previous)}; '
+                                f'still monitoring against {previous.source}')
+        try:
+            path = write_accepted(self.output_directory(), accepted, previous, state,
+                                  self._reference_doc)
+        except CalibrationError as exc:
+            return AcceptResult(False, f'not accepted: {exc}; still monitoring against '
+                                f'{previous.source}')
+        accepted = dataclasses.replace(accepted, source=str(path), save_id=path.parent.name,
+                                       made=made_from_save_id(path.parent.name))
+        with self._drift_lock:
             self._reference = accepted
             self._drift = DriftMonitor(accepted, self.config, self._floor)
             self.accepted.append(path)

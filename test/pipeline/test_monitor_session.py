@@ -180,6 +180,34 @@ def test_a_failed_write_leaves_no_set_directory_and_goes_on(right, tmp_path, mon
     assert session.reference is right.reference
 
 
+def test_accept_runs_in_the_session_s_thread_without_the_drift_lock(right, tmp_path,
+                                                                    monkeypatch):
+    """~/accept is off the executor: queued, written in the session's thread while the
+    worker could still take the drift lock, answered through ``done``."""
+    session = _stuck_with(right, tmp_path, threaded=True)
+    seen = {}
+    write = reference_file.calibration_yaml
+
+    def watched(document):
+        seen['writer'] = threading.current_thread().name
+        seen['lock_free'] = session._drift_lock.acquire(blocking=False)
+        if seen['lock_free']:
+            session._drift_lock.release()
+        return write(document)
+
+    monkeypatch.setattr(reference_file, 'calibration_yaml', watched)
+    answered = threading.Event()
+    results = []
+    try:
+        session.request_accept(lambda result: (results.append(result), answered.set()))
+        assert answered.wait(ANSWER_TIMEOUT_S)
+    finally:
+        session.stop()
+    assert results[0].success, results[0].message
+    assert seen == {'writer': 'odom_laser_calib_monitor_session', 'lock_free': True}
+    assert session.reference.source == str(results[0].path)
+
+
 def test_accept_is_refused_while_the_samples_do_not_fit(events, tmp_path):
     """Another robot's reference (radii ×2): not_fitting, and ~/accept writes nothing."""
     params = TRUTH.copy()
