@@ -13,7 +13,7 @@ starts the test afresh.
 from __future__ import annotations
 
 import sys
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
@@ -62,6 +62,15 @@ WHAT_TO_GIVE = ("give the calibration.yaml (or its directory) that calibration_n
                 'reference:=PATH with the launch file\'s mode:=monitor')
 #: The ignored names the start-up message shows at most.
 SHOWN_IGNORED = 3
+#: The graph is looked up for another node of the same name this long after start-up (once
+#: discovery has seen it) [s].
+DUPLICATE_CHECK_S = 3.0
+
+
+def same_name_count(graph: Iterable[tuple[str, str]], name: str, namespace: str) -> int:
+    """How many of ``graph``'s nodes ((name, namespace), as
+    ``Node.get_node_names_and_namespaces`` gives them) are ``namespace``/``name``."""
+    return sum(1 for n, ns in graph if n == name and ns.rstrip('/') == namespace.rstrip('/'))
 
 
 def load_reference(path: str) -> tuple[Reference, dict[str, Any]]:
@@ -120,6 +129,11 @@ class MonitorNode(Node):
         self.create_timer(PUBLISH_PERIOD_S, self._on_timer,
                           callback_group=MutuallyExclusiveCallbackGroup(),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        #: Nodes named as this one, itself included (0 until looked up).
+        self.same_name_nodes = 0
+        self._duplicate_timer = self.create_timer(
+            DUPLICATE_CHECK_S, self._check_duplicate_name,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
         ignored = self._params.given_ignored
         if ignored:
             more = ', …' if len(ignored) > SHOWN_IGNORED else ''
@@ -188,6 +202,18 @@ class MonitorNode(Node):
     def _warn(self, problem: str) -> None:
         if problem:
             self.get_logger().warning(problem, throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _check_duplicate_name(self) -> None:
+        """Once: warn when other nodes have this one's name (both would carry out every
+        ~/accept and share one /diagnostics name), as ROS does for a duplicate name."""
+        self._duplicate_timer.cancel()
+        self.same_name_nodes = same_name_count(self.get_node_names_and_namespaces(),
+                                               self.get_name(), self.get_namespace())
+        if self.same_name_nodes > 1:
+            self.get_logger().warning(
+                f'{self.same_name_nodes} nodes are named {self.get_fully_qualified_name()}: '
+                'each carries out every ~/accept and ~/reset, and their /diagnostics share one '
+                'name; give each its own name (--ros-args -r __node:=NAME) or namespace')
 
     # -- outputs ---------------------------------------------------------------------------
     def _on_timer(self) -> None:

@@ -18,6 +18,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
+import rclpy.executors
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.context import Context
@@ -30,7 +31,8 @@ from std_srvs.srv import Trigger
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.io.calibration_file import calibration_yaml, parameter_document
 from odom_laser_calib.parameters import MONITOR_PARAMETERS
-from odom_laser_calib.ros.monitor_node import MonitorNode
+from odom_laser_calib.ros import monitor_node
+from odom_laser_calib.ros.monitor_node import MonitorNode, same_name_count
 from odom_laser_calib.sim.config import SimConfig
 from odom_laser_calib.sim.stream import generate
 
@@ -62,6 +64,9 @@ PROCESS_TIMEOUT_S = 120
 #: Seconds to wait for the node to finish the queued keyframes after playback.
 SETTLE_S = 30.0
 YAW = PARAM_NAMES.index('laser_yaw')
+#: The duplicate-name look-up after start-up in the test [s], and discovery's time on top [s].
+DUPLICATE_CHECK_TEST_S = 1.0
+DISCOVERY_S = 5.0
 
 
 @pytest.fixture(scope='module')
@@ -296,3 +301,35 @@ def test_sigint_and_sigterm_end_a_running_monitor_cleanly(tmp_path, stream):
         log.close()
         out = (tmp_path / f'{sig.name}.log').read_text()
         assert status == 0 and 'Traceback' not in out, (sig, status, out)
+
+
+def test_same_name_count_matches_name_and_namespace():
+    graph = [('odom_laser_calib_monitor', '/'), ('odom_laser_calib_monitor', '/'),
+             ('odom_laser_calib_monitor', '/robot2'), ('calibration_node', '/')]
+    assert same_name_count(graph, 'odom_laser_calib_monitor', '/') == 2
+    assert same_name_count(graph, 'odom_laser_calib_monitor', '/robot2') == 1
+    assert same_name_count(graph, 'other', '/') == 0
+
+
+def test_two_monitors_with_one_name_warn_at_start_up(tmp_path, stream, monkeypatch, capfd):
+    """Over DDS, two real nodes of one name in one process: each finds the other."""
+    monkeypatch.setattr(monitor_node, 'DUPLICATE_CHECK_S', DUPLICATE_CHECK_TEST_S)
+    reference = _write_reference(tmp_path / 'calib', stream, _truth(stream))
+    first, context = _monitor(tmp_path, **{'monitor.reference': reference})
+    second = MonitorNode(context=context, parameter_overrides=[
+        Parameter('monitor.reference', value=reference)])
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    try:
+        for node in (first, second):
+            executor.add_node(node)
+        deadline = time.monotonic() + DUPLICATE_CHECK_TEST_S + DISCOVERY_S
+        while time.monotonic() < deadline and not (first.same_name_nodes and
+                                                   second.same_name_nodes):
+            executor.spin_once(timeout_sec=0.1)
+        assert (first.same_name_nodes, second.same_name_nodes) == (2, 2)
+    finally:
+        executor.shutdown()
+        for node in (first, second):
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert '2 nodes are named /odom_laser_calib_monitor' in capfd.readouterr().err
