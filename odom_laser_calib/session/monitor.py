@@ -89,6 +89,9 @@ class MonitorSession:
         self._on_state = on_state
         self._log = log
         self.accepted: list[Path] = []
+        #: New epochs started because the data time jumped back (see
+        #: :meth:`_new_epoch_after_a_jump_back`).
+        self.restarts = 0
         #: The start of the first sample [ns] (data time; None before it).
         self.first_sample_ns: int | None = None
         self.calibrator = Calibrator(monitor_configs(configs, reference, reference_doc),
@@ -115,20 +118,44 @@ class MonitorSession:
         """A nav_msgs/Odometry: '' or why it was ignored, and the accepted base pose."""
         with self._lock:
             problem = self.calibrator.add_odometry_message(msg)
+            self._new_epoch_after_a_jump_back()
             return problem, None if problem else self.calibrator.last_odometry_pose
 
     def add_joint_state_message(self, msg: Any) -> str:
         with self._lock:
-            return self.calibrator.add_joint_state_message(msg)
+            problem = self.calibrator.add_joint_state_message(msg)
+            self._new_epoch_after_a_jump_back()
+            return problem
 
     def add_scan_message(self, msg: Any) -> str:
         with self._lock:
-            return self.calibrator.add_scan_message(msg)
+            problem = self.calibrator.add_scan_message(msg)
+            self._new_epoch_after_a_jump_back()
+            return problem
 
     def add_message(self, msg: Any) -> str:
         """Any of the three (told apart by their fields, as ``Calibrator.add_message``)."""
         with self._lock:
-            return self.calibrator.add_message(msg)
+            problem = self.calibrator.add_message(msg)
+            self._new_epoch_after_a_jump_back()
+            return problem
+
+    def _new_epoch_after_a_jump_back(self) -> None:
+        """Under the input lock, after each message: when the data time jumped back (a
+        /clock that restarted, a bag played again), the driving from there is new, but at
+        stamps the pipeline has samples of, which it would drop as replayed and the test
+        would stop unseen. As tf2 clears its buffer on a jump back, a new epoch starts: the
+        pipeline's samples are dropped and the test starts afresh against the reference
+        (:attr:`restarts`; the status says so)."""
+        counts = self.calibrator.frontend.counts
+        if not any(counts[f'{stream}_time_jump'] for stream in ('odometry', 'scan')):
+            return
+        self.calibrator.reset()  # counts too: the next jump is counted from 0
+        with self._drift_lock:
+            self._drift = DriftMonitor(self._reference, self.config, self._floor)
+            self.restarts += 1
+        self._log('warn', 'the monitor starts a new epoch: the data time jumped back, the '
+                  'driving from there is tested afresh against the reference')
 
     def count(self, reason: str) -> None:
         with self._lock:
@@ -177,11 +204,12 @@ class MonitorSession:
         """The status model (``/diagnostics``, the command's summary)."""
         with self._drift_lock:
             state, reference = self._drift.state(), self._reference
-            pending = self._drift.pending_samples
+            pending, restarts = self._drift.pending_samples, self.restarts
         return monitor_status(state, reference, self.config, pending_samples=pending,
                               counts=self.all_counts(), received=self.received_counts(),
                               inputs=inputs, input_problems=problems,
-                              accepted=self.accepted[-1] if self.accepted else None)
+                              accepted=self.accepted[-1] if self.accepted else None,
+                              restarts=restarts)
 
     # -- commands ---------------------------------------------------------------------------
     def output_directory(self) -> Path:

@@ -82,10 +82,10 @@ def monitor_status(state: DriftState | None, reference: Reference, config: Monit
                    pending_samples: int, counts: Mapping[str, int],
                    received: Mapping[str, int], inputs: Mapping[str, str] | None = None,
                    input_problems: Sequence[str] = (),
-                   accepted: Path | None = None) -> CalibrationStatus:
+                   accepted: Path | None = None, restarts: int = 0) -> CalibrationStatus:
     """The monitor's diagnostics. States: 'waiting_for_input', 'collecting' (before the
     first block), 'monitoring', 'drift' (a change found), 'not_fitting' (most samples do not
-    fit the reference at all)."""
+    fit the reference at all). ``restarts``: new epochs after the data time jumped back."""
     values: list[tuple[str, str]] = [('reference', reference.source or '(given)'),
                                      ('reference_made', reference.made or 'unknown')]
     if accepted is not None:
@@ -98,11 +98,17 @@ def monitor_status(state: DriftState | None, reference: Reference, config: Monit
                 and not k.startswith('beams_')}
     if rejected:
         values.append(('rejected', ', '.join(f'{k} {v}' for k, v in sorted(rejected.items()))))
+    if restarts:
+        values.append(('restarted', f'{restarts} times: the data time jumped back (a /clock '
+                                    'that restarted, a bag played again)'))
     waiting = bool(input_problems)
     if state is None:
         summary = '; '.join(input_problems) if waiting else (
             f'collecting the first block: {pending_samples} samples, a block is '
             f'{config.block_s:g} s of driving with at least {config.min_block_samples} samples')
+        if restarts and not waiting:
+            summary += ('; the test started afresh: the data time jumped back (a /clock that '
+                        'restarted, a bag played again)')
         return CalibrationStatus(WARN if waiting else OK,
                                  'waiting_for_input' if waiting else 'collecting', summary,
                                  tuple(values))

@@ -26,6 +26,7 @@ from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.session.monitor import MonitorSession, monitor_configs
 from odom_laser_calib.session.status import ERROR, OK
 from odom_laser_calib.sim.config import SimConfig
+from odom_laser_calib.sim.node import laser_scan_message, odometry_message
 from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, iter_events
 
 DRIVE_S = 240.0
@@ -307,3 +308,28 @@ def test_a_reference_over_the_size_limit_is_refused_before_it_is_parsed(tmp_path
     path.write_text(text + '#' * (MAX_REFERENCE_BYTES + 1 - len(text)))
     with pytest.raises(ReferenceFileError, match=r'MB, not a calibration.yaml'):
         read_reference(path)
+
+
+def test_driving_again_at_old_stamps_starts_a_new_epoch_that_is_tested(events, right):
+    """use_sim_time and a /clock that restarts: the same stamps come again with driving.
+    The pipeline would drop it all as replayed while the status stayed "no change since";
+    a new epoch starts instead, tested afresh, and the status says why."""
+    reference, doc = read_reference(right.reference.source)
+    session = MonitorSession(build_configs({}), MONITOR, reference, doc, threaded=False)
+    first = None
+    for drive in range(2):
+        for ev in events:
+            if isinstance(ev, OdomEvent):
+                session.add_odometry_message(odometry_message(ev))
+            elif isinstance(ev, ScanEvent):
+                session.add_scan_message(laser_scan_message(ev.scan))
+        if first is None:
+            first = session.state()
+            assert first is not None and session.restarts == 0
+    again = session.state()
+    assert session.restarts == 1 and again is not None and again is not first
+    assert again.blocks >= first.blocks - 1, (again.blocks, first.blocks)
+    assert session.all_counts().get('samples_replayed', 0) == 0
+    report = session.report()
+    assert report.level == OK and report.state == 'monitoring', report.summary
+    assert 'jumped back' in dict(report.values)['restarted']
