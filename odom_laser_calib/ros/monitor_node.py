@@ -7,8 +7,9 @@ bytes read by :mod:`odom_laser_calib.ros.cdr`, the input watch of
 :mod:`odom_laser_calib.ros.inputs`, the same QoS and one callback group). A timer (steady
 clock) publishes ``/diagnostics`` and, with each new drift state, ``~/drift``
 (:mod:`odom_laser_calib.ros.monitor_results`), and logs each new alarm once; ``~/accept``
-writes the monitor's estimate as a new calibration set (the old one stays) and ``~/reset``
-starts the test afresh.
+writes the monitor's estimate as a new calibration set (the old one stays), in the session's
+thread and answered when done (:mod:`odom_laser_calib.ros.deferred`), and ``~/reset`` starts
+the test afresh. A few seconds after start-up it warns when other nodes have its name.
 """
 from __future__ import annotations
 

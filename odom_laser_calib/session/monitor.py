@@ -6,8 +6,9 @@ PL-ICP) with the reference calibration as its prediction and the reference's tim
 collecting samples without estimating; each new sample goes to a
 :class:`~odom_laser_calib.core.drift.DriftMonitor`. Memory is bounded: the pipeline keeps
 :data:`MONITOR_MAX_SAMPLES` samples, the monitor its blocks' sums. ``~/accept`` writes the
-reference moved by the drift as a new calibration set (the old one stays) and monitors
-against it from then on.
+reference moved by the drift as a new calibration set (the old one stays; in the session's
+thread when threaded; refused while not_fitting) and monitors against it from then on. Data
+time that jumps back starts a new epoch of the test.
 """
 from __future__ import annotations
 
