@@ -362,7 +362,8 @@ class DriftMonitor:
         self._update_noise(e_now)
         std = np.sqrt(self._noise_var)
         gate = np.sqrt(before) if known and before is not None else std
-        if self._gate_cap is not None:
+        capped = self._gate_cap is not None and bool(np.any(gate > self._gate_cap))
+        if capped:
             gate = np.minimum(gate, self._gate_cap)
         chi2 = np.sum((e_now / gate) ** 2, axis=1)
         inlier = chi2 <= self._chi2_cut
@@ -383,11 +384,12 @@ class DriftMonitor:
         self.n_blocks += 1
         self.n_samples += block.n_samples
         self.n_outliers += block.n_outliers
-        fits = block.n_outliers <= self.config.max_outlier_fraction * block.n_samples
+        fits = not capped or \
+            block.n_outliers <= self.config.max_outlier_fraction * block.n_samples
         if fits and (len(self._squares) >= NOISE_WARMUP_SAMPLES + block.n_samples or
                      len(self._squares) == NOISE_MEMORY_SAMPLES):
-            # Else the noise level is not known well enough yet, or most of the block does
-            # not fit the reference at all: no evidence of a drift (the status says so).
+            # Else the noise level is not known well enough yet, or it is beyond the cap and
+            # most of the block does not fit the reference at all: no evidence of a drift.
             self._test(block)
         self._state = self._make_state(end_ns)
         return self._state
