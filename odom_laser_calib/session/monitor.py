@@ -118,28 +118,26 @@ class MonitorSession:
     def add_odometry_message(self, msg: Any) -> tuple[str, tuple | None]:
         """A nav_msgs/Odometry: '' or why it was ignored, and the accepted base pose."""
         with self._lock:
-            problem = self.calibrator.add_odometry_message(msg)
-            self._new_epoch_after_a_jump_back()
+            problem = self._add(self.calibrator.add_odometry_message, msg)
             return problem, None if problem else self.calibrator.last_odometry_pose
 
     def add_joint_state_message(self, msg: Any) -> str:
         with self._lock:
-            problem = self.calibrator.add_joint_state_message(msg)
-            self._new_epoch_after_a_jump_back()
-            return problem
+            return self._add(self.calibrator.add_joint_state_message, msg)
 
     def add_scan_message(self, msg: Any) -> str:
         with self._lock:
-            problem = self.calibrator.add_scan_message(msg)
-            self._new_epoch_after_a_jump_back()
-            return problem
+            return self._add(self.calibrator.add_scan_message, msg)
 
     def add_message(self, msg: Any) -> str:
         """Any of the three (told apart by their fields, as ``Calibrator.add_message``)."""
         with self._lock:
-            problem = self.calibrator.add_message(msg)
-            self._new_epoch_after_a_jump_back()
-            return problem
+            return self._add(self.calibrator.add_message, msg)
+
+    def _add(self, add: Callable[[Any], str], msg: Any) -> str:
+        problem = add(msg)
+        self._new_epoch_after_a_jump_back()
+        return problem
 
     def _new_epoch_after_a_jump_back(self) -> None:
         """Under the input lock, after each message: when the data time jumped back (a
