@@ -116,8 +116,8 @@ def reference_from_document(doc: Any, path: Path) -> Reference:
         raise ReferenceFileError(f'{path}: covariance {problem}: is this the calibration.yaml '
                                  'that was saved?')
     if abs(params[5]) > math.pi + YAW_TOLERANCE_RAD:
-        raise ReferenceFileError(f'{path}: laser_yaw is {float(params[5]):g} rad, outside [-pi, pi] '
-                                 '(a saved yaw is wrapped)')
+        raise ReferenceFileError(f'{path}: laser_yaw is {float(params[5]):g} rad, outside '
+                                 '[-pi, pi] (a saved yaw is wrapped)')
     std = doc.get('std')
     if isinstance(std, Mapping):
         for name in PARAM_NAMES:
