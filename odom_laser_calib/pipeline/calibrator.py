@@ -28,7 +28,6 @@ from dataclasses import dataclass
 from typing import Any, Callable, TypeVar
 
 import numpy as np
-from numpy.typing import NDArray
 
 from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult

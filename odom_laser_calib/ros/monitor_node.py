@@ -6,13 +6,14 @@ samples against it. The inputs are those of :mod:`odom_laser_calib.ros.node`
 (:class:`~odom_laser_calib.ros.inputs.NodeInputs`). A timer (steady
 clock) publishes ``/diagnostics`` and, with each new drift state, ``~/drift``
 (:mod:`odom_laser_calib.ros.monitor_results`), and logs each new alarm once; ``~/accept``
-writes the monitor's estimate as a new calibration set (the old one stays) and ``~/reset``
-starts the test afresh.
+writes the monitor's estimate as a new calibration set (the old one stays), in the session's
+thread and answered when done (:mod:`odom_laser_calib.ros.deferred`), and ``~/reset`` starts
+the test afresh. A few seconds after start-up it warns when other nodes have its name.
 """
 from __future__ import annotations
 
 import sys
-from typing import Any
+from typing import Any, Iterable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -33,13 +34,14 @@ from odom_laser_calib.parameters import (
     build_monitor_configs,
 )
 from odom_laser_calib.ros.conversions import diagnostics_message
+from odom_laser_calib.ros.deferred import Deferred, create_deferred_service
 from odom_laser_calib.ros.inputs import LOG_THROTTLE_S, NodeInputs, log_to
 from odom_laser_calib.ros.monitor_results import DRIFT_QOS, AlarmLog, drift_array
 from odom_laser_calib.ros.node import PUBLISH_PERIOD_S
 from odom_laser_calib.ros.node_parameters import RESULT_NAMES, NodeParameters, shown
 from odom_laser_calib.ros.usage import monitor_usage
 from odom_laser_calib.ros.util import run_node
-from odom_laser_calib.session.monitor import MonitorSession
+from odom_laser_calib.session.monitor import AcceptResult, MonitorSession
 
 #: The monitor node's parameters: the inputs' (as the calibration node has them) and its own.
 MONITOR_SPECS = MONITOR_INPUT_PARAMETERS + MONITOR_PARAMETERS
@@ -52,6 +54,15 @@ WHAT_TO_GIVE = ("give the calibration.yaml (or its directory) that calibration_n
                 'reference:=PATH with the launch file\'s mode:=monitor')
 #: The ignored names the start-up message shows at most.
 SHOWN_IGNORED = 3
+#: The graph is looked up for another node of the same name this long after start-up (once
+#: discovery has seen it) [s].
+DUPLICATE_CHECK_S = 3.0
+
+
+def same_name_count(graph: Iterable[tuple[str, str]], name: str, namespace: str) -> int:
+    """How many of ``graph``'s nodes ((name, namespace), as
+    ``Node.get_node_names_and_namespaces`` gives them) are ``namespace``/``name``."""
+    return sum(1 for n, ns in graph if n == name and ns.rstrip('/') == namespace.rstrip('/'))
 
 
 def load_reference(path: str) -> tuple[Reference, dict[str, Any]]:
@@ -97,13 +108,19 @@ class MonitorNode(Node):
             mode=self._odom_cfg.reliability, timeout_s=configs['input'].timeout_s)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._drift_pub = self.create_publisher(Float64MultiArray, '~/drift', DRIFT_QOS)
-        self.create_service(Trigger, '~/accept', self._on_accept, callback_group=services)
+        create_deferred_service(self, Trigger, '~/accept', self._on_accept,
+                                callback_group=services)
         self.create_service(Trigger, '~/reset', self._on_reset, callback_group=services)
         # Steady clock: the diagnostics go on (and say what is missing) when no data and no
         # /clock arrive; they are stamped with the node's clock.
         self.create_timer(PUBLISH_PERIOD_S, self._on_timer,
                           callback_group=MutuallyExclusiveCallbackGroup(),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        #: Nodes named as this one, itself included (0 until looked up).
+        self.same_name_nodes = 0
+        self._duplicate_timer = self.create_timer(
+            DUPLICATE_CHECK_S, self._check_duplicate_name,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
         ignored = self._params.given_ignored
         if ignored:
             more = ', …' if len(ignored) > SHOWN_IGNORED else ''
@@ -144,6 +161,18 @@ class MonitorNode(Node):
         self._session.stop()
         super().destroy_node()
 
+    def _check_duplicate_name(self) -> None:
+        """Once: warn when other nodes have this one's name (both would carry out every
+        ~/accept and share one /diagnostics name), as ROS does for a duplicate name."""
+        self._duplicate_timer.cancel()
+        self.same_name_nodes = same_name_count(self.get_node_names_and_namespaces(),
+                                               self.get_name(), self.get_namespace())
+        if self.same_name_nodes > 1:
+            self.get_logger().warning(
+                f'{self.same_name_nodes} nodes are named {self.get_fully_qualified_name()}: '
+                'each carries out every ~/accept and ~/reset, and their /diagnostics share one '
+                'name; give each its own name (--ros-args -r __node:=NAME) or namespace')
+
     # -- outputs ---------------------------------------------------------------------------
     def _on_timer(self) -> None:
         state = self._session.state()  # before the report: the report is of it or newer
@@ -160,15 +189,20 @@ class MonitorNode(Node):
             self.get_logger().warning(report.summary)
 
     # -- services --------------------------------------------------------------------------
-    def _on_accept(self, request: Trigger.Request, response: Trigger.Response
-                   ) -> Trigger.Response:
-        """Write the reference moved by the drift as a new set; monitor against it."""
+    def _on_accept(self, request: Trigger.Request, response: Trigger.Response) -> Deferred:
+        """Write the reference moved by the drift as a new set, in the session's thread (not
+        the executor's); answered when done (see :meth:`MonitorSession.accept`)."""
         del request
-        result = self._session.accept()
-        response.success, response.message = result.success, result.message
-        if result.success:
-            self.get_logger().info(f'~/accept: {result.message}')
-        return response
+        answer = Deferred()
+
+        def done(result: AcceptResult) -> None:
+            response.success, response.message = result.success, result.message
+            if result.success:
+                self.get_logger().info(f'~/accept: {result.message}')
+            answer.complete(response)
+
+        self._session.request_accept(done)
+        return answer
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:

@@ -6,14 +6,17 @@ PL-ICP) with the reference calibration as its prediction and the reference's tim
 collecting samples without estimating; each new sample goes to a
 :class:`~odom_laser_calib.core.drift.DriftMonitor`. Memory is bounded: the pipeline keeps
 :data:`MONITOR_MAX_SAMPLES` samples, the monitor its blocks' sums. ``~/accept`` writes the
-reference moved by the drift as a new calibration set (the old one stays) and monitors
-against it from then on.
+reference moved by the drift as a new calibration set (the old one stays; in the session's
+thread when threaded; refused while not_fitting) and monitors against it from then on. Data
+time that jumps back starts a new epoch of the test.
 """
 from __future__ import annotations
 
 import dataclasses
 import os
+import queue
 import threading
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -27,9 +30,15 @@ from odom_laser_calib.io.reference_file import made_from_save_id, write_accepted
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
 from odom_laser_calib.pipeline.live_estimate import FixedPrediction
-from odom_laser_calib.session.monitor_status import monitor_status
+from odom_laser_calib.session.monitor_status import (
+    does_not_fit,
+    monitor_status,
+    not_fitting_text,
+)
 from odom_laser_calib.session.status import CalibrationStatus
 
+#: How long :meth:`MonitorSession.stop` waits for an accept in progress [s].
+STOP_TIMEOUT_S = 5.0
 #: Samples the pipeline keeps: the monitor takes each as it comes, these only bound memory.
 MONITOR_MAX_SAMPLES = 200
 
@@ -73,6 +82,7 @@ class MonitorSession:
                  log: Logger = no_log,
                  on_state: Callable[[DriftState], None] | None = None) -> None:
         self.config = monitor
+        self._lock = threading.Lock()        # the inputs and the epochs
         self._drift_lock = threading.Lock()  # the monitor and the reference
         self._reference, self._reference_doc = reference, dict(reference_doc or {})
         #: The matcher's floor in the monitoring's samples: the estimator's (``configs``).
@@ -81,29 +91,71 @@ class MonitorSession:
         self._on_state = on_state
         self._log = log
         self.accepted: list[Path] = []
+        #: New epochs started because the data time jumped back (see
+        #: :meth:`_new_epoch_after_a_jump_back`).
+        self.restarts = 0
         #: The start of the first sample [ns] (data time; None before it).
         self.first_sample_ns: int | None = None
         self.calibrator = Calibrator(
             monitor_configs(configs, reference, reference_doc), threaded=threaded, log=log,
             policy=FixedPrediction(reference.params, reference.time_offset_s, self._on_sample))
+        #: ``~/accept`` requests for the session's thread (threaded only): their ``done``.
+        self._jobs: queue.Queue | None = queue.Queue() if threaded else None
+        if self._jobs is not None:
+            self._thread = threading.Thread(target=self._run, daemon=True,
+                                            name='odom_laser_calib_monitor_session')
+            self._thread.start()
 
     def stop(self) -> None:
+        """End the session's thread (an accept in progress gets :data:`STOP_TIMEOUT_S`) and
+        the pipeline."""
+        if self._jobs is not None:
+            self._jobs.put(None)
+            self._thread.join(STOP_TIMEOUT_S)
         self.calibrator.stop()
 
     # -- inputs (any thread) ----------------------------------------------------------------
     def add_odometry_message(self, msg: Any) -> tuple[str, tuple | None]:
         """A nav_msgs/Odometry: '' or why it was ignored, and the accepted base pose."""
-        return self.calibrator.odometry_message_pose(msg)
+        with self._lock:
+            problem, pose = self.calibrator.odometry_message_pose(msg)
+            self._new_epoch_after_a_jump_back()
+            return problem, pose
 
     def add_joint_state_message(self, msg: Any) -> str:
-        return self.calibrator.add_joint_state_message(msg)
+        with self._lock:
+            return self._add(self.calibrator.add_joint_state_message, msg)
 
     def add_scan_message(self, msg: Any) -> str:
-        return self.calibrator.add_scan_message(msg)
+        with self._lock:
+            return self._add(self.calibrator.add_scan_message, msg)
 
     def add_message(self, msg: Any) -> str:
         """Any of the three (told apart by their fields, as ``Calibrator.add_message``)."""
-        return self.calibrator.add_message(msg)
+        with self._lock:
+            return self._add(self.calibrator.add_message, msg)
+
+    def _add(self, add: Callable[[Any], str], msg: Any) -> str:
+        problem = add(msg)
+        self._new_epoch_after_a_jump_back()
+        return problem
+
+    def _new_epoch_after_a_jump_back(self) -> None:
+        """Under the input lock, after each message: when the data time jumped back (a
+        /clock that restarted, a bag played again), the driving from there is new, but at
+        stamps the pipeline has samples of, which it would drop as replayed and the test
+        would stop unseen. As tf2 clears its buffer on a jump back, a new epoch starts: the
+        pipeline's samples are dropped and the test starts afresh against the reference
+        (:attr:`restarts`; the status says so)."""
+        counts = self.calibrator.all_counts()
+        if not any(counts.get(f'{stream}_time_jump') for stream in ('odometry', 'scan')):
+            return
+        self.calibrator.reset()  # counts too: the next jump is counted from 0
+        with self._drift_lock:
+            self._drift = DriftMonitor(self._reference, self.config, self._floor)
+            self.restarts += 1
+        self._log('warn', 'the monitor starts a new epoch: the data time jumped back, the '
+                  'driving from there is tested afresh against the reference')
 
     def count(self, reason: str) -> None:
         self.calibrator.count(reason)
@@ -149,11 +201,12 @@ class MonitorSession:
         """The status model (``/diagnostics``, the command's summary)."""
         with self._drift_lock:
             state, reference = self._drift.state(), self._reference
-            pending = self._drift.pending_samples
+            pending, restarts = self._drift.pending_samples, self.restarts
         return monitor_status(state, reference, self.config, pending_samples=pending,
                               counts=self.all_counts(), received=self.received_counts(),
                               inputs=inputs, input_problems=problems,
-                              accepted=self.accepted[-1] if self.accepted else None)
+                              accepted=self.accepted[-1] if self.accepted else None,
+                              restarts=restarts)
 
     # -- commands ---------------------------------------------------------------------------
     def output_directory(self) -> Path:
@@ -162,27 +215,48 @@ class MonitorSession:
             return Path(os.path.expanduser(self.config.output_directory))
         return Path(self._reference.source).parent if self._reference.source else Path('.')
 
+    def request_accept(self, done: Callable[[AcceptResult], None]) -> None:
+        """Queue :meth:`accept` for the session's thread (a threaded session; else it runs
+        here); ``done`` is called there with the result. Accepts run one after the other."""
+        if self._jobs is None:
+            done(self.accept())
+        else:
+            self._jobs.put(done)
+
+    def _run(self) -> None:
+        assert self._jobs is not None
+        while (done := self._jobs.get()) is not None:
+            try:
+                done(self.accept())
+            except Exception as exc:  # noqa: BLE001 - the thread serves the next accept
+                self._log('warn', f'after ~/accept: {exc!r}\n{traceback.format_exc()}')
+
     def accept(self) -> AcceptResult:
         """Write the reference moved by the current drift estimate as a new calibration set
-        and monitor against it from now on. Nothing is lost on failure: the monitor goes on
-        against the old reference."""
+        and monitor against it from now on; refused while the samples do not fit the
+        reference at all (``not_fitting``: another robot's, or a gross change). The files
+        are written without the drift lock (the worker goes on). Nothing is lost on failure:
+        the monitor goes on against the old reference."""
         with self._drift_lock:
             state, previous = self._drift.state(), self._reference
-            if state is None:
-                return AcceptResult(False, 'nothing to accept yet: no block of driving has '
-                                    f'been tested ({self._drift.pending_samples} samples '
-                                    f'pending, a block needs {self.config.block_s:g} s)')
+            pending = self._drift.pending_samples
             accepted = self._drift.accepted()
-            directory = self.output_directory()
-            try:
-                path = write_accepted(directory, accepted, previous, state,
-                                      self._reference_doc)
-            except CalibrationError as exc:
-                return AcceptResult(False, f'not accepted: {exc}; still monitoring against '
-                                    f'{previous.source}')
-            accepted = dataclasses.replace(accepted, source=str(path),
-                                           save_id=path.parent.name,
-                                           made=made_from_save_id(path.parent.name))
+        if state is None:
+            return AcceptResult(False, 'nothing to accept yet: no block of driving has been '
+                                f'tested ({pending} samples pending, a block needs '
+                                f'{self.config.block_s:g} s)')
+        if does_not_fit(state, self.config):
+            return AcceptResult(False, f'not accepted: {not_fitting_text(state, previous)}; '
+                                f'still monitoring against {previous.source}')
+        try:
+            path = write_accepted(self.output_directory(), accepted, previous, state,
+                                  self._reference_doc)
+        except CalibrationError as exc:
+            return AcceptResult(False, f'not accepted: {exc}; still monitoring against '
+                                f'{previous.source}')
+        accepted = dataclasses.replace(accepted, source=str(path), save_id=path.parent.name,
+                                       made=made_from_save_id(path.parent.name))
+        with self._drift_lock:
             self._reference = accepted
             self._drift = DriftMonitor(accepted, self.config, self._floor)
             self.accepted.append(path)

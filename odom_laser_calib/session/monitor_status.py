@@ -53,6 +53,21 @@ def alarm_sentence(p: ParameterDrift, alarm: Alarm, reference: Reference, *,
     return text
 
 
+def does_not_fit(state: DriftState, config: MonitorConfig) -> bool:
+    """The state is ``not_fitting``: more of the window's samples are outliers than
+    ``monitor.max_outlier_fraction``."""
+    return state.window_outlier_fraction > config.max_outlier_fraction
+
+
+def not_fitting_text(state: DriftState, reference: Reference) -> str:
+    """E.g. "85 % of the samples of the last 9 min do not fit the calibration of … at all:
+    a wheel or the laser changed grossly, or it is not this robot's calibration"."""
+    return (f'{100.0 * state.window_outlier_fraction:.0f} % of the samples of the last '
+            f'{state.window_s / 60.0:.0f} min do not fit the calibration of '
+            f'{reference.made or reference.source} at all: a wheel or the laser changed '
+            'grossly, or it is not this robot\'s calibration')
+
+
 def parameter_value(p: ParameterDrift) -> str:
     """One parameter's line: drift ± σ and z, or why it cannot be seen."""
     if not p.observable:
@@ -67,10 +82,10 @@ def monitor_status(state: DriftState | None, reference: Reference, config: Monit
                    pending_samples: int, counts: Mapping[str, int],
                    received: Mapping[str, int], inputs: Mapping[str, str] | None = None,
                    input_problems: Sequence[str] = (),
-                   accepted: Path | None = None) -> CalibrationStatus:
+                   accepted: Path | None = None, restarts: int = 0) -> CalibrationStatus:
     """The monitor's diagnostics. States: 'waiting_for_input', 'collecting' (before the
     first block), 'monitoring', 'drift' (a change found), 'not_fitting' (most samples do not
-    fit the reference at all)."""
+    fit the reference at all). ``restarts``: new epochs after the data time jumped back."""
     values: list[tuple[str, str]] = [('reference', reference.source or '(given)'),
                                      ('reference_made', reference.made or 'unknown')]
     if accepted is not None:
@@ -83,11 +98,17 @@ def monitor_status(state: DriftState | None, reference: Reference, config: Monit
                 and not k.startswith('beams_')}
     if rejected:
         values.append(('rejected', ', '.join(f'{k} {v}' for k, v in sorted(rejected.items()))))
+    if restarts:
+        values.append(('restarted', f'{restarts} times: the data time jumped back (a /clock '
+                                    'that restarted, a bag played again)'))
     waiting = bool(input_problems)
     if state is None:
         summary = '; '.join(input_problems) if waiting else (
             f'collecting the first block: {pending_samples} samples, a block is '
             f'{config.block_s:g} s of driving with at least {config.min_block_samples} samples')
+        if restarts and not waiting:
+            summary += ('; the test started afresh: the data time jumped back (a /clock that '
+                        'restarted, a bag played again)')
         return CalibrationStatus(WARN if waiting else OK,
                                  'waiting_for_input' if waiting else 'collecting', summary,
                                  tuple(values))
@@ -110,12 +131,9 @@ def monitor_status(state: DriftState | None, reference: Reference, config: Monit
     ]
     blind = [CAUSES[p.name][0] for p in state.parameters if not p.observable]
     alarmed = [p for p in state.parameters if p.alarm is not None]
-    if state.window_outlier_fraction > config.max_outlier_fraction:
+    if does_not_fit(state, config):
         level, name = ERROR, 'not_fitting'
-        summary = (f'{100.0 * state.window_outlier_fraction:.0f} % of the samples of the last '
-                   f'{state.window_s / 60.0:.0f} min do not fit the calibration of '
-                   f'{reference.made or reference.source} at all: a wheel or the laser '
-                   'changed grossly, or it is not this robot\'s calibration: recalibrate')
+        summary = f'{not_fitting_text(state, reference)}: recalibrate'
     elif alarmed:
         big = any(abs(p.change) >= config.error_factor * p.design_size for p in alarmed)
         level, name = (ERROR if big else WARN), 'drift'
