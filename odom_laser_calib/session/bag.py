@@ -79,7 +79,10 @@ class BagFeed:
 
 
 def feed_bag(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: str,
-             joint_states_topic: str, progress: Progress | None) -> BagFeed:
+             joint_states_topic: str, progress: Progress | None,
+             add_message: Callable[[Any], str] | None = None) -> BagFeed:
+    """The bag's input topics, message by message, into ``calibrator`` (or ``add_message``:
+    a session's, which may act on what the pipeline says)."""
     use_joints = calibrator.odometry_config.source == 'joint_states'
     timings = BagTimings()
     t_start = time.perf_counter()
@@ -99,7 +102,8 @@ def feed_bag(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic:
             n += 1
             messages[topic] += 1
             t0 = clock()
-            problem = (calibrator.add_scan_message if topic == laser_topic else add_wheels)(msg)
+            problem = add_message(msg) if add_message is not None else \
+                (calibrator.add_scan_message if topic == laser_topic else add_wheels)(msg)
             pipeline_s += clock() - t0
             if problem:
                 why.setdefault(topic, problem)

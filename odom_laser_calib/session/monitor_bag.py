@@ -46,7 +46,8 @@ def monitor_bag(path: str | os.PathLike[str], configs: dict[str, Any], monitor: 
                              log=log, on_state=states.append)
     p = Path(path)
     feed = feed_bag(p, session.calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
-                    joint_states_topic=joint_states_topic, progress=progress)
+                    joint_states_topic=joint_states_topic, progress=progress,
+                    add_message=session.add_message)
     start = session.first_sample_ns or 0
     return MonitorRun(bag_path=p, reference=reference, states=tuple(states),
                       status=session.report(), messages=feed.messages,
