@@ -327,11 +327,6 @@ class Calibrator:
             self._frames.clear()
             self.frozen = False
 
-    @_locked
-    def count(self, reason: str) -> None:
-        """Count a rejection the caller found (e.g. undecodable bytes)."""
-        self.counts[reason] += 1
-
     # -- what the sessions read (any thread) -----------------------------------------------
     def status(self) -> WorkerStatus:
         """The estimate (the policy's) and the pipeline's counts: a consistent snapshot."""

@@ -107,10 +107,6 @@ class LiveSession:
     def add_scan_message(self, msg: Any) -> str:
         return self._calibrator.add_scan_message(msg)
 
-    def count(self, reason: str) -> None:
-        """Count a rejection the adapter found (e.g. undecodable bytes)."""
-        self._calibrator.count(reason)
-
     # -- queries (any thread; none waits for a match) -------------------------------------
     @property
     def frozen(self) -> bool:

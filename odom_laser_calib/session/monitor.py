@@ -157,9 +157,6 @@ class MonitorSession:
         self._log('warn', 'the monitor starts a new epoch: the data time jumped back, the '
                   'driving from there is tested afresh against the reference')
 
-    def count(self, reason: str) -> None:
-        self.calibrator.count(reason)
-
     def _on_sample(self, sample: MotionSample) -> None:
         if self.first_sample_ns is None:
             self.first_sample_ns = sample.start_ns
