@@ -189,8 +189,8 @@ class LiveEstimate:
 
 
 class FixedPrediction:
-    """The drift monitor's policy: matching with fixed parameters and δ (the reference's),
-    never re-estimating; each new sample goes to ``on_sample`` (in the worker's thread)."""
+    """The drift monitor's policy: fixed parameters and δ (the reference's), never
+    re-estimated; each new sample goes to ``on_sample`` (in the worker's thread)."""
 
     def __init__(self, params: NDArray[np.float64], offset_s: float,
                  on_sample: Callable[[MotionSample], None]) -> None:
@@ -203,10 +203,9 @@ class FixedPrediction:
     def state(self) -> EstimateState:
         return EstimateState(0, None, None, '')
 
-    def after(self, sample: MotionSample | None, **_: object) -> float | None:
+    def after(self, sample: MotionSample | None, **_: object) -> None:
         if sample is not None:
             self._on_sample(sample)
-        return None
 
     def reset(self) -> None:
         pass

@@ -17,8 +17,6 @@ import time
 import traceback
 from dataclasses import dataclass
 
-from odom_laser_calib.core.estimator import CalibrationResult
-from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.pipeline.collector import SampleCollector
 from odom_laser_calib.pipeline.frontend import KeyframeJob, Logger, no_log
@@ -28,15 +26,9 @@ _STOP = object()
 
 
 @dataclass(frozen=True)
-class WorkerStatus:
-    """A consistent snapshot: the policy's estimate (``sequence``, ``result``,
-    ``plausibility``, ``error``: see :class:`EstimateState`) and the pipeline's counts."""
+class WorkerStatus(EstimateState):
+    """A consistent snapshot: the policy's estimate and the pipeline's counts."""
 
-    sequence: int
-    result: CalibrationResult | None
-    #: The plausibility gate's verdict on ``result`` (None without a result or a gate).
-    plausibility: Plausibility | None
-    error: str
     n_samples: int
     counts: dict[str, int]
     queued: int
@@ -103,7 +95,7 @@ class CalibrationWorker:
             return list(self._collector.samples)
 
     def status(self) -> WorkerStatus:
-        state: EstimateState = self.policy.state()
+        state = self.policy.state()
         with self._state_lock:
             error, sequence = self._error
             return WorkerStatus(state.sequence, state.result, state.plausibility,
