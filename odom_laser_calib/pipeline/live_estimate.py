@@ -132,11 +132,11 @@ class LiveEstimate:
                 and n_samples - self._solved_n >= self._update_min_growth * self._solved_n):
             return None
         self._last_solve_ns, self._solved_n = stamp_ns, n_samples
+        with self._lock:  # before the copy: a reset from here on drops this estimate
+            epoch = self._epoch
         collected = samples()
         if len(collected) < self._estimator.min_samples:
             return None
-        with self._lock:
-            epoch = self._epoch
         try:
             result = self._calibrate(collected, self._estimator, quick=True)
         except CalibrationError as exc:
