@@ -11,7 +11,6 @@ node's executor) waits for a match or a solve.
 from __future__ import annotations
 
 import dataclasses
-import queue
 import threading
 import traceback
 from dataclasses import dataclass
@@ -26,16 +25,14 @@ from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
 from odom_laser_calib.pipeline.losses import explain_losses
 from odom_laser_calib.pipeline.worker import WorkerStatus
+from odom_laser_calib.session.jobs import JobThread
 from odom_laser_calib.session.save import IMPLAUSIBLE, gate_and_save
 from odom_laser_calib.session.status import CalibrationStatus, calibration_status
 
 #: How long a save waits for the ICP queue to drain [s].
 SAVE_DRAIN_TIMEOUT_S = 30.0
-#: How long :meth:`LiveSession.stop` waits for a save in progress [s].
-STOP_TIMEOUT_S = 5.0
 #: The upside-down check looks at the first this many samples.
 MOUNTING_CHECK_SAMPLES = 200
-_STOP = object()
 
 
 @dataclass(frozen=True)
@@ -83,16 +80,12 @@ class LiveSession:
         self._snapshot: tuple[int, list[MotionSample]] = (0, [])
         self._mounting: tuple[int, int, str] = (0, -1, '')  # epoch, samples seen, advice
         self._refresh_pending = False
-        self._jobs: queue.Queue = queue.Queue()
-        self._thread = threading.Thread(target=self._run, name='odom_laser_calib_session',
-                                        daemon=True)
-        self._thread.start()
+        self._jobs = JobThread('odom_laser_calib_session', log)
 
     def stop(self) -> None:
-        """End the session's thread (a save in progress gets :data:`STOP_TIMEOUT_S`) and
+        """End the session's thread (a save in progress gets :data:`~odom_laser_calib.session.jobs.STOP_TIMEOUT_S`) and
         the worker."""
-        self._jobs.put(_STOP)
-        self._thread.join(STOP_TIMEOUT_S)
+        self._jobs.stop()
         self._calibrator.stop()
 
     # -- inputs (any thread) ------------------------------------------------------------
@@ -157,7 +150,7 @@ class LiveSession:
                 samples = []
             if len(samples) != status.n_samples and not self._refresh_pending:
                 self._refresh_pending = True
-                self._jobs.put(('refresh', None, None))
+                self._jobs.submit(self._refresh, 'a copy of the samples')
         return samples
 
     def mounting_advice(self, result: CalibrationResult | None) -> tuple[str, bool]:
@@ -208,7 +201,7 @@ class LiveSession:
         """Queue a reset for the session's thread (drop every sample, count and estimate;
         collect again); ``done`` is called there once it is done. The caller never waits for
         the match in progress, which a re-deskew can make last seconds."""
-        self._jobs.put(('reset', None, done))
+        self._jobs.submit(lambda: (self._reset(), done()), '~/reset')
 
     def _reset(self) -> None:
         with self._lock:  # the paths forget
@@ -230,28 +223,9 @@ class LiveSession:
                      done: Callable[[LiveSaveResult], None]) -> None:
         """Queue a save for the session's thread; ``done`` is called there with the result
         (never with an exception). Saves run one after the other."""
-        self._jobs.put(('save', request, done))
+        self._jobs.submit(lambda: done(self._save(request)), '~/save')
 
     # -- the session's thread -----------------------------------------------------------
-    def _run(self) -> None:
-        while True:
-            job = self._jobs.get()
-            if job is _STOP:
-                return
-            kind, request, done = job
-            if kind == 'refresh':
-                self._refresh()
-                continue
-            if kind == 'reset':
-                self._reset()
-                outcome = ()
-            else:
-                outcome = (self._save(request),)
-            try:
-                done(*outcome)
-            except Exception as exc:  # noqa: BLE001 - the thread serves the next job
-                self._log('warn', f'after ~/{kind}: {exc!r}\n{traceback.format_exc()}')
-
     def _refresh(self) -> None:
         epoch = self.epoch
         samples = self._calibrator.samples(wait=False)  # may wait for a match: not the caller

@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import queue
 import threading
-import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -30,6 +28,7 @@ from odom_laser_calib.io.reference_file import made_from_save_id, write_accepted
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
 from odom_laser_calib.pipeline.live_estimate import FixedPrediction
+from odom_laser_calib.session.jobs import JobThread
 from odom_laser_calib.session.monitor_status import (
     does_not_fit,
     monitor_status,
@@ -37,8 +36,6 @@ from odom_laser_calib.session.monitor_status import (
 )
 from odom_laser_calib.session.status import CalibrationStatus
 
-#: How long :meth:`MonitorSession.stop` waits for an accept in progress [s].
-STOP_TIMEOUT_S = 5.0
 #: Samples the pipeline keeps: the monitor takes each as it comes, these only bound memory.
 MONITOR_MAX_SAMPLES = 200
 
@@ -99,19 +96,14 @@ class MonitorSession:
         self.calibrator = Calibrator(
             monitor_configs(configs, reference, reference_doc), threaded=threaded, log=log,
             policy=FixedPrediction(reference.params, reference.time_offset_s, self._on_sample))
-        #: ``~/accept`` requests for the session's thread (threaded only): their ``done``.
-        self._jobs: queue.Queue | None = queue.Queue() if threaded else None
-        if self._jobs is not None:
-            self._thread = threading.Thread(target=self._run, daemon=True,
-                                            name='odom_laser_calib_monitor_session')
-            self._thread.start()
+        #: ``~/accept`` runs here (threaded only).
+        self._jobs = JobThread('odom_laser_calib_monitor_session', log) if threaded else None
 
     def stop(self) -> None:
-        """End the session's thread (an accept in progress gets :data:`STOP_TIMEOUT_S`) and
+        """End the session's thread (an accept in progress gets :data:`~odom_laser_calib.session.jobs.STOP_TIMEOUT_S`) and
         the pipeline."""
         if self._jobs is not None:
-            self._jobs.put(None)
-            self._thread.join(STOP_TIMEOUT_S)
+            self._jobs.stop()
         self.calibrator.stop()
 
     # -- inputs (any thread) ----------------------------------------------------------------
@@ -218,15 +210,7 @@ class MonitorSession:
         if self._jobs is None:
             done(self.accept())
         else:
-            self._jobs.put(done)
-
-    def _run(self) -> None:
-        assert self._jobs is not None
-        while (done := self._jobs.get()) is not None:
-            try:
-                done(self.accept())
-            except Exception as exc:  # noqa: BLE001 - the thread serves the next accept
-                self._log('warn', f'after ~/accept: {exc!r}\n{traceback.format_exc()}')
+            self._jobs.submit(lambda: done(self.accept()), '~/accept')
 
     def accept(self) -> AcceptResult:
         """Write the reference moved by the current drift estimate as a new calibration set
