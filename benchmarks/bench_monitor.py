@@ -86,9 +86,9 @@ def memory_over(hours: float) -> None:
     for chunk in iter_chunks(hours * 3600.0, cfg):
         for ev in chunk.events:
             if isinstance(ev, OdomEvent):
-                session.calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
+                session.pipeline.add_odometry_pose(ev.stamp_ns, ev.pose)
             elif isinstance(ev, ScanEvent):
-                session.calibrator.add_scan(ev.scan)
+                session.pipeline.add_scan(ev.scan)
         t_s = (chunk.trajectory.times_ns[-1] - chunk.trajectory.times_ns[0]) * 1e-9
         next_report -= t_s
         if next_report <= 0.0:
@@ -97,7 +97,7 @@ def memory_over(hours: float) -> None:
     state = session.state()
     print('  ' + ' '.join(line))
     print(f'  {state.blocks} blocks, {state.samples} samples tested, '
-          f'{len(session.calibrator.samples(wait=False))} kept by the pipeline; '
+          f'{len(session.pipeline.samples(wait=False))} kept by the pipeline; '
           f'{time.process_time() - t0:.0f} s CPU (simulator included)')
     # The robot never changed (the reference is its truth): any alarm is a false one.
     worst = max(state.parameters, key=lambda p: abs(p.z))

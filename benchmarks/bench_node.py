@@ -87,9 +87,9 @@ def cpu_per_data_second(seconds: float, context: Context) -> None:
             else:
                 inputs.take_scan(deserialize_message(data, LaserScan))
         callbacks_cpu = time.process_time() - cpu0
-        node.session.wait_idle(600.0)
+        node.session.pipeline.wait_idle(600.0)
         cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
-        status = node.session.worker_status()
+        status = node.session.pipeline.status()
         print(f'  {len(messages)} messages, {status.n_samples} samples, '
               f'{status.sequence} estimator runs')
         print(f'  CPU {cpu:.2f} s for {seconds:.0f} s of data: {cpu / seconds:.3f} s per second '
@@ -219,8 +219,8 @@ def memory_after(seconds: float, context: Context) -> None:
         before = rss_mb()
         t = time.perf_counter()
         n_odom, n_scan = feed(node, iter_events(seconds, cfg))
-        node.session.wait_idle(600.0)
-        status = node.session.worker_status()
+        node.session.pipeline.wait_idle(600.0)
+        status = node.session.pipeline.status()
         print(f'{seconds / 3600:.2f} h of 10 Hz x 360 driving: {n_odom} odometry, {n_scan} scans, '
               f'{status.n_samples} samples kept, in {time.perf_counter() - t:.0f} s')
         print(f'  RSS {before:.0f} MB before, {rss_mb():.0f} MB after '

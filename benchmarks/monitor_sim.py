@@ -132,7 +132,7 @@ def run(args: tuple) -> RunResult:
     for chunk in iter_chunks(hours * 3600.0, drive):
         t1 = time.process_time()
         sim_cpu += t1 - t0
-        _feed(session.calibrator, chunk.events)
+        _feed(session.pipeline, chunk.events)
         t0 = time.process_time()
         monitor_cpu += t0 - t1
     start = session.first_sample_ns or 0

@@ -191,7 +191,7 @@ class Harness:
     def _progress(self) -> tuple[int, int]:
         """(messages the driver published, messages through the node's input callbacks)."""
         published = sum(v for k, v in self.publisher.counts.items() if k != 'clock')
-        return published, self.session.received()
+        return published, sum(self.session.pipeline.received_counts().values())
 
     def _wait_for_the_node(self, start: tuple[int, int], stall_s: float = 0.5) -> float:
         """Wait while the node is behind (see :meth:`play`), counting from ``start``, and
@@ -199,11 +199,11 @@ class Harness:
         does not listen); returns the seconds waited. Messages that a stall shows lost are
         counted as such (``self._lost``), so that later scans do not wait for them again."""
         session = self.session
-        half = max(1, session.queue_capacity // 2)
+        half = max(1, session.pipeline.configs['worker'].queue_size // 2)
         began = last_change = time.monotonic()
         last = None
         while True:
-            now = (*self._progress(), session.worker_status().queued)
+            now = (*self._progress(), session.pipeline.status().queued)
             lag = (now[0] - start[0]) - (now[1] - start[1]) - self._lost
             if now[2] <= half and lag <= LAG_MESSAGES:
                 break

@@ -183,7 +183,7 @@ class NodeInputs:
     def watch(self, *, frozen: bool, throttle_s: float) -> tuple[dict[str, str], list[str]]:
         """Status lines and problems of the needed inputs ('' problems while ``frozen``);
         warns (throttled) about each missing one."""
-        received = self._session.received_counts()
+        received = self._session.pipeline.received_counts()
         now = time.monotonic()
         descriptions, problems = {}, []
         for stream, kind in (('odometry', self._source), ('scan', 'scan')):

@@ -53,7 +53,7 @@ class CalibrationNode(Node):
         self._session = LiveSession(cfg, log=self._log)
         self._results = ResultPublisher(self, cfg,
                                         set_results=self._params.set_results,
-                                        laser_frame=lambda: self._session.laser_frame)
+                                        laser_frame=lambda: self._session.pipeline.laser_frame)
         self._published_sequence = -1
         self._odom_frame = ''
         self._poses = PoseHistory()
@@ -110,7 +110,7 @@ class CalibrationNode(Node):
     # -- outputs: reads snapshots only, never waits for a match ------------------------------
     def _on_timer(self) -> None:
         session, generation = self._session, self._results.generation  # before the status
-        status = session.worker_status()
+        status = session.pipeline.status()
         plausible = status.plausibility is None or status.plausibility.ok
         result = status.result if plausible else None
         if status.result is not None and status.sequence != self._published_sequence:
@@ -130,7 +130,8 @@ class CalibrationNode(Node):
         if convergence is not None and convergence.converged and session.auto_save_due(
                 bool(self.get_parameter('convergence.auto_save').value)):
             self._request_save(self._auto_saved)
-        inputs, problems = self._inputs.watch(frozen=session.frozen, throttle_s=LOG_THROTTLE_S)
+        inputs, problems = self._inputs.watch(frozen=session.pipeline.frozen,
+                                              throttle_s=LOG_THROTTLE_S)
         mounting, new = session.mounting_advice(result)
         if new:
             self.get_logger().warning(mounting)

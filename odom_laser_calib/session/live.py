@@ -24,7 +24,6 @@ from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
 from odom_laser_calib.pipeline.losses import explain_losses
-from odom_laser_calib.pipeline.worker import WorkerStatus
 from odom_laser_calib.session.jobs import JobThread
 from odom_laser_calib.session.save import IMPLAUSIBLE, gate_and_save
 from odom_laser_calib.session.status import CalibrationStatus, calibration_status
@@ -68,10 +67,10 @@ class LiveSession:
     :func:`~odom_laser_calib.parameters.build_configs`'s mapping."""
 
     def __init__(self, configs: dict[str, Any], *, log: Logger = no_log) -> None:
-        # Guards the calibrator's input side and the session's small state; never held
-        # across a match or a solve.
+        # Guards the session's small state; never held across a match or a solve.
         self._lock = threading.Lock()
-        self._calibrator = Calibrator(configs, threaded=True, log=log)
+        #: The pipeline, read through its narrow interface (status, samples, counts, waits).
+        self.pipeline = self._calibrator = Calibrator(configs, threaded=True, log=log)
         self._log = log
         self.epoch = 0  # increases with every reset
         self._last_save = ''
@@ -83,8 +82,8 @@ class LiveSession:
         self._jobs = JobThread('odom_laser_calib_session', log)
 
     def stop(self) -> None:
-        """End the session's thread (a save in progress gets :data:`~odom_laser_calib.session.jobs.STOP_TIMEOUT_S`) and
-        the worker."""
+        """End the session's thread (a save in progress gets
+        :data:`~odom_laser_calib.session.jobs.STOP_TIMEOUT_S`) and the worker."""
         self._jobs.stop()
         self._calibrator.stop()
 
@@ -101,49 +100,10 @@ class LiveSession:
         return self._calibrator.add_scan_message(msg)
 
     # -- queries (any thread; none waits for a match) -------------------------------------
-    @property
-    def frozen(self) -> bool:
-        return self._calibrator.frozen
-
-    @property
-    def laser_frame(self) -> str:
-        return self._calibrator.laser_frame
-
-    @property
-    def queue_capacity(self) -> int:
-        """Keyframes the ICP queue holds."""
-        return self._calibrator.configs['worker'].queue_size
-
-    def received(self, stream: str | None = None) -> int:
-        """Messages received on ``stream`` ('odometry', 'joint_states', 'scan'), or on all."""
-        got = self.received_counts()
-        return sum(got.values()) if stream is None else got.get(stream, 0)
-
-    def received_counts(self) -> dict[str, int]:
-        return self._calibrator.received_counts()
-
-    def ignored(self, reason: str) -> int:
-        return self._calibrator.ignored.get(reason, 0)
-
-    def all_counts(self) -> dict[str, int]:
-        return self._calibrator.all_counts()
-
-    def worker_status(self) -> WorkerStatus:
-        return self._calibrator.status()
-
-    def wait_idle(self, timeout_s: float) -> bool:
-        """Wait until the queued keyframes are matched; False on timeout (not for an
-        executor: for scripts and tests)."""
-        return self._calibrator.wait_idle(timeout_s)
-
-    def samples(self) -> list[MotionSample]:
-        """Every sample so far (may wait for a match in progress: not for an executor)."""
-        return self._calibrator.samples(wait=False)
-
     def samples_snapshot(self) -> list[MotionSample]:
         """The samples as last copied by the session's thread (this epoch's; possibly fewer
-        than :meth:`worker_status` counts); asks for a fresh copy when they are behind."""
-        status = self.worker_status()
+        than the status counts); asks for a fresh copy when they are behind."""
+        status = self._calibrator.status()
         with self._lock:
             epoch, samples = self._snapshot
             if epoch != self.epoch:
@@ -176,7 +136,7 @@ class LiveSession:
                output_directory: str) -> CalibrationStatus:
         """The status model (``/diagnostics``): "saved <file>" only for the freeze of that
         save, not for a later freeze; the last save is listed all the same."""
-        status = self.worker_status()
+        status = self._calibrator.status()
         c = self._calibrator
         counts, received = c.all_counts(), c.received_counts()
         with self._lock:
@@ -247,7 +207,7 @@ class LiveSession:
             self._log('error', f'~/save failed: {exc!r}\n{traceback.format_exc()}')
             result = LiveSaveResult(False, (
                 f'not saved: internal error {type(exc).__name__}: {exc}. The '
-                f'{self.worker_status().n_samples} samples are kept; the log has the '
+                f'{self._calibrator.status().n_samples} samples are kept; the log has the '
                 'details; call ~/save again.'))
         if result.success:
             return result

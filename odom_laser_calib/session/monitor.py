@@ -93,39 +93,40 @@ class MonitorSession:
         self.restarts = 0
         #: The start of the first sample [ns] (data time; None before it).
         self.first_sample_ns: int | None = None
-        self.calibrator = Calibrator(
+        #: The pipeline, read through its narrow interface (status, counts, waits).
+        self.pipeline = Calibrator(
             monitor_configs(configs, reference, reference_doc), threaded=threaded, log=log,
             policy=FixedPrediction(reference.params, reference.time_offset_s, self._on_sample))
         #: ``~/accept`` runs here (threaded only).
         self._jobs = JobThread('odom_laser_calib_monitor_session', log) if threaded else None
 
     def stop(self) -> None:
-        """End the session's thread (an accept in progress gets :data:`~odom_laser_calib.session.jobs.STOP_TIMEOUT_S`) and
-        the pipeline."""
+        """End the session's thread (an accept in progress gets
+        :data:`~odom_laser_calib.session.jobs.STOP_TIMEOUT_S`) and the pipeline."""
         if self._jobs is not None:
             self._jobs.stop()
-        self.calibrator.stop()
+        self.pipeline.stop()
 
     # -- inputs (any thread) ----------------------------------------------------------------
     def add_odometry_message(self, msg: Any) -> tuple[str, tuple | None]:
         """A nav_msgs/Odometry: '' or why it was ignored, and the accepted base pose."""
         with self._lock:
-            problem, pose = self.calibrator.odometry_message_pose(msg)
+            problem, pose = self.pipeline.odometry_message_pose(msg)
             self._new_epoch_after_a_jump_back()
             return problem, pose
 
     def add_joint_state_message(self, msg: Any) -> str:
         with self._lock:
-            return self._add(self.calibrator.add_joint_state_message, msg)
+            return self._add(self.pipeline.add_joint_state_message, msg)
 
     def add_scan_message(self, msg: Any) -> str:
         with self._lock:
-            return self._add(self.calibrator.add_scan_message, msg)
+            return self._add(self.pipeline.add_scan_message, msg)
 
     def add_message(self, msg: Any) -> str:
         """Any of the three (told apart by their fields, as ``Calibrator.add_message``)."""
         with self._lock:
-            return self._add(self.calibrator.add_message, msg)
+            return self._add(self.pipeline.add_message, msg)
 
     def _add(self, add: Callable[[Any], str], msg: Any) -> str:
         problem = add(msg)
@@ -139,10 +140,10 @@ class MonitorSession:
         would stop unseen. As tf2 clears its buffer on a jump back, a new epoch starts: the
         pipeline's samples are dropped and the test starts afresh against the reference
         (:attr:`restarts`; the status says so)."""
-        counts = self.calibrator.all_counts()
+        counts = self.pipeline.all_counts()
         if not any(counts.get(f'{stream}_time_jump') for stream in ('odometry', 'scan')):
             return
-        self.calibrator.reset()  # counts too: the next jump is counted from 0
+        self.pipeline.reset()  # counts too: the next jump is counted from 0
         with self._drift_lock:
             self._drift = DriftMonitor(self._reference, self.config, self._floor)
             self.restarts += 1
@@ -171,20 +172,6 @@ class MonitorSession:
         with self._drift_lock:
             return self._drift.pending_samples
 
-    def received_counts(self) -> dict[str, int]:
-        return self.calibrator.received_counts()
-
-    def all_counts(self) -> dict[str, int]:
-        return self.calibrator.all_counts()
-
-    @property
-    def laser_frame(self) -> str:
-        return self.calibrator.laser_frame
-
-    def wait_idle(self, timeout_s: float) -> bool:
-        """Wait until the queued keyframes are matched (scripts and tests, not executors)."""
-        return self.calibrator.wait_idle(timeout_s)
-
     def report(self, *, inputs: Mapping[str, str] | None = None,
                problems: Sequence[str] = ()) -> CalibrationStatus:
         """The status model (``/diagnostics``, the command's summary)."""
@@ -192,7 +179,7 @@ class MonitorSession:
             state, reference = self._drift.state(), self._reference
             pending, restarts = self._drift.pending_samples, self.restarts
         return monitor_status(state, reference, self.config, pending_samples=pending,
-                              counts=self.all_counts(), received=self.received_counts(),
+                              counts=self.pipeline.all_counts(), received=self.pipeline.received_counts(),
                               inputs=inputs, input_problems=problems,
                               accepted=self.accepted[-1] if self.accepted else None,
                               restarts=restarts)

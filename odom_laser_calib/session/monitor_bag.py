@@ -45,10 +45,10 @@ def monitor_bag(path: str | os.PathLike[str], configs: dict[str, Any], monitor: 
     session = MonitorSession(configs, monitor, reference, reference_doc, threaded=False,
                              log=log, on_state=states.append)
     p = Path(path)
-    feed = feed_bag(p, session.calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
+    feed = feed_bag(p, session.pipeline, odom_topic=odom_topic, scan_topic=scan_topic,
                     joint_states_topic=joint_states_topic, progress=progress,
                     add_message=session.add_message)
     start = session.first_sample_ns or 0
     return MonitorRun(bag_path=p, reference=reference, states=tuple(states),
                       status=session.report(), messages=feed.messages,
-                      counts=session.all_counts(), start_ns=start)
+                      counts=session.pipeline.all_counts(), start_ns=start)

@@ -78,9 +78,9 @@ def _monitor(events, path) -> MonitorSession:
     session = MonitorSession(build_configs({}), MONITOR, reference, doc, threaded=False)
     for ev in events:
         if isinstance(ev, OdomEvent):
-            session.calibrator.add_odometry_pose(ev.stamp_ns, ev.pose)
+            session.pipeline.add_odometry_pose(ev.stamp_ns, ev.pose)
         elif isinstance(ev, ScanEvent):
-            session.calibrator.add_scan(ev.scan)
+            session.pipeline.add_scan(ev.scan)
     return session
 
 
@@ -354,7 +354,7 @@ def test_driving_again_at_old_stamps_starts_a_new_epoch_that_is_tested(events, r
     again = session.state()
     assert session.restarts == 1 and again is not None and again is not first
     assert again.blocks >= first.blocks - 1, (again.blocks, first.blocks)
-    assert session.all_counts().get('samples_replayed', 0) == 0
+    assert session.pipeline.all_counts().get('samples_replayed', 0) == 0
     report = session.report()
     assert report.level == OK and report.state == 'monitoring', report.summary
     assert 'jumped back' in dict(report.values)['restarted']

@@ -63,8 +63,8 @@ def _fresh_values(h: Harness) -> dict[str, str]:
 def _drive(h: Harness, stream) -> int:
     """Play the drive; returns the samples collected (waits for the ICP worker)."""
     h.play(stream, rate=PLAY_RATE)
-    assert h.node.session.wait_idle(WAIT_S)
-    n = h.node.session.worker_status().n_samples
+    assert h.node.session.pipeline.wait_idle(WAIT_S)
+    n = h.node.session.pipeline.status().n_samples
     assert n >= MIN_DRIVE_SAMPLES, n
     return n
 
@@ -132,14 +132,14 @@ def test_a_failed_save_restores_the_freeze_state_it_found_and_says_what_to_do(tm
         response = h.save()  # no samples at all
         assert not response.success and 'motion samples' in response.message
         assert 'collects again' in response.message, response.message
-        assert not h.node.session.frozen
+        assert not h.node.session.pipeline.frozen
         assert _fresh_values(h)['state'] != 'frozen'
 
         assert h.freeze(True).success
         response = h.save()
         assert not response.success and 'stays frozen' in response.message, response.message
         assert '~/freeze false' in response.message
-        assert h.node.session.frozen
+        assert h.node.session.pipeline.frozen
         assert _fresh_values(h)['state'] == 'frozen'
 
 

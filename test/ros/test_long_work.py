@@ -45,14 +45,14 @@ def stream():
 
 def _answers_and_takes_scans(h: Harness, freeze: bool, scans: list) -> None:
     """~/freeze answers within ANSWER_S, and every one of ``scans`` comes in."""
-    received = h.node.session.received('scan')
+    received = h.node.session.pipeline.received['scan']
     t0 = time.monotonic()
     answer = h.freeze(freeze)
     freeze_s = time.monotonic() - t0
     assert answer.success and freeze_s < ANSWER_S, freeze_s
     h.play(scans, rate=20.0, keep_up=False)
-    assert h.wait_for(lambda: h.node.session.received('scan') >= received + len(scans),
-                      1.0), (received, h.node.session.received('scan'))
+    assert h.wait_for(lambda: h.node.session.pipeline.received['scan'] >= received + len(scans),
+                      1.0), (received, h.node.session.pipeline.received['scan'])
 
 
 def test_a_slow_save_and_a_slow_reset_stop_neither_inputs_nor_diagnostics_nor_services(
@@ -103,7 +103,7 @@ def test_a_slow_save_and_a_slow_reset_stop_neither_inputs_nor_diagnostics_nor_se
         assert not resetting.done()  # all the above happened while the reset waited
         response = h.wait(resetting, 30.0)
         assert response.success, response.message
-        assert h.node.session.worker_status().n_samples == 0
+        assert h.node.session.pipeline.status().n_samples == 0
 
 
 def _wait_until(predicate, timeout_s: float) -> bool:

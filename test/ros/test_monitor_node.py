@@ -100,26 +100,11 @@ def _overrides(stream, reference: str) -> dict:
             'monitor.detect.laser_yaw': DETECT_YAW_RAD}
 
 
-class _Progress:
-    """What Harness.play reads of a LiveSession, of a MonitorSession."""
-
-    def __init__(self, session) -> None:
-        self._session = session
-        self.queue_capacity = session.calibrator.configs['worker'].queue_size
-
-    def received(self) -> int:
-        return sum(self._session.received_counts().values())
-
-    def worker_status(self):
-        return self._session.calibrator.status()
-
-
 class MonitorHarness(Harness):
     """The Harness with a MonitorNode; ``drift`` collects ``~/drift``."""
 
     def __init__(self, overrides: dict) -> None:
         super().__init__(overrides, node_class=MonitorNode)
-        self.session = _Progress(self.node.session)
         self.drift = self.subscribe(Float64MultiArray, f'{self.fqn}/drift')
 
     def monitor_status(self):
@@ -187,7 +172,7 @@ def test_a_true_reference_stays_ok_and_reset_starts_afresh(tmp_path, stream):
         h.play(stream, rate=RATE)
         assert h.wait_for(lambda: h.node.session.state() is not None
                           and h.node.session.state().blocks >= 5, SETTLE_S)
-        h.node.session.wait_idle(SETTLE_S)
+        h.node.session.pipeline.wait_idle(SETTLE_S)
         assert not any(s.level == DiagnosticStatus.ERROR or 'CHANGED' in str(s.values)
                        for s in _statuses(h))  # over the whole drive
         h.received['diagnostics'].clear()

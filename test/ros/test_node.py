@@ -134,7 +134,7 @@ def test_an_implausible_estimate_is_reported_not_published_and_saved_only_when_f
     t0 = stream.events[0].stamp_ns
     with Harness(overrides, odometry_source='joint_states', scan_qos=reliable) as h:
         h.play([ev for ev in stream if ev.stamp_ns - t0 < IMPLAUSIBLE_DRIVE_S * 1e9], rate=10.0)
-        assert h.wait_for(lambda: h.node.session.worker_status().result is not None, 10.0)
+        assert h.wait_for(lambda: h.node.session.pipeline.status().result is not None, 10.0)
         h.received['diagnostics'].clear()
         assert h.wait_for(lambda: h.received['diagnostics'], 5.0)
         status = h.received['diagnostics'][-1].status[0]
@@ -210,7 +210,7 @@ def test_bad_input_is_counted_and_a_failed_save_loses_nothing(tmp_path, stream):
         assert not response.success
         assert 'not saved' in response.message and 'samples are kept' in response.message
         assert 'output.directory' in response.message
-        kept = h.node.session.worker_status().n_samples  # frozen since that save
+        kept = h.node.session.pipeline.status().n_samples  # frozen since that save
         assert f'the {kept} samples are kept' in response.message
 
         assert h.set_parameter('output.directory', str(tmp_path / 'good'))

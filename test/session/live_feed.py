@@ -78,10 +78,10 @@ def feed(session: LiveSession, events: Iterable, *, source: str = 'odom',
         else:
             continue
         if until is None:
-            assert session.wait_idle(WAIT_S)
+            assert session.pipeline.wait_idle(WAIT_S)
             continue
         deadline = time.monotonic() + WAIT_S
-        while not session.wait_idle(POLL_S):
+        while not session.pipeline.wait_idle(POLL_S):
             if until():
                 return scans
             assert time.monotonic() < deadline

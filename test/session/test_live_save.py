@@ -56,7 +56,7 @@ def _implausible_session(stream):
 
 def test_a_save_writes_the_files_freezes_and_says_saved(session, stream, tmp_path):
     feed(session, stream)
-    status = session.worker_status()
+    status = session.pipeline.status()
     assert status.n_samples >= MIN_DRIVE_SAMPLES
 
     saved = save(session, tmp_path)
@@ -70,20 +70,20 @@ def test_a_save_writes_the_files_freezes_and_says_saved(session, stream, tmp_pat
     for name in PARAM_NAMES:
         assert abs(doc[name] - stream.truth[name]) < SIGMA_TOL * doc['std'][name], name
     samples, meta = read_samples(tmp_path / 'samples.jsonl')
-    assert len(samples) == status.n_samples == len(session.samples())
+    assert len(samples) == status.n_samples == len(session.pipeline.samples(wait=False))
     assert meta['source'] == '/odom_laser_calib ~/save'
-    assert saved.stamp_ns == session.worker_status().last_stamp_ns == status.last_stamp_ns
+    assert saved.stamp_ns == session.pipeline.status().last_stamp_ns == status.last_stamp_ns
     assert 0 < saved.stamp_ns <= stream.events[-1].stamp_ns
 
     # Frozen by the save: scans are set aside, and the status names the file.
-    assert session.frozen
+    assert session.pipeline.frozen
     state_, advice, values = state(session, tmp_path)
     assert state_ == 'frozen' and advice.startswith(f'saved {path}; ')
     assert values['last_save'] == str(path)
     late = seconds(stream, DRIVE_S - 1.0)
     feed(session, late)
-    assert session.ignored('scans_while_frozen') == sum(isinstance(e, ScanEvent) for e in late)
-    assert session.worker_status().n_samples == status.n_samples
+    assert session.pipeline.ignored['scans_while_frozen'] == sum(isinstance(e, ScanEvent) for e in late)
+    assert session.pipeline.status().n_samples == status.n_samples
     session.freeze(True)  # asked for while frozen: the freeze keeps its reason
     assert state(session)[1].startswith(f'saved {path}; ')
     session.freeze(False)
@@ -109,7 +109,7 @@ def _broken(*args, **kwargs):
 def _fails_as_it_found_it(session, directory, says: str) -> None:
     """A save into ``directory`` fails, saying ``says`` and what to do, while collecting and
     while frozen: the samples stay, the session is left as it was, nothing is written."""
-    n = session.worker_status().n_samples
+    n = session.pipeline.status().n_samples
     assert n > 0
     for frozen in (False, True):
         session.freeze(frozen)
@@ -118,10 +118,10 @@ def _fails_as_it_found_it(session, directory, says: str) -> None:
         assert failed.message.startswith('not saved: ') and says in failed.message, \
             failed.message
         assert f'{n} samples are kept' in failed.message, failed.message
-        assert session.frozen == frozen
+        assert session.pipeline.frozen == frozen
         assert ('stays frozen' in failed.message and '~/freeze false' in failed.message) \
             if frozen else ('collects again' in failed.message), failed.message
-        assert session.worker_status().n_samples == len(session.samples()) == n
+        assert session.pipeline.status().n_samples == len(session.pipeline.samples(wait=False)) == n
         assert not (directory / 'calibration.yaml').exists()
         state_, advice, _ = state(session)
         assert (state_ == 'frozen') == frozen and not advice.startswith('saved')
@@ -130,9 +130,9 @@ def _fails_as_it_found_it(session, directory, says: str) -> None:
 def _saves_every_sample(session, directory, **kwargs):
     saved = save(session, directory, **kwargs)
     assert saved.success and saved.message.startswith(str(directory / 'calibration.yaml'))
-    assert session.frozen
+    assert session.pipeline.frozen
     samples, _ = read_samples(directory / 'samples.jsonl')
-    assert len(samples) == session.worker_status().n_samples >= saved.result.n_inliers
+    assert len(samples) == session.pipeline.status().n_samples >= saved.result.n_inliers
     return saved
 
 
@@ -174,7 +174,7 @@ def test_an_implausible_result_is_refused_then_forced_written_and_not_plausible(
     session = _implausible_session(stream)
     try:
         feed(session, stream, source='joint_states')
-        status = session.worker_status()
+        status = session.pipeline.status()
         assert status.plausibility is not None and not status.plausibility.ok
         assert state(session)[0] == 'implausible'
         _fails_as_it_found_it(

@@ -44,20 +44,20 @@ def test_scans_while_frozen_are_ignored_and_counted_and_resuming_starts_a_new_ch
     before, frozen, after = (seconds(stream, 0.0, FREEZE_S), seconds(stream, FREEZE_S, RESUME_S),
                              seconds(stream, RESUME_S))
     feed(session, before)
-    n_before = session.worker_status().n_samples
+    n_before = session.pipeline.status().n_samples
     assert n_before >= MIN_PART_SAMPLES
 
     session.freeze(True)
-    assert session.frozen
+    assert session.pipeline.frozen
     feed(session, frozen)
-    assert session.ignored('scans_while_frozen') == len(_scans(frozen))
-    assert session.worker_status().n_samples == n_before
+    assert session.pipeline.ignored['scans_while_frozen'] == len(_scans(frozen))
+    assert session.pipeline.status().n_samples == n_before
     assert state(session)[0] == 'frozen'
 
     session.freeze(False)
     feed(session, after)
-    assert session.worker_status().n_samples >= n_before + MIN_PART_SAMPLES
-    assert session.received('scan') == len(_scans(stream))
+    assert session.pipeline.status().n_samples >= n_before + MIN_PART_SAMPLES
+    assert session.pipeline.received['scan'] == len(_scans(stream))
     # Set aside on purpose, not lost: no scan missing, no stamp jump and no interval over
     # an odometry gap across the pause.
     _, _, values = state(session)
@@ -66,7 +66,7 @@ def test_scans_while_frozen_are_ignored_and_counted_and_resuming_starts_a_new_ch
         values
     # A new chain: no sample's interval spans the pause.
     paused = _scans(frozen)[0].stamp_ns, _scans(after)[0].stamp_ns
-    spanning = [s for s in session.samples()
+    spanning = [s for s in session.pipeline.samples(wait=False)
                 if s.start_ns < paused[1] and s.start_ns + s.duration_s * 1e9 > paused[0]]
     assert spanning == []
 
@@ -107,23 +107,23 @@ def test_a_reset_drops_the_estimate_in_flight_and_every_count_and_sample(
         # wait_idle would wait for the held estimate: feed until it has started.
         scans = feed(session, stream, until=started.is_set)
         assert started.wait(WAIT_S) and scans < len(_scans(stream))
-        assert session.worker_status().result is None
+        assert session.pipeline.status().result is None
         session.freeze(True)
         reset(session)  # done is called while the estimate is still in the solver
         assert not finished.is_set()
-        assert session.epoch == 1 and not session.frozen
-        assert session.worker_status().n_samples == 0 and session.samples() == []
-        assert session.all_counts() == {} and session.received() == 0
-        assert session.ignored('scans_while_frozen') == 0
+        assert session.epoch == 1 and not session.pipeline.frozen
+        assert session.pipeline.status().n_samples == 0 and session.pipeline.samples(wait=False) == []
+        assert session.pipeline.all_counts() == {} and sum(session.pipeline.received_counts().values()) == 0
+        assert session.pipeline.ignored['scans_while_frozen'] == 0
 
         release.set()
-        assert finished.wait(WAIT_S) and session.wait_idle(WAIT_S)
-        status = session.worker_status()
+        assert finished.wait(WAIT_S) and session.pipeline.wait_idle(WAIT_S)
+        status = session.pipeline.status()
         assert status.result is None and status.n_samples == 0, 'a pre-reset estimate shows'
         assert state(session)[0] == 'collecting'
 
         feed(session, seconds(stream, FREEZE_S))  # collects again, and estimates
-        status = session.worker_status()
+        status = session.pipeline.status()
         assert status.n_samples >= MIN_PART_SAMPLES and status.result is not None
         assert status.result.n_samples <= status.n_samples
     finally:
