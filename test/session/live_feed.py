@@ -22,6 +22,9 @@ NODE_NAME = '/odom_laser_calib'
 POLL_S = 0.01
 
 
+#: The sessions' tests' drive [s].
+DRIVE_S = 30.0
+
 def _header(stamp_ns: int, frame_id: str) -> SimpleNamespace:
     sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
     return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=frame_id)

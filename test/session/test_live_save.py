@@ -11,15 +11,13 @@ import errno
 
 import pytest
 import yaml
-from live_feed import feed, live_session, save, seconds, state
+from live_feed import DRIVE_S, feed, live_session, save, seconds, state
 
 import odom_laser_calib.session.save as save_module
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.io.samples_file import read_samples
-from odom_laser_calib.sim import SimConfig, generate
 from odom_laser_calib.sim.stream import ScanEvent
 
-DRIVE_S = 30.0
 #: Fewest samples the drive gives (about 40 on seed 5).
 MIN_DRIVE_SAMPLES = 25
 #: |saved − truth| within this many reported σ.
@@ -32,17 +30,6 @@ DIAMETER_AS_RADIUS_M = 0.1
 #: The implausible radii are below this fraction of that nominal (0.49× / 0.51×).
 HALF_NOMINAL = 0.6
 
-
-@pytest.fixture(scope='module')
-def stream():
-    return generate(DRIVE_S, SimConfig(seed=5, scan_beams=180))
-
-
-@pytest.fixture
-def session(stream):
-    session = live_session(stream)
-    yield session
-    session.stop()
 
 
 #: No estimate while collecting (the save makes its own): half the time of a feed.

@@ -11,10 +11,8 @@ import pytest
 from live_feed import WAIT_S, feed, live_session, reset, seconds, state
 
 from odom_laser_calib.core.time_offset import calibrate_with_time_offset
-from odom_laser_calib.sim import SimConfig, generate
 from odom_laser_calib.sim.stream import ScanEvent
 
-DRIVE_S = 30.0
 #: The drive's parts: collecting until FREEZE_S, frozen until RESUME_S, collecting after
 #: [s]. The pause is shorter than frontend.JUMP_AHEAD_MIN_S (a longer one is a jump of the
 #: scans' timeline), so that scans counted missing over it would show.
@@ -22,17 +20,6 @@ FREEZE_S, RESUME_S = 10.0, 16.0
 #: Fewest samples a 10 s part of the drive gives (about 11 on seed 5).
 MIN_PART_SAMPLES = 5
 
-
-@pytest.fixture(scope='module')
-def stream():
-    return generate(DRIVE_S, SimConfig(seed=5, scan_beams=180))
-
-
-@pytest.fixture
-def session(stream):
-    session = live_session(stream)
-    yield session
-    session.stop()
 
 
 def _scans(events) -> list[ScanEvent]:
