@@ -3,19 +3,17 @@
 One class serves the node (``threaded=True``: keyframes go through the bounded queue to the
 ICP worker thread) and offline use, bags and tests (``threaded=False``: each keyframe is
 processed in the caller), so both run the very same input checks, keyframe selection,
-deskew, PL-ICP, estimator and plausibility gate. The route of a scan: the message checks
-here, :class:`~odom_laser_calib.pipeline.frontend.Frontend` (stamps, odometry, keyframes),
-then one keyframe at a time :meth:`CalibrationWorker._process
-<odom_laser_calib.pipeline.worker.CalibrationWorker._process>` (the spine: prediction,
-sample, policy). The estimate's policy (:class:`~odom_laser_calib.pipeline.live_estimate.
-LiveEstimate` by default, the drift monitor's own) is the one way results leave; the front
-end gets the estimate's wheels from here, before each message. The input side takes one
-short lock, never held across a match.
+deskew, PL-ICP, estimator and plausibility gate. A scan's route: the message checks here,
+the :class:`~odom_laser_calib.pipeline.frontend.Frontend` (stamps, odometry, keyframes), then
+per keyframe the worker's ``_process`` (the spine: prediction, sample, policy). The policy
+(:class:`~odom_laser_calib.pipeline.live_estimate.LiveEstimate`, or the monitor's) is the
+one way results leave; the front end is told the estimate's wheels from here. The input side
+takes one short lock, never held across a match.
 
 Counters: :attr:`Calibrator.received` (messages per stream), :meth:`Calibrator.all_counts`
 (every rejection by reason), :attr:`Calibrator.ignored` (scans while frozen: not a fault)
-and ``frontend.missing`` (messages the stamps say never arrived: neither those set aside
-while frozen nor those rejected for their content).
+and :attr:`Calibrator.missing` (messages the stamps say never arrived: neither those set
+aside while frozen nor those rejected for their content).
 """
 from __future__ import annotations
 
@@ -120,16 +118,14 @@ class Calibrator:
         configs = build_configs({}) if configs is None else configs
         odo, node = configs['odometry'], configs['node']
         self.configs, self.odometry_config, self.node_config = configs, odo, node
-        self.input_config, self.plausibility_config = configs['input'], configs['plausibility']
         self.estimator_config = est = configs['estimator']
-        self._keyframe_config, self._log = configs['keyframes'], log
-        self.time_offset_config = offset = configs['time_offset']
+        self._log, offset = log, configs['time_offset']
         grid = edge_grid(offset)
         self._margin_s = 0.0 if grid is None else grid.half_width_s
         self.frontend = self._new_frontend()
         self._gate = functools.partial(
             assess_plausibility, nominal_wheel_radius_m=odo.nominal_wheel_radius_m,
-            nominal_wheel_base_m=odo.nominal_wheel_base_m, config=self.plausibility_config)
+            nominal_wheel_base_m=odo.nominal_wheel_base_m, config=configs['plausibility'])
         if policy is None:
             guess = configs['initial']
             initial = np.array([odo.nominal_wheel_radius_m, odo.nominal_wheel_radius_m,
@@ -191,7 +187,7 @@ class Calibrator:
             return self._reject('odom_frame_changed', problem)
         try:
             stamp_ns, pose = odometry_pose(
-                msg, quaternion_norm_tolerance=self.input_config.quaternion_norm_tolerance)
+                msg, quaternion_norm_tolerance=self.configs['input'].quaternion_norm_tolerance)
         except MessageError as exc:
             self.frontend.arrived('odometry', stamp_to_ns(msg.header.stamp))  # not lost
             return self._reject('odom_invalid', str(exc))
@@ -281,9 +277,10 @@ class Calibrator:
         self._submit(self._frontend().add_scan(scan))
 
     def _new_frontend(self) -> Frontend:
-        return Frontend(self.odometry_config, self._keyframe_config, self.input_config,
+        c = self.configs
+        return Frontend(self.odometry_config, c['keyframes'], c['input'],
                         margin_s=self._margin_s, log=self._log,
-                        max_timing_miss=self.time_offset_config.max_timing_miss)
+                        max_timing_miss=c['time_offset'].max_timing_miss)
 
     def _frontend(self) -> Frontend:
         """The front end, told the wheels (r_L, r_R, b) [m] of the current plausible
@@ -373,7 +370,7 @@ class Calibrator:
             upside_down=self.configs['scan'].upside_down,
             settings=(dataclasses.replace(self.estimator_config,
                                           refine=self.estimator_config.refine_on_save),
-                      self.time_offset_config))
+                      self.configs['time_offset']))
 
     def plausibility(self, result: CalibrationResult) -> Plausibility:
         """The plausibility gate (:mod:`odom_laser_calib.core.plausibility`) for ``result``."""
