@@ -16,12 +16,13 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
+from dds_domain import claim_domain_id
 from odom_laser_calib.ros.node import CalibrationNode
 from odom_laser_calib.sim.node import StreamPublisher
 from odom_laser_calib.sim.stream import ScanEvent
 
-#: One DDS domain per test process, away from anything else running on the machine.
-DOMAIN_ID = 10 + os.getpid() % 100
+#: One DDS domain per test process, claimed: no other test process on the machine has it.
+DOMAIN_ID = claim_domain_id()
 #: Published messages the node may have not yet taken in before :meth:`Harness.play` waits.
 LAG_MESSAGES = 50
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,

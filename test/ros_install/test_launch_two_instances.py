@@ -19,6 +19,7 @@ import launch_testing.actions  # noqa: E402
 import launch_testing.asserts  # noqa: E402
 import rclpy  # noqa: E402
 from ament_index_python.packages import get_package_share_directory  # noqa: E402
+from dds_domain import claim_domain_id  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
@@ -32,6 +33,8 @@ NODE_NAME = 'odom_laser_calib'
 START_TIMEOUT_S = 60.0
 #: The ROS_HOME of the launched nodes: their default output directories go under it.
 ROS_HOME = tempfile.mkdtemp(prefix='odom_laser_calib_launch_test_')
+#: The DDS domain of the launched nodes and of this test's node (claimed for this process).
+DOMAIN_ID = claim_domain_id()
 
 
 @pytest.mark.launch_test
@@ -41,7 +44,8 @@ def generate_test_description():
     instances = [IncludeLaunchDescription(PythonLaunchDescriptionSource(launch_file),
                                           launch_arguments={'namespace': ns}.items())
                  for ns in NAMESPACES]
-    return LaunchDescription([SetEnvironmentVariable('ROS_HOME', ROS_HOME), *instances,
+    return LaunchDescription([SetEnvironmentVariable('ROS_HOME', ROS_HOME),
+                              SetEnvironmentVariable('ROS_DOMAIN_ID', str(DOMAIN_ID)), *instances,
                               launch_testing.actions.ReadyToTest()])
 
 
@@ -50,7 +54,7 @@ class TestTwoNamespacedInstances(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.context = rclpy.Context()
-        rclpy.init(context=cls.context)
+        rclpy.init(context=cls.context, domain_id=DOMAIN_ID)
         cls.node = rclpy.create_node('launch_test_probe', context=cls.context)
         cls.executor = rclpy.executors.SingleThreadedExecutor(context=cls.context)
         cls.executor.add_node(cls.node)
