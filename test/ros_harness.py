@@ -25,6 +25,10 @@ from odom_laser_calib.sim.stream import ScanEvent
 DOMAIN_ID = claim_domain_id()
 #: Published messages the node may have not yet taken in before :meth:`Harness.play` waits.
 LAG_MESSAGES = 50
+#: Deadlines for discovery and for an answer or a state a test waits for [s]: generous, as
+#: they cost nothing when things go fast, and a 2-core machine running two other suites can
+#: take seconds for what takes milliseconds alone.
+DISCOVERY_S, ANSWER_S = 60.0, 30.0
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -137,7 +141,7 @@ class Harness:
         except ExternalShutdownException:
             pass
 
-    def _wait_for_discovery(self, topics: list[str], timeout_s: float = 20.0) -> None:
+    def _wait_for_discovery(self, topics: list[str], timeout_s: float = DISCOVERY_S) -> None:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if all(self.driver.count_subscribers(t) for t in topics):
@@ -220,7 +224,7 @@ class Harness:
     def call(self, name: str, srv_type: type, request: Any, timeout_s: float = 60.0) -> Any:
         client = self.driver.create_client(srv_type, f'{self.fqn}/{name}')
         try:
-            if not client.wait_for_service(timeout_sec=10.0):
+            if not client.wait_for_service(timeout_sec=DISCOVERY_S):
                 raise TimeoutError(f'service {name} not available')
             future = client.call_async(request)
             return self.wait(future, timeout_s)
@@ -237,14 +241,14 @@ class Harness:
         return self.call('reset', Trigger, Trigger.Request())
 
     def get_parameters(self, names: list[str]) -> dict[str, Any]:
-        assert self.params.wait_for_services(timeout_sec=10.0)
-        response = self.wait(self.params.get_parameters(names), 10.0)
+        assert self.params.wait_for_services(timeout_sec=DISCOVERY_S)
+        response = self.wait(self.params.get_parameters(names), ANSWER_S)
         return {n: Parameter.from_parameter_msg(
             _named(n, v)).value for n, v in zip(names, response.values)}
 
     def set_parameter(self, name: str, value: Any) -> bool:
-        assert self.params.wait_for_services(timeout_sec=10.0)
-        response = self.wait(self.params.set_parameters([Parameter(name, value=value)]), 10.0)
+        assert self.params.wait_for_services(timeout_sec=DISCOVERY_S)
+        response = self.wait(self.params.set_parameters([Parameter(name, value=value)]), ANSWER_S)
         return bool(response.results[0].successful)
 
     @staticmethod
@@ -256,7 +260,7 @@ class Harness:
             time.sleep(0.01)
         return future.result()
 
-    def wait_for(self, predicate, timeout_s: float = 10.0) -> bool:
+    def wait_for(self, predicate, timeout_s: float = ANSWER_S) -> bool:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if predicate():
