@@ -16,10 +16,27 @@ from ros_install.ros_cli import Started, needs_ros_install, ros2, wait_for_servi
 pytestmark = needs_ros_install
 
 NODE = '/stress/calib'
-#: Wall time the service loop runs while data flows [s], and each call's answer timeout [s].
+#: Wall time the service loop runs while data flows [s], and each call's answer timeout [s]
+#: (answers take 0.1-0.5 s at most on a 2-core machine running two other suites).
 LOOP_S, CALL_TIMEOUT_S = 20.0, 30.0
+#: After a call is not answered in CALL_TIMEOUT_S, how much longer the test waits to tell a
+#: late answer (a node that fell behind) from none (a lost request or answer) [s].
+LATE_S = 60.0
 #: Service calls the loop must have answered at least (about 20 a second on an idle machine).
 MIN_CALLS = 40
+
+
+def _unanswered(executor, client, request, future, name: str) -> str:
+    """Why the call ``future`` of ``name`` has no answer: a late one or none, and whether
+    the node answers the same request again."""
+    start = time.monotonic()
+    executor.spin_until_future_complete(future, timeout_sec=LATE_S)
+    late = f'it came {CALL_TIMEOUT_S + time.monotonic() - start:.1f} s after the call' \
+        if future.done() else f'none within {CALL_TIMEOUT_S + LATE_S:g} s'
+    again = client.call_async(request)
+    executor.spin_until_future_complete(again, timeout_sec=CALL_TIMEOUT_S)
+    return (f'{name} did not answer within {CALL_TIMEOUT_S} s ({late}); the same request '
+            f'again: {"answered" if again.done() else "not answered either"}')
 
 
 def _call_in_a_loop(domain_id: int, seconds: float) -> dict[str, int]:
@@ -52,7 +69,8 @@ def _call_in_a_loop(domain_id: int, seconds: float) -> dict[str, int]:
                 request.names = ['convergence.min_samples', 'calibration.samples']
             future = client.call_async(request)
             executor.spin_until_future_complete(future, timeout_sec=CALL_TIMEOUT_S)
-            assert future.done(), f'{name} did not answer within {CALL_TIMEOUT_S} s'
+            if not future.done():
+                raise AssertionError(_unanswered(executor, client, request, future, name))
             answered[name] += 1
             i += 1
     finally:
@@ -78,7 +96,10 @@ def test_services_in_a_loop_while_data_flows_then_shutdown(env, tmp_path, execut
                             '--ros-args', '-r', '__ns:=/stress', '-p', 'duration_s:=120.0',
                             '-p', 'rate_factor:=3.0', '-p', 'odometry_source:=odom',
                             '-p', 'odom_best_effort:=true'], tmp_path, 'sim')
-        answered = _call_in_a_loop(int(env['ROS_DOMAIN_ID']), LOOP_S)
+        try:
+            answered = _call_in_a_loop(int(env['ROS_DOMAIN_ID']), LOOP_S)
+        except AssertionError as exc:
+            raise AssertionError(f'{exc}\n{node.output()[-3000:]}') from exc
         assert sum(answered.values()) >= MIN_CALLS, answered
         assert node.proc.poll() is None, node.output()[-3000:]
     finally:
