@@ -13,6 +13,9 @@ from typing import IO
 #: Domains to claim from: 0 (the default, a user's ROS) left out; on Linux a domain above
 #: 101 puts its DDS ports in the ephemeral range (ROS 2's "The ROS_DOMAIN_ID" concept page).
 FIRST_DOMAIN, LAST_DOMAIN = 1, 101
+#: Fixed domains of the package's own tools, never claimed: the demo's default
+#: (cli/demo.py) and benchmarks/bench_node.py's two.
+RESERVED = frozenset({73, 98, 99})
 _held: list[IO[str]] = []  # the lock files of this process's domains, open until it exits
 
 
@@ -22,6 +25,8 @@ def claim_domain_id() -> int:
     count = LAST_DOMAIN - FIRST_DOMAIN + 1
     for k in range(count):
         domain = FIRST_DOMAIN + (os.getpid() + k) % count
+        if domain in RESERVED:
+            continue
         lock = open(os.path.join(tempfile.gettempdir(),
                                  f'odom_laser_calib_dds_domain_{domain}.lock'), 'w')
         try:
