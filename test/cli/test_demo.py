@@ -2,11 +2,11 @@
 processes over DDS, ~/save, and the printed table of truth, estimate, 1σ and error."""
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
 
+from dds_domain import claim_domain_id
 from repo import ROOT
 
 from odom_laser_calib.io.report import DISPLAY
@@ -18,7 +18,7 @@ ROW = re.compile(r'^(?P<label>[a-z ]+?)\s+(?P<true>-?\d+\.\d+)\s+(?P<est>-?\d+\.
 
 
 def test_demo_runs_end_to_end_and_its_table_parses(tmp_path):
-    domain = str(20 + os.getpid() % 70)
+    domain = str(claim_domain_id())
     proc = subprocess.run(
         [sys.executable, '-m', 'odom_laser_calib.cli', 'demo', '--duration', '45', '--rate', '4',
          '--sigma-limit', str(SIGMA_LIMIT), '--domain-id', domain, '--output', str(tmp_path),

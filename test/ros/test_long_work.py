@@ -30,8 +30,9 @@ from odom_laser_calib.sim.stream import ScanEvent, generate
 DRIVE_S = 40.0
 #: How long the save's final solve is made to take [s].
 SLOW_SOLVE_S = 3.0
-#: ~/freeze answers within this while the save solves [s].
-ANSWER_S = 0.5
+#: ~/freeze answers within this while the save solves [s]: well before the solve ends (it
+#: does not wait for it), with room for a machine running two other suites.
+ANSWER_S = SLOW_SOLVE_S / 2
 #: Scans published while the save solves (and while the reset waits), and /diagnostics
 #: expected meanwhile (one every 0.5 s: this many come well within the solve).
 SCANS_DURING_SAVE = 20
@@ -52,7 +53,7 @@ def _answers_and_takes_scans(h: Harness, freeze: bool, scans: list) -> None:
     assert answer.success and freeze_s < ANSWER_S, freeze_s
     h.play(scans, rate=20.0, keep_up=False)
     assert h.wait_for(lambda: h.node.session.pipeline.received['scan'] >= received + len(scans),
-                      1.0), (received, h.node.session.pipeline.received['scan'])
+                      ANSWER_S), (received, h.node.session.pipeline.received['scan'])
 
 
 def test_a_slow_save_and_a_slow_reset_stop_neither_inputs_nor_diagnostics_nor_services(
@@ -81,7 +82,7 @@ def test_a_slow_save_and_a_slow_reset_stop_neither_inputs_nor_diagnostics_nor_se
         save = h.driver.create_client(Trigger, f'{h.fqn}/save')
         assert save.wait_for_service(timeout_sec=10.0)
         saving = save.call_async(Trigger.Request())
-        time.sleep(0.5)  # the save has frozen and is in its final solve
+        assert h.wait_for(lambda: h.node.session.pipeline.frozen, ANSWER_S)  # the save began
         assert not saving.done()
         diagnostics = len(h.received['diagnostics'])
         _answers_and_takes_scans(h, True, scans[:SCANS_DURING_SAVE])

@@ -6,7 +6,9 @@ from __future__ import annotations
 import math
 import os
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100))
+from dds_domain import claim_domain_id  # noqa: E402
+
+os.environ['ROS_DOMAIN_ID'] = str(claim_domain_id())
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -1,7 +1,8 @@
 """The simulated_robot ROS 2 node with real rclpy: in-process and as a separate process.
 
-Every test has its own rclpy Context, and this test process its own ROS_DOMAIN_ID (derived
-from the pid, also passed to the subprocess), so concurrent test runs do not hear each other.
+Every test has its own rclpy Context, and this test process its own ROS_DOMAIN_ID (claimed:
+test/dds_domain.py; also passed to the subprocess), so concurrent test runs do not hear each
+other.
 """
 from __future__ import annotations
 
@@ -12,7 +13,9 @@ import sys
 import time
 from collections import defaultdict
 
-os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100)
+from dds_domain import claim_domain_id  # noqa: E402
+
+os.environ['ROS_DOMAIN_ID'] = str(claim_domain_id())
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
