@@ -20,7 +20,7 @@ from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
-from odom_laser_calib.core.time_offset import TimeOffsetEstimate, calibrate_with_time_offset
+from odom_laser_calib.core.time_offset import calibrate_with_time_offset
 from odom_laser_calib.errors import CalibrationError
 
 
@@ -57,10 +57,15 @@ class Policy(Protocol):
 
     def state(self) -> EstimateState: ...
 
-    def after(self, sample: MotionSample | None, *, n_samples: int, stamp_ns: int,
-              samples: Callable[[], list[MotionSample]]) -> float | None:
-        """After a keyframe stamped ``stamp_ns`` that gave ``sample`` (or none), with
-        ``n_samples`` kept (``samples()`` copies them); returns a δ [s] to settle the
+    def due(self, *, n_samples: int, stamp_ns: int) -> int | None:
+        """After a keyframe stamped ``stamp_ns``, with ``n_samples`` kept, under the
+        pipeline's lock (so no reset comes between the two): the epoch of an estimate due
+        now, else None."""
+
+    def after(self, sample: MotionSample | None, *, epoch: int | None,
+              samples: list[MotionSample]) -> float | None:
+        """After that keyframe, outside the lock: the ``sample`` it gave (or None), and
+        every sample when :meth:`due` said ``epoch``; returns a δ [s] to settle the
         provisional keyframes at, or None."""
 
     def reset(self) -> None: ...
@@ -85,6 +90,9 @@ class LiveEstimate:
         self._gate = gate
         self._lock = threading.Lock()
         self._state = EstimateState(0, None, None, '')
+        #: What the matching uses, derived from the state whenever it changes (it is read
+        #: for every input message).
+        self._prediction = self._predict(self._state)
         self._epoch = 0  # increases with every reset: estimates of older samples are dropped
         self._last_solve_ns: int | None = None
         self._solved_n = 0  # samples at the last estimate
@@ -94,57 +102,53 @@ class LiveEstimate:
         with self._lock:
             return self._state
 
-    def _plausible_result(self) -> CalibrationResult | None:
-        """The current estimate unless the gate failed it: an implausible estimate must not
-        steer the matching (predictions, deskew)."""
-        state = self.state()
-        return None if state.plausibility is not None and not state.plausibility.ok \
-            else state.result
-
-    def _determined_offset(self) -> TimeOffsetEstimate | None:
-        """δ of the plausible estimate once it is determined (estimating it no longer
-        inflates the six's σ: an early, uncertain δ would deskew scans with a wrong one), else
-        None. On the Mines rover (σ_δ about 3 ms after 75 s) deskewing with it makes the folds
-        honest for the laser's x, where the initial δ left them optimistic."""
-        result = self._plausible_result()
-        offset = None if result is None else result.time_offset
-        return offset if offset is not None and offset.estimated and offset.determined else None
-
-    def params(self) -> NDArray[np.float64]:
-        """The current plausible estimate, else the initial guess."""
-        result = self._plausible_result()
-        return self._initial if result is None else result.estimate.params
-
     def prediction(self) -> Prediction:
-        determined = self._determined_offset()
-        offset = self._time_offset.initial_s if determined is None else determined.value_s
-        return Prediction(self.params(), offset,
-                          provisional=self._time_offset.estimate and determined is None)
+        return self._prediction
+
+    def _predict(self, state: EstimateState) -> Prediction:
+        """The plausible estimate (an implausible one must not steer the predictions or the
+        deskew), else the initial guess; its δ once determined (estimating it no longer
+        inflates the six's σ: an early, uncertain δ would deskew scans with a wrong one), else
+        the initial δ, provisional when estimated. On the Mines rover (σ_δ about 3 ms after
+        75 s) deskewing with the determined δ makes the folds honest for the laser's x, where
+        the initial δ left them optimistic."""
+        result = state.result
+        if result is None or state.plausibility is not None and not state.plausibility.ok:
+            return Prediction(self._initial, self._time_offset.initial_s,
+                              provisional=self._time_offset.estimate)
+        offset = result.time_offset
+        determined = offset is not None and offset.estimated and offset.determined
+        return Prediction(result.estimate.params,
+                          offset.value_s if determined else self._time_offset.initial_s,
+                          provisional=self._time_offset.estimate and not determined)
 
     # -- after each keyframe ---------------------------------------------------------------
-    def after(self, sample: MotionSample | None, *, n_samples: int, stamp_ns: int,
-              samples: Callable[[], list[MotionSample]]) -> float | None:
-        """Re-estimates every update period of data time (data time going back, a bag
-        looping, starts the period again) once the samples grew enough; then returns the δ
-        to settle at, once it is determined."""
+    def due(self, *, n_samples: int, stamp_ns: int) -> int | None:
+        """Every update period of data time (data time going back, a bag looping, starts
+        the period again), once the samples grew enough since the last estimate."""
         last = self._last_solve_ns
         if not ((last is None or stamp_ns < last or stamp_ns - last >= self._update_period_ns)
                 and n_samples - self._solved_n >= self._update_min_growth * self._solved_n):
             return None
         self._last_solve_ns, self._solved_n = stamp_ns, n_samples
-        with self._lock:  # before the copy: a reset from here on drops this estimate
-            epoch = self._epoch
-        collected = samples()
-        if len(collected) < self._estimator.min_samples:
+        with self._lock:
+            return self._epoch
+
+    def after(self, sample: MotionSample | None, *, epoch: int | None,
+              samples: list[MotionSample]) -> float | None:
+        """Re-estimates when due (the last δ narrows the search: one step from it); returns
+        the δ to settle at once it is determined."""
+        if epoch is None or len(samples) < self._estimator.min_samples:
             return None
         try:
-            result = self._calibrate(collected, self._estimator, quick=True)
+            result = self._calibrate(samples, self._estimator, quick=True)
         except CalibrationError as exc:
             self._publish(epoch, error=str(exc))
             return None
         self._publish(epoch, result)
-        determined = self._determined_offset()
-        return None if determined is None else determined.value_s
+        prediction = self._prediction
+        return None if prediction.provisional or not self._time_offset.estimate \
+            else prediction.offset_s
 
     # -- commands --------------------------------------------------------------------------
     def solve(self, config: EstimatorConfig, samples: list[MotionSample]) -> CalibrationResult:
@@ -159,6 +163,7 @@ class LiveEstimate:
     def reset(self) -> None:
         with self._lock:
             self._state = EstimateState(self._state.sequence + 1, None, None, '')
+            self._prediction = self._predict(self._state)
             self._epoch += 1
             self._last_solve_ns, self._solved_n = None, 0
 
@@ -186,6 +191,7 @@ class LiveEstimate:
             self._state = EstimateState(s.sequence + 1, result, plausibility, '') \
                 if result is not None else EstimateState(s.sequence, s.result, s.plausibility,
                                                          error)
+            self._prediction = self._predict(self._state)
 
 
 class FixedPrediction:
@@ -202,6 +208,9 @@ class FixedPrediction:
 
     def state(self) -> EstimateState:
         return EstimateState(0, None, None, '')
+
+    def due(self, **_: int) -> None:
+        return None
 
     def after(self, sample: MotionSample | None, **_: object) -> None:
         if sample is not None:

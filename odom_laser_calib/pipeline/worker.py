@@ -132,17 +132,16 @@ class CalibrationWorker:
             try:
                 if job is _STOP:
                     return
-                self._process(job)
-            except Exception as exc:  # noqa: BLE001 - one bad job must not end the thread
-                self._fail('worker_error', exc)
+                self.process(job)
             finally:
                 self._queue.task_done()
 
     def process(self, job: KeyframeJob) -> None:
-        """Process one job in the caller's thread (offline use: bags, tests; no start())."""
+        """Process one job (the thread's, or the caller's in offline use: bags, tests); one
+        that raises is counted and reported, and the next is processed."""
         try:
             self._process(job)
-        except Exception as exc:  # noqa: BLE001 - counted and reported, as in the thread
+        except Exception as exc:  # noqa: BLE001 - one bad job must not end the pipeline
             self._fail('worker_error', exc)
 
     def _fail(self, reason: str, exc: BaseException) -> None:
@@ -163,18 +162,18 @@ class CalibrationWorker:
         told, with every sample when it re-estimates; the provisional keyframes deskewed and
         matched again at the δ it settles."""
         prediction = self.policy.prediction()
-        with self._collector_lock:
+        with self._collector_lock:  # a reset waits for this, so the policy's due is of it
             collector = self._collector
-            before = collector.samples[-1] if collector.samples else None
-            collector.process(job, prediction.params, time_offset_s=prediction.offset_s,
-                              provisional=prediction.provisional)
-            last = collector.samples[-1] if collector.samples else None
+            made = collector.process(job, prediction.params, time_offset_s=prediction.offset_s,
+                                     provisional=prediction.provisional) == 'sample'
+            sample = collector.samples[-1] if made else None
             n, counts = len(collector.samples), dict(collector.counts)
+            epoch = self.policy.due(n_samples=n, stamp_ns=job.scan.stamp_ns)
+            samples = [] if epoch is None else list(collector.samples)
         with self._state_lock:
             self._n_samples, self._counts = n, counts
             self._last_stamp_ns = job.scan.stamp_ns
-        settle_s = self.policy.after(None if last is before else last, n_samples=n,
-                                     stamp_ns=job.scan.stamp_ns, samples=self.samples)
+        settle_s = self.policy.after(sample, epoch=epoch, samples=samples)
         if settle_s is not None:
             with self._collector_lock:
                 self._collector.settle_offset(self.policy.prediction().params, settle_s)
