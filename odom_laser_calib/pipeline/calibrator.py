@@ -36,7 +36,7 @@ from odom_laser_calib.matching.scan import LaserScanData
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.collector import SampleCollector
 from odom_laser_calib.pipeline.frontend import Frontend, KeyframeJob, Logger, no_log
-from odom_laser_calib.pipeline.live_estimate import LiveEstimate, Policy
+from odom_laser_calib.pipeline.live_estimate import LiveEstimate, Policy, Prediction
 from odom_laser_calib.pipeline.messages import (
     MessageError,
     joint_state_wheels,
@@ -277,16 +277,20 @@ class Calibrator:
         self._submit(self._frontend().add_scan(scan))
 
     def _new_frontend(self) -> Frontend:
+        self._told: Prediction | None = None  # what the new front end was told: nothing
         c = self.configs
         return Frontend(self.odometry_config, c['keyframes'], c['input'],
                         margin_s=self._margin_s, log=self._log,
                         max_timing_miss=c['time_offset'].max_timing_miss)
 
     def _frontend(self) -> Frontend:
-        """The front end, told the wheels (r_L, r_R, b) [m] of the current plausible
-        estimate (else the initial guess) for the keyframes it may take now."""
-        r_l, r_r, b = (float(v) for v in self.policy.prediction().params[:3])
-        self.frontend.estimate_wheels = (r_l, r_r, b)
+        """The front end, told the wheels (r_L, r_R, b) [m] of the policy's prediction (the
+        plausible estimate, else the initial guess) for the keyframes it may take now."""
+        prediction = self.policy.prediction()
+        if prediction is not self._told:  # a new estimate (or a new front end)
+            self._told = prediction
+            r_l, r_r, b = (float(v) for v in prediction.params[:3])
+            self.frontend.estimate_wheels = (r_l, r_r, b)
         return self.frontend
 
     def _submit(self, jobs: list[KeyframeJob]) -> None:
@@ -338,6 +342,12 @@ class Calibrator:
     def alive(self) -> bool:
         """Whether the worker thread runs (threaded)."""
         return self.worker.alive
+
+    @property
+    def jumps_back(self) -> int:
+        """Jumps back of the data time the front end confirmed (it restarted at each)."""
+        counts = self.frontend.counts
+        return counts['odometry_time_jump'] + counts['scan_time_jump']
 
     @property
     def missing(self) -> dict[str, int]:

@@ -140,8 +140,7 @@ class MonitorSession:
         would stop unseen. As tf2 clears its buffer on a jump back, a new epoch starts: the
         pipeline's samples are dropped and the test starts afresh against the reference
         (:attr:`restarts`; the status says so)."""
-        counts = self.pipeline.all_counts()
-        if not any(counts.get(f'{stream}_time_jump') for stream in ('odometry', 'scan')):
+        if not self.pipeline.jumps_back:
             return
         self.pipeline.reset()  # counts too: the next jump is counted from 0
         with self._drift_lock:
@@ -179,7 +178,8 @@ class MonitorSession:
             state, reference = self._drift.state(), self._reference
             pending, restarts = self._drift.pending_samples, self.restarts
         return monitor_status(state, reference, self.config, pending_samples=pending,
-                              counts=self.pipeline.all_counts(), received=self.pipeline.received_counts(),
+                              counts=self.pipeline.all_counts(),
+                              received=self.pipeline.received_counts(),
                               inputs=inputs, input_problems=problems,
                               accepted=self.accepted[-1] if self.accepted else None,
                               restarts=restarts)
