@@ -29,4 +29,5 @@ def test_bytes_the_rmw_cannot_read_are_dropped_and_the_node_goes_on(tmp_path):
         garbage.publish(serialize_message(_scan('laser', 20)))  # well-formed: read
         assert h.wait_for(lambda: h.node._inputs.latest_scan is not None, WAIT_S)
         assert len(h.node._inputs.latest_scan.ranges) == 20  # the last one sent
-        assert h.node.session.pipeline.received['scan'] == 1, h.node.session.pipeline.received_counts()
+        pipeline = h.node.session.pipeline
+        assert pipeline.received['scan'] == 1, pipeline.received_counts()

@@ -299,8 +299,9 @@ def test_an_upside_down_laser_calibrates_with_scan_upside_down(tmp_path, stream)
             return last if ok else None
 
         assert h.wait_for(lambda: published_after_save() and clouds, WAIT_S)
-        _check_paths(published_after_save(), h.node.session.pipeline.samples(wait=False), stream, doc,
-                     h.node.session.pipeline.status().result.inlier_mask)
+        pipeline = h.node.session.pipeline
+        _check_paths(published_after_save(), pipeline.samples(wait=False), stream, doc,
+                     pipeline.status().result.inlier_mask)
         cloud = clouds[-1]
         assert cloud.header.frame_id == 'base_link' and cloud.width > 100
         xyz = np.frombuffer(bytes(cloud.data), dtype=np.float32).reshape(-1, 3)

@@ -69,7 +69,8 @@ def test_a_save_writes_the_files_freezes_and_says_saved(session, stream, tmp_pat
     assert values['last_save'] == str(path)
     late = seconds(stream, DRIVE_S - 1.0)
     feed(session, late)
-    assert session.pipeline.ignored['scans_while_frozen'] == sum(isinstance(e, ScanEvent) for e in late)
+    assert session.pipeline.ignored['scans_while_frozen'] == \
+        sum(isinstance(e, ScanEvent) for e in late)
     assert session.pipeline.status().n_samples == status.n_samples
     session.freeze(True)  # asked for while frozen: the freeze keeps its reason
     assert state(session)[1].startswith(f'saved {path}; ')

@@ -99,8 +99,9 @@ def test_a_reset_drops_the_estimate_in_flight_and_every_count_and_sample(
         reset(session)  # done is called while the estimate is still in the solver
         assert not finished.is_set()
         assert session.epoch == 1 and not session.pipeline.frozen
-        assert session.pipeline.status().n_samples == 0 and session.pipeline.samples(wait=False) == []
-        assert session.pipeline.all_counts() == {} and sum(session.pipeline.received_counts().values()) == 0
+        pipeline = session.pipeline
+        assert pipeline.status().n_samples == 0 and pipeline.samples(wait=False) == []
+        assert pipeline.all_counts() == {} and sum(pipeline.received_counts().values()) == 0
         assert session.pipeline.ignored['scans_while_frozen'] == 0
 
         release.set()
