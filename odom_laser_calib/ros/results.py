@@ -69,7 +69,8 @@ class ResultPublisher:
         self._cloud_pub = node.create_publisher(PointCloud2, '~/scan_calibrated', 10)
         self._paths_key: tuple[int, int, int] | None = None
         self._paths_published_s = -math.inf
-        self._cloud_scan: LaserScan | None = None
+        #: The scan and the estimate of the last cloud published (the same again is not).
+        self._cloud_of: tuple[LaserScan, CalibrationResult] | None = None
 
     def publish(self, result: CalibrationResult, stamp_ns: int, *,
                 generation: int | None = None) -> None:
@@ -160,11 +161,13 @@ class ResultPublisher:
 
     def publish_cloud(self, result: CalibrationResult | None, scan: LaserScan | None) -> None:
         """The latest scan as points in base_frame at the estimated laser pose (only while
-        someone subscribes), beside the scan RViz draws at the robot description's pose."""
-        if result is None or scan is None or scan is self._cloud_scan or \
-                self._cloud_pub.get_subscription_count() == 0:
+        someone subscribes), beside the scan RViz draws at the robot description's pose;
+        again when a new scan or a new estimate (e.g. ~/save's) moves them."""
+        last = self._cloud_of
+        if result is None or scan is None or last is not None and last[0] is scan and \
+                last[1] is result or self._cloud_pub.get_subscription_count() == 0:
             return
-        self._cloud_scan = scan
+        self._cloud_of = (scan, result)
         data = laser_scan_to_data(scan)
         if self._upside_down:
             data = mirrored_scan(data)
