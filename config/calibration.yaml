@@ -38,6 +38,7 @@
     icp.max_correspondence_dist: 0.5  # largest point-to-line distance of a correspondence [m]
     icp.max_iterations: 40  # PL-ICP iterations before giving up [iterations]
     icp.range_noise_std: 0.01  # the laser's range noise (1 sigma): line fits with more residual are bent (corners) [m]
+    scan.topics: ['scan']  # the scan topics, one per laser on the robot (each with its own frame_id): the odometry and every laser are calibrated in one estimate
     scan.deskew: true  # motion-compensate scans with odometry over the sweep
     scan.upside_down: false  # the laser is mounted upside down (roll pi, beams sweep clockwise seen from above): scans are mirrored, the outputs add roll pi
     scan.min_range: 0.0  # readings below max(range_min, this) are dropped [m]
@@ -72,3 +73,4 @@
     initial.laser_x: 0.0  # laser x guess for ICP predictions until the first estimate [m]
     initial.laser_y: 0.0  # laser y guess for ICP predictions until the first estimate [m]
     initial.laser_yaw: 0.0  # laser yaw guess for ICP predictions until the first estimate [rad]
+    initial.laser_poses: [0.0, 0.0, 0.0]  # x [m], y [m], yaw [rad] guesses of the lasers after the first (scan.topics), three numbers each (0 where not given) [m, m, rad]

@@ -126,6 +126,11 @@ class ScanConfig:
     returns from the robot's own body or drivers that report ``range_max`` for "no return".
     """
 
+    #: One per laser; the first is the primary laser (``laser_frame``, ``scan.upside_down``
+    #: and ``initial.laser_x`` … are its). Relative names, so remapping and namespaces apply.
+    topics: tuple[str, ...] = param(
+        ('scan',), 'scan.topics', 'the scan topics, one per laser on the robot (each with its '
+        'own frame_id): the odometry and every laser are calibrated in one estimate')
     deskew: bool = param(True, 'scan.deskew',
                          'motion-compensate scans with odometry over the sweep')
     #: The scans are mirrored where they enter the pipeline (beam angles negated) and the
@@ -364,6 +369,9 @@ class PlausibilityConfig:
     min_inlier_fraction: float = 0.7
     #: Largest distance of the laser from the robot's origin, in wheel bases [-].
     max_laser_distance_wheel_bases: float = 10.0
+    #: Largest χ² (3 dof) of one laser's wheel estimate against the other lasers' joint one
+    #: (``core.joint``): χ²₃'s 0.9999 quantile, so that honest σ never trips it [-].
+    max_laser_disagreement_chi2: float = 21.1
 
 
 @dataclass(frozen=True)
@@ -484,6 +492,12 @@ class InitialConfig:
     laser_yaw_rad: float = param(0.0, 'initial.laser_yaw',
                                  'laser yaw guess for ICP predictions until the first estimate',
                                  'rad', -3.1416, 3.1416)
+    #: ROS has no list of lists: three numbers per laser, e.g. [-0.2, 0.0, 3.14] for a
+    #: rear laser (write decimals: a list of integers is another parameter type).
+    laser_poses: tuple[float, ...] = param(
+        (0.0, 0.0, 0.0), 'initial.laser_poses', 'x [m], y [m], yaw [rad] guesses of the lasers '
+        'after the first (scan.topics), three numbers each (0 where not given)', 'm, m, rad',
+        -100.0, 100.0)
 
 
 @dataclass(frozen=True)

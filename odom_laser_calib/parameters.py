@@ -9,6 +9,7 @@ types, choices, ranges) that ``build_configs``, the params-file reader and the s
 """
 from __future__ import annotations
 
+import array
 import dataclasses
 import difflib
 import math
@@ -88,6 +89,14 @@ def check_value(spec: ParamSpec, value: Any, *, ranges: bool = True) -> Any:
     """See :meth:`ParamSpec.check` (``ranges`` False: the type and choices only, for rclpy
     to check the range with the descriptor). bool is not an int; NaN is no number."""
     where = f'parameter {spec.name}'
+    if isinstance(spec.default, tuple):  # a list of the type of its default's elements
+        if not isinstance(value, (list, tuple, array.array)):  # rclpy: array.array('d')
+            raise ValueError(f'{where} must be a list, got {value!r}')
+        element = dataclasses.replace(spec, name=f'{spec.name}[]', default=spec.default[0])
+        items = tuple(check_value(element, v, ranges=ranges) for v in value)
+        if isinstance(spec.default[0], str) and not items:
+            raise ValueError(f'{where} must not be empty')
+        return items
     if isinstance(spec.default, bool):
         if not isinstance(value, bool):
             raise ValueError(f'{where} must be true or false, got {value!r}')

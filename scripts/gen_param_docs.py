@@ -52,6 +52,8 @@ def _yaml_value(v: object) -> str:
         return f'{mantissa}.0e{exponent}' if e and '.' not in mantissa else text
     if isinstance(v, str):
         return f"'{v}'"
+    if isinstance(v, tuple):
+        return '[' + ', '.join(_yaml_value(x) for x in v) + ']'
     return str(v)
 
 

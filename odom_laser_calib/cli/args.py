@@ -56,8 +56,10 @@ def add_bag_input_options(parser: argparse.ArgumentParser, *, params_help: str) 
     whose params file) and ``--no-progress``."""
     parser.add_argument('--odom-topic', default='/odom',
                         help='nav_msgs/Odometry topic (default /odom)')
-    parser.add_argument('--scan-topic', default='/scan',
-                        help='sensor_msgs/LaserScan topic (default /scan)')
+    parser.add_argument('--scan-topic', action='append', default=None, metavar='TOPIC',
+                        help='sensor_msgs/LaserScan topic (default /scan); given again for '
+                             'each further laser on the robot: all are calibrated in one '
+                             'estimate, the first is the primary laser')
     parser.add_argument('--joint-states-topic', default=None, metavar='TOPIC',
                         help='read wheel angles from this sensor_msgs/JointState topic instead '
                              'of odometry (wheel joint names from the params file)')

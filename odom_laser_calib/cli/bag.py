@@ -1,6 +1,6 @@
 """The ``bag`` and ``simulate-bag`` verbs of ``odom-laser-calib``.
 
-``odom-laser-calib bag PATH [--odom-topic /odom] [--scan-topic /scan]
+``odom-laser-calib bag PATH [--odom-topic /odom] [--scan-topic /scan [--scan-topic T2 …]]
 [--joint-states-topic TOPIC] [--params-file FILE] [--output DIR] [--no-progress]``
 calibrates from a recorded bag (rosbag2 sqlite3 or mcap directory, or ROS 1 ``.bag``) with the
 node's pipeline, prints the result table and writes ``calibration.yaml`` and
@@ -145,7 +145,7 @@ def run_bag(args: argparse.Namespace) -> int:
     configs = _configs(args)
     source = configs['odometry'].source
     run = read_with_progress(args, 'odom-laser-calib bag', lambda progress: calibrate_bag(
-        args.path, configs, odom_topic=args.odom_topic, scan_topic=args.scan_topic,
+        args.path, configs, odom_topic=args.odom_topic, scan_topic=args.scan_topic or ['/scan'],
         joint_states_topic=args.joint_states_topic or '/joint_states', progress=progress))
     truth = read_truth(args.path)
     truth_list = None if truth is None or any(n not in truth for n in PARAM_NAMES) \

@@ -11,11 +11,12 @@ of the reported σ against the spread of K subset estimates (:mod:`.folds`). Exi
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import importlib.util
 import json
 import sys
-from typing import Sequence
+from typing import Callable, Sequence
 
 from odom_laser_calib.cli.args import add_outlier_options, fold_count, positive_float
 from odom_laser_calib.cli.folds import format_folds, run_folds
@@ -23,8 +24,9 @@ from odom_laser_calib.cli.inputs import PROG, load_samples, load_truth, note, so
 from odom_laser_calib.cli.report import nominal_values
 from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.joint import calibrate_lasers
 from odom_laser_calib.core.likelihood import PARAM_NAMES
-from odom_laser_calib.core.plausibility import assess_plausibility
+from odom_laser_calib.core.plausibility import Plausibility, assess_plausibility
 from odom_laser_calib.core.samples import MotionSamples
 from odom_laser_calib.core.time_offset import calibrate_with_time_offset
 from odom_laser_calib.errors import CalibrationError, DegenerateDataError, ImplausibleResultError
@@ -73,25 +75,41 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def solve_samples(samples: MotionSamples, config: EstimatorConfig,
-                  time_offset: TimeOffsetConfig = TimeOffsetConfig()) -> CalibrationResult:
+                  time_offset: TimeOffsetConfig = TimeOffsetConfig(),
+                  gate: Callable[[CalibrationResult], Plausibility] | None = None
+                  ) -> CalibrationResult:
     """The one solve of ``solve``, for all samples and for each fold: checks of the result
     belong here. The time offset is estimated when the samples carry the odometry around
-    their ends (the node's and ``bag``'s do). Raises CalibrationError."""
-    return calibrate_with_time_offset(samples, config, time_offset)
+    their ends (the node's and ``bag``'s do). Samples of several lasers are solved per laser
+    and combined (:mod:`odom_laser_calib.core.joint`; ``gate`` judges each laser). Raises
+    CalibrationError."""
+    groups = samples.by_laser()
+    if len(groups) == 1:
+        return calibrate_with_time_offset(samples, config, time_offset)
+    return calibrate_lasers([(name, '', group) for name, group in groups],
+                            lambda _, group: calibrate_with_time_offset(group, config,
+                                                                        time_offset),
+                            gate or (lambda _: Plausibility(())))
 
 
-def _gate(result: CalibrationResult, meta: dict, args: argparse.Namespace) -> None:
+def _plausibility(meta: dict, args: argparse.Namespace
+                  ) -> Callable[[CalibrationResult], Plausibility]:
     """The plausibility gate (``core.plausibility``), with the nominal values of the options
-    or the file's meta (the checks against them are skipped when neither has them). Raises
-    ImplausibleResultError unless ``--force``."""
+    or the file's meta (the checks against them are skipped when neither has them)."""
     try:
         radius, base = nominal_values(meta, wheel_radius_m=args.nominal_wheel_radius,
                                       wheel_base_m=args.nominal_wheel_base, source=args.samples)
     except CalibrationError:
         radius = args.nominal_wheel_radius
         base = args.nominal_wheel_base
-    verdict = assess_plausibility(result, nominal_wheel_radius_m=radius,
-                                  nominal_wheel_base_m=base)
+    return functools.partial(assess_plausibility, nominal_wheel_radius_m=radius,
+                             nominal_wheel_base_m=base)
+
+
+def _gate(result: CalibrationResult, meta: dict, args: argparse.Namespace) -> None:
+    """The plausibility gate on ``result``. Raises ImplausibleResultError unless
+    ``--force``."""
+    verdict = _plausibility(meta, args)(result)
     if verdict.ok:
         return
     if not args.force:
@@ -108,11 +126,12 @@ def _solve(args: argparse.Namespace) -> int:
     truth = load_truth(sample_file)
     config, time_offset = solve_settings(sample_file, args)
     # A drive that is over: advice says what to record next time.
-    result = solve_samples(sample_file.samples, config, time_offset).recorded()
+    gate = _plausibility(sample_file.meta, args)
+    result = solve_samples(sample_file.samples, config, time_offset, gate).recorded()
     _gate(result, sample_file.meta, args)
     folds = None if args.folds is None else run_folds(
         sample_file.samples, args.folds, lambda subset: solve_samples(subset, config,
-                                                                      time_offset))
+                                                                      time_offset, gate))
     if args.json:
         out = result.to_dict(include_closed_form=args.both)
         if folds is not None:

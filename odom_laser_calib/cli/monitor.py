@@ -204,9 +204,13 @@ def run_monitor(args: argparse.Namespace) -> int:
                                  "calibration.yaml (a file that ~/save or 'odom-laser-calib "
                                  "bag' wrote), or monitor.reference in the params file")
     reference, reference_doc = read_reference(reference_path)
+    scan_topics = args.scan_topic or ['/scan']
+    if len(scan_topics) > 1:
+        raise ReferenceFileError('the monitor watches one laser: give one --scan-topic (the '
+                                 "reference's first laser's, or run it once per laser)")
     run = read_with_progress(args, PROG, lambda progress: monitor_bag(
         args.path, configs, monitor, reference, reference_doc, odom_topic=args.odom_topic,
-        scan_topic=args.scan_topic,
+        scan_topic=scan_topics[0],
         joint_states_topic=args.joint_states_topic or '/joint_states', progress=progress))
     for line in design_lines(reference, monitor):
         print(line)

@@ -44,7 +44,8 @@ from odom_laser_calib.errors import (
     TooFewSamplesError,
 )
 
-if TYPE_CHECKING:  # filled by core.time_offset, which imports this module
+if TYPE_CHECKING:  # filled by core.time_offset and core.joint, which import this module
+    from odom_laser_calib.core.joint import JointEstimate
     from odom_laser_calib.core.time_offset import TimeOffsetEstimate
 
 #: Residual degrees of freedom used per noise component: 6 parameters over 3 components.
@@ -111,6 +112,9 @@ class CalibrationResult:
     fit: FitQuality | None = None
     #: The matching floor whose share ``estimate.covariance`` includes (``core.systematic``).
     matching_floor: MatchingFloor = MatchingFloor()
+    #: Several lasers (``core.joint``): the joint estimate, of which this is the first
+    #: laser's part (its own samples, the joint wheels and pose); None for one laser.
+    joint: JointEstimate | None = None
 
     @property
     def refined(self) -> bool:
@@ -154,6 +158,8 @@ class CalibrationResult:
             out['fit'] = self.fit.to_dict()
         if self.time_offset is not None:
             out['time_offset'] = self.time_offset.to_dict()
+        if self.joint is not None:
+            out['joint'] = self.joint.to_dict()
         if include_closed_form:
             out['closed_form'] = dict(self.closed_form.as_dict(),
                                       covariance=self.closed_form.covariance.tolist())

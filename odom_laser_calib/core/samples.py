@@ -73,6 +73,8 @@ class MotionSample:
     #: The stamp of the odometry message nearest the end of the interval minus the end's [s]
     #: (0: the odometry comes with the scan); None: unknown.
     odometry_offset_s: float | None = None
+    #: The frame_id of the laser whose scans gave ``laser_motion`` ('' with one laser).
+    laser: str = ''
 
     @property
     def duration_s(self) -> float:
@@ -111,6 +113,9 @@ class MotionSamples:
     timing_miss: NDArray[np.float64] | None = None
     odometry_period_s: NDArray[np.float64] | None = None
     odometry_offset_s: NDArray[np.float64] | None = None
+    #: ``(N,)`` each sample's laser frame (see :class:`MotionSample`), or None when no
+    #: sample names one.
+    laser: NDArray[np.str_] | None = None
 
     def __len__(self) -> int:
         return int(self.laser_motion.shape[0])
@@ -153,8 +158,16 @@ class MotionSamples:
             edges=None if self.edges is None else self.edges[idx],
             edge_grid=self.edge_grid,
             **{name: None if getattr(self, name) is None else getattr(self, name)[idx]
-               for name in OPTIONAL_NUMBERS},
+               for name in (*OPTIONAL_NUMBERS, 'laser')},
         )
+
+    def by_laser(self) -> list[tuple[str, 'MotionSamples']]:
+        """Each laser's samples, the lasers in the order they first appear (one group,
+        named '', when no sample names a laser)."""
+        if self.laser is None:
+            return [('', self)]
+        return [(str(name), self.subset(self.laser == name))
+                for name in dict.fromkeys(self.laser.tolist())]
 
     def to_list(self) -> list[MotionSample]:
         out = []
@@ -165,7 +178,8 @@ class MotionSamples:
             numbers = {name: _number_at(getattr(self, name), k) for name in OPTIONAL_NUMBERS}
             out.append(MotionSample(self.steps[self.offsets[k]:self.offsets[k + 1]],
                                     self.laser_motion[k], cov, start, edges,
-                                    None if edges is None else self.edge_grid, **numbers))
+                                    None if edges is None else self.edge_grid, **numbers,
+                                    laser='' if self.laser is None else str(self.laser[k])))
         return out
 
     @staticmethod
@@ -201,6 +215,7 @@ class MotionSamples:
             edges=np.stack([s.edges for s in items]).astype(float) if with_edges else None,
             edge_grid=items[0].edge_grid if with_edges else None,
             **{name: _optional([getattr(s, name) for s in items]) for name in OPTIONAL_NUMBERS},
+            laser=np.array([s.laser for s in items]) if any(s.laser for s in items) else None,
         )
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Iterator, Mapping, Sequence
 
 from odom_laser_calib.errors import CalibrationError
 
@@ -207,17 +207,19 @@ class InputBag:
     """A bag opened for the calibration's inputs: ``with InputBag(path, ...) as bag:`` then
     ``bag.messages()``. ``joint_states``: the wheels are read from ``joint_states_topic``
     (sensor_msgs/JointState), else from ``odom_topic`` (nav_msgs/Odometry); scans from
-    ``scan_topic``. On entry the topics are resolved (``wheel_topic``, ``scan_topic``, a
-    leading '/' optional) and ``total`` is the messages on them. Raises BagError
-    subclasses."""
+    ``scan_topic`` (or each of several, one per laser). On entry the topics are resolved
+    (``wheel_topic``, ``scan_topics``, ``scan_topic`` the first; a leading '/' optional) and
+    ``total`` is the messages on them. Raises BagError subclasses."""
 
     def __init__(self, path: str | os.PathLike[str], *, joint_states: bool,
-                 odom_topic: str = '/odom', scan_topic: str = '/scan',
+                 odom_topic: str = '/odom', scan_topic: str | Sequence[str] = '/scan',
                  joint_states_topic: str = '/joint_states') -> None:
         self.path = Path(path)
         self._joint_states = joint_states
-        self._names = (joint_states_topic if joint_states else odom_topic, scan_topic)
+        scans = (scan_topic,) if isinstance(scan_topic, str) else tuple(scan_topic)
+        self._names = (joint_states_topic if joint_states else odom_topic, scans)
         self.wheel_topic = self.scan_topic = ''
+        self.scan_topics: tuple[str, ...] = ()
         self.total = 0
         self._reader: Any = None
         self._errors: tuple[type[BaseException], ...] = ()
@@ -236,12 +238,16 @@ class InputBag:
             else:
                 self.wheel_topic = _resolve_topic(wheels, topics, ODOMETRY_TYPE, 'odometry',
                                                   path)
-            self.scan_topic = _resolve_topic(scans, topics, LASER_SCAN_TYPE, 'scan', path)
+            self.scan_topics = tuple(_resolve_topic(name, topics, LASER_SCAN_TYPE, 'scan', path)
+                                     for name in scans)
+            if len(set(self.scan_topics)) < len(self.scan_topics):
+                raise MissingTopicError(f'scan topics {list(scans)} name one topic twice')
+            self.scan_topic = self.scan_topics[0]
         except BaseException:
             reader.close()
             raise
         self._reader = reader
-        self.total = topics[self.wheel_topic].count + topics[self.scan_topic].count
+        self.total = sum(topics[t].count for t in (self.wheel_topic, *self.scan_topics))
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -250,9 +256,9 @@ class InputBag:
             self._reader = None
 
     def messages(self) -> Iterator[tuple[str, Any]]:
-        """(topic, message) of the two topics in log-time order; read errors become
+        """(topic, message) of the input topics in log-time order; read errors become
         BagReadError (and only they: the caller's own exceptions pass unchanged)."""
-        iterator = self._reader.messages([self.wheel_topic, self.scan_topic])
+        iterator = self._reader.messages([self.wheel_topic, *self.scan_topics])
         while True:
             try:
                 topic, msg = next(iterator)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import yaml
 
 from odom_laser_calib.core.likelihood import PARAM_NAMES
@@ -44,7 +45,55 @@ def calibration_document(result: 'CalibrationResult', *, nominal_wheel_radius_m:
         doc['time_offset'] = time_offset_block(result)
     doc['observability'] = result.observability.summary()
     doc['noise'] = result.noise.to_dict()
+    if result.joint is not None:
+        doc.update(lasers_document(result.joint, base_frame=base_frame,
+                                   upside_down_frame=laser_frame if upside_down else None))
     return doc
+
+
+def lasers_document(joint: Any, *, base_frame: str,
+                    upside_down_frame: str | None) -> dict[str, Any]:
+    """Several lasers (``core.joint.JointEstimate``): ``lasers`` maps each laser's frame to
+    its topic, pose, σ, time offset and transform (or why it was left out),
+    ``relative_poses`` gives each laser in the first one's frame with σ, and
+    ``joint_covariance`` the full covariance of the wheels and every pose."""
+    lasers: dict[str, Any] = {}
+    for o in joint.lasers:
+        entry: dict[str, Any] = {'topic': o.topic}
+        if o.left_out:
+            entry['left_out'] = o.left_out
+        if o.frame in joint.used:
+            est = joint.laser_estimate(o.frame)
+            x, y, yaw = (float(v) for v in est.params[3:])
+            std = [math.sqrt(max(float(v), 0.0)) for v in np.diag(est.covariance)[3:]]
+            entry.update({'laser_x': x, 'laser_y': y, 'laser_yaw': yaw,
+                          'std': dict(zip(('laser_x', 'laser_y', 'laser_yaw'), std))})
+            entry['static_transform'] = static_transform(
+                base_frame, o.frame, x, y, yaw, upside_down=o.frame == upside_down_frame)
+        if o.result is not None and o.result.time_offset is not None:
+            t = o.result.time_offset
+            entry['time_offset'] = {'value': float(t.value_s), 'std': float(t.std_s),
+                                    'determined': bool(t.determined)}
+        if o.result is not None:
+            entry['samples_used'] = o.result.n_inliers
+            entry['own_estimate'] = {n: float(v) for n, v in
+                                     zip(PARAM_NAMES, o.result.estimate.params)}
+        if o.disagreement_chi2 is not None:
+            entry['wheels_chi2_against_others'] = float(o.disagreement_chi2)
+        lasers[o.frame] = entry
+    first = joint.used[0]
+    relative = {}
+    for other in joint.used[1:]:
+        rel, cov = joint.relative_pose(first, other)
+        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        relative[f'{other}_in_{first}'] = {
+            'parent': first, 'child': other, 'x': float(rel[0]), 'y': float(rel[1]),
+            'yaw': float(rel[2]), 'std': {'x': float(std[0]), 'y': float(std[1]),
+                                          'yaw': float(std[2])}}
+    return {'lasers': lasers, 'relative_poses': relative,
+            'joint_covariance': {'names': list(joint.names),
+                                 'matrix': [[float(v) for v in row]
+                                            for row in joint.covariance]}}
 
 
 def parameter_document(params: Any, covariance: Any, *, nominal_wheel_radius_m: float,
@@ -71,9 +120,18 @@ def parameter_document(params: Any, covariance: Any, *, nominal_wheel_radius_m: 
         'left_wheel_radius_multiplier': p['wheel_radius_left'] / nominal_wheel_radius_m,
         'right_wheel_radius_multiplier': p['wheel_radius_right'] / nominal_wheel_radius_m,
     }
-    x, y, yaw = p['laser_x'], p['laser_y'], p['laser_yaw']
+    doc['static_transform'] = static_transform(base_frame, laser_frame, p['laser_x'],
+                                               p['laser_y'], p['laser_yaw'],
+                                               upside_down=upside_down)
+    return doc
+
+
+def static_transform(base_frame: str, laser_frame: str, x: float, y: float, yaw: float, *,
+                     upside_down: bool) -> dict[str, Any]:
+    """The ``static_transform`` block: the pose [m, rad], roll π when upside down, and the
+    ``static_transform_publisher`` command line."""
     roll = math.pi if upside_down else 0.0
-    doc['static_transform'] = {
+    return {
         'parent': base_frame, 'child': laser_frame, 'x': x, 'y': y, 'z': 0.0, 'yaw': yaw,
         'pitch': 0.0, 'roll': roll,
         'note': 'z is not observable from planar motion: take it from your robot description',
@@ -82,7 +140,6 @@ def parameter_document(params: Any, covariance: Any, *, nominal_wheel_radius_m: 
             f'--yaw {yaw:.6f}' + (f' --roll {roll:.6f}' if upside_down else '')
             + f' --frame-id {base_frame} --child-frame-id {laser_frame}'),
     }
-    return doc
 
 
 def time_offset_block(result: 'CalibrationResult') -> dict[str, Any]:

@@ -11,7 +11,8 @@ read:
 - this package's own, which keeps the sub-steps, the covariance and the time stamp:
   ``{"start_ns": 1700000000000000000, "steps": [[dφ_L, dφ_R, dt], ...], "sm": [...],
   "sm_cov": [[...], [...], [...]]}`` with wheel *rotations* [rad] and sub-step durations [s]
-  (``start_ns`` and ``sm_cov`` optional).
+  (``start_ns`` and ``sm_cov`` optional), and ``"laser": "<frame_id>"``, the laser whose
+  scans gave ``sm``, when the robot has several (``core.joint``).
 
 An optional first object ``{"format": "odom_laser_calib/samples", "version": 1, "save_id":
 "...", "meta": {...}}`` carries the id of the save it belongs to (optional) and metadata
@@ -271,7 +272,8 @@ def _identity(sample: MotionSample) -> tuple[Any, bytes]:
     cov = b'' if sample.laser_covariance is None else np.asarray(sample.laser_covariance).tobytes()
     content = (np.asarray(sample.wheel_steps).tobytes() + np.asarray(sample.laser_motion).tobytes()
                + cov)
-    return (('start_ns', sample.start_ns) if sample.start_ns is not None else content), content
+    return (('start_ns', sample.laser, sample.start_ns) if sample.start_ns is not None
+            else content), content
 
 
 def _describe(exc: Exception) -> str:
@@ -369,8 +371,11 @@ def sample_from_record(record: dict[str, Any]) -> MotionSample:
         deskew, timing, period, offset = (
             None if record.get(k) is None else _number(record[k], k)
             for k in ('deskew_offset', 'odometry_timing', 'odometry_period', 'odometry_offset'))
+        laser = record.get('laser', '')
+        if not isinstance(laser, str):
+            raise SampleFormatError(f'"laser" must be a frame id (a string), got {_kind(laser)}')
         sample = MotionSample(steps, sm, cov, _stamp(record.get('start_ns')), edges, grid,
-                              deskew, timing, period, offset)
+                              deskew, timing, period, offset, laser)
     else:
         duration = _number(record['T'], 'T')
         if not duration > 0.0:
@@ -465,7 +470,7 @@ def _stamp(value: Any) -> int | None:
 
 
 def sample_to_record(sample: MotionSample) -> dict[str, Any]:
-    record: dict[str, Any] = {}
+    record: dict[str, Any] = {'laser': sample.laser} if sample.laser else {}
     if sample.start_ns is not None:
         record['start_ns'] = int(sample.start_ns)
     record['steps'] = np.asarray(sample.wheel_steps, dtype=float).tolist()

@@ -67,6 +67,8 @@ class CalibrationContext:
     #: The settings of the final estimate, kept in the sample file's meta so that ``solve``
     #: gives the saved estimate again; None: not recorded.
     settings: tuple[EstimatorConfig, TimeOffsetConfig] | None = None
+    #: Several lasers: each laser's frame → its scan topic, the first laser first.
+    laser_topics: dict[str, str] | None = None
 
 
 def edge_grid(config: TimeOffsetConfig) -> EdgeGrid | None:
@@ -249,6 +251,11 @@ class Calibrator:
     def _reject(self, reason: str, message: str) -> str:
         self.counts[reason] += 1
         return message
+
+    @property
+    def seen_laser_frame(self) -> str:
+        """The frame the first accepted scans carried ('' before any)."""
+        return self._frames.get('scan', '')
 
     @property
     def laser_frame(self) -> str:

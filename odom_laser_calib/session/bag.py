@@ -18,7 +18,7 @@ import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from odom_laser_calib.config import BAG_UPDATE_MIN_GROWTH
 from odom_laser_calib.core.estimator import CalibrationResult
@@ -29,6 +29,7 @@ from odom_laser_calib.io.bag import InputBag, UnusableMessagesError
 from odom_laser_calib.io.outputs import save_outputs
 from odom_laser_calib.pipeline.calibrator import CalibrationContext, Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
+from odom_laser_calib.pipeline.lasers import LaserSet
 from odom_laser_calib.pipeline.losses import LossReport, explain_losses
 
 #: Progress callback: (messages read, messages in total on the topics read, samples so far).
@@ -78,19 +79,22 @@ class BagFeed:
     timings: BagTimings
 
 
-def feed_bag(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic: str,
-             joint_states_topic: str, progress: Progress | None,
+def feed_bag(path: Path, calibrator: Calibrator | LaserSet, *, odom_topic: str,
+             scan_topic: str | Sequence[str], joint_states_topic: str,
+             progress: Progress | None,
              add_message: Callable[[Any], str] | None = None) -> BagFeed:
     """The bag's input topics, message by message, into ``calibrator`` (or ``add_message``:
-    a session's, which may act on what the pipeline says)."""
+    a session's, which may act on what the pipeline says); several scan topics go to a
+    LaserSet's lanes. Raises UnusableMessagesError when no message of the wheels' topic, or
+    of every scan topic, is usable."""
     use_joints = calibrator.odometry_config.source == 'joint_states'
     timings = BagTimings()
     t_start = time.perf_counter()
     with InputBag(path, joint_states=use_joints, odom_topic=odom_topic, scan_topic=scan_topic,
                   joint_states_topic=joint_states_topic) as bag:
-        wheel_topic, laser_topic, total = bag.wheel_topic, bag.scan_topic, bag.total
-        messages = {wheel_topic: 0, laser_topic: 0}
-        used = {wheel_topic: 0, laser_topic: 0}
+        wheel_topic, laser_topics, total = bag.wheel_topic, bag.scan_topics, bag.total
+        messages = dict.fromkeys((wheel_topic, *laser_topics), 0)
+        used = dict(messages)
         #: The first rejection's explanation per topic, for UnusableMessagesError.
         why: dict[str, str] = {}
         n = 0
@@ -102,8 +106,14 @@ def feed_bag(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic:
             n += 1
             messages[topic] += 1
             t0 = clock()
-            problem = add_message(msg) if add_message is not None else \
-                (calibrator.add_scan_message if topic == laser_topic else add_wheels)(msg)
+            if add_message is not None:
+                problem = add_message(msg)
+            elif topic == wheel_topic:
+                problem = add_wheels(msg)
+            elif len(laser_topics) > 1:
+                problem = calibrator.add_scan_message(msg, topic)  # type: ignore[call-arg]
+            else:
+                problem = calibrator.add_scan_message(msg)
             pipeline_s += clock() - t0
             if problem:
                 why.setdefault(topic, problem)
@@ -113,11 +123,14 @@ def feed_bag(path: Path, calibrator: Calibrator, *, odom_topic: str, scan_topic:
                 progress(n, total, calibrator.status().n_samples)
         if progress is not None:
             progress(n, total, calibrator.status().n_samples)
-    for topic, n_used in used.items():
-        if n_used == 0:
-            raise UnusableMessagesError(
-                f'none of the {messages[topic]} messages on {topic} in bag {path} is usable: '
-                f'{why.get(topic, "rejected")}')
+    unusable = [t for t, n_used in used.items() if n_used == 0]
+    if len(laser_topics) > 1 and wheel_topic not in unusable and \
+            len(unusable) < len(laser_topics):
+        unusable = []  # a laser without usable scans is left out of the estimate, named
+    for topic in unusable:
+        raise UnusableMessagesError(
+            f'none of the {messages[topic]} messages on {topic} in bag {path} is usable: '
+            f'{why.get(topic, "rejected")}')
     timings.pipeline_s = pipeline_s
     timings.read_s = time.perf_counter() - t_start - pipeline_s
     return BagFeed(messages, timings)
@@ -134,7 +147,7 @@ def bag_configs(configs: dict[str, Any], *,
 
 
 def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
-                  odom_topic: str = '/odom', scan_topic: str = '/scan',
+                  odom_topic: str = '/odom', scan_topic: str | Sequence[str] = '/scan',
                   joint_states_topic: str = '/joint_states', progress: Progress | None = None,
                   log: Logger = no_log,
                   update_min_growth: float = BAG_UPDATE_MIN_GROWTH) -> BagCalibration:
@@ -143,7 +156,8 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
     ``configs`` is :func:`~odom_laser_calib.parameters.build_configs`'s mapping; its
     ``odometry.source`` says whether ``odom_topic`` (nav_msgs/Odometry) or
     ``joint_states_topic`` (sensor_msgs/JointState, with the configured wheel joint names) is
-    read, with ``scan_topic`` (sensor_msgs/LaserScan). The final estimate is refined when
+    read, with ``scan_topic`` (sensor_msgs/LaserScan; several: one per laser, calibrated
+    jointly, see :mod:`odom_laser_calib.pipeline.lasers`). The final estimate is refined when
     ``estimator.refine_on_save`` is true, as ``~/save`` does. The pipeline re-estimates as
     :func:`bag_configs` says. ``progress`` is called every
     :data:`PROGRESS_EVERY` messages and at the end. Raises BagError subclasses for unusable
@@ -151,8 +165,9 @@ def calibrate_bag(path: str | os.PathLike[str], configs: dict[str, Any], *,
     cannot be calibrated.
     """
     p = Path(path)
-    calibrator = Calibrator(bag_configs(configs, update_min_growth=update_min_growth),
-                            threaded=False, log=log)
+    topics = (scan_topic,) if isinstance(scan_topic, str) else tuple(scan_topic)
+    calibrator = LaserSet(bag_configs(configs, update_min_growth=update_min_growth),
+                          topics=topics, threaded=False, log=log)
     feed = feed_bag(p, calibrator, odom_topic=odom_topic, scan_topic=scan_topic,
                  joint_states_topic=joint_states_topic, progress=progress)
     t0 = time.perf_counter()

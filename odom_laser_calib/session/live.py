@@ -21,7 +21,7 @@ from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.mounting import rotation_signs, upside_down_advice
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
 from odom_laser_calib.errors import CalibrationError
-from odom_laser_calib.pipeline.calibrator import Calibrator
+from odom_laser_calib.pipeline.lasers import LaserSet
 from odom_laser_calib.pipeline.frontend import Logger, no_log
 from odom_laser_calib.pipeline.losses import explain_losses
 from odom_laser_calib.session.jobs import JobThread
@@ -70,7 +70,8 @@ class LiveSession:
         # Guards the session's small state; never held across a match or a solve.
         self._lock = threading.Lock()
         #: The pipeline, read through its narrow interface (status, samples, counts, waits).
-        self.pipeline = self._calibrator = Calibrator(configs, threaded=True, log=log)
+        self.pipeline = self._calibrator = LaserSet(configs, topics=configs['scan'].topics,
+                                                    threaded=True, log=log)
         self._log = log
         self.epoch = 0  # increases with every reset
         self._last_save = ''
@@ -96,8 +97,9 @@ class LiveSession:
     def add_joint_state_message(self, msg: Any) -> str:
         return self._calibrator.add_joint_state_message(msg)
 
-    def add_scan_message(self, msg: Any) -> str:
-        return self._calibrator.add_scan_message(msg)
+    def add_scan_message(self, msg: Any, topic: str = '') -> str:
+        """A sensor_msgs/LaserScan of ``topic`` (one of ``scan.topics``; any with one)."""
+        return self._calibrator.add_scan_message(msg, topic)
 
     # -- queries (any thread; none waits for a match) -------------------------------------
     def samples_snapshot(self) -> list[MotionSample]:
