@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import sys
 import time
 from pathlib import Path
@@ -138,7 +139,7 @@ def _format_timings(timings: Any) -> str:
 
 def run_bag(args: argparse.Namespace) -> int:
     from odom_laser_calib.io.bag import default_output_directory
-    from odom_laser_calib.io.bag_truth import read_truth
+    from odom_laser_calib.io.bag_truth import read_laser_truths, read_truth
     from odom_laser_calib.session.bag import calibrate_bag
     from odom_laser_calib.session.save import IMPLAUSIBLE, gate_and_save
 
@@ -158,8 +159,12 @@ def run_bag(args: argparse.Namespace) -> int:
     outcome = gate_and_save(output, run.result, run.samples, run.context,
                             plausibility=run.plausibility, save_implausible=args.force)
     message = f'the result is {run.plausibility.summary()}'
+    lasers = read_laser_truths(args.path)
+    laser_truths = None if lasers is None else {
+        f: [t['laser_x'], t['laser_y'], t['laser_yaw']] for f, t in lasers.items()}
+    shown = functools.partial(format_result, truth=truth_list, laser_truths=laser_truths)
     if outcome.kind == IMPLAUSIBLE:
-        print(format_result(run.result, truth=truth_list), file=sys.stderr)
+        print(shown(run.result), file=sys.stderr)
         raise ImplausibleResultError(f'{message}. Nothing written (--force writes it).')
     if outcome.error is not None:
         raise outcome.error
@@ -171,7 +176,7 @@ def run_bag(args: argparse.Namespace) -> int:
                 if v and k != 'samples_collected' and not k.startswith('beams_')}
     if truth_list is not None:
         print('ground truth recorded with the bag: errors shown')
-    print(format_result(run.result, truth=truth_list))
+    print(shown(run.result))
     print()
     print(f'odometry from {source}; messages read: {read}')
     lost = ', '.join(f'{k} {v}' for k, v in run.missing.items() if v)

@@ -114,7 +114,12 @@ def save_outputs(directory: str | os.PathLike[str], result: CalibrationResult,
     if context.settings is not None:
         meta['settings'] = settings_meta(*context.settings)
     items = list(samples)
-    image = render_report(MotionSamples.pack(items), result,
+    packed = MotionSamples.pack(items)
+    if result.joint is not None:  # the picture of the first laser's samples
+        packed = dict(packed.by_laser())[result.joint.used[0]]
+        document['lasers'] = {f: dict(v, topic=(context.laser_topics or {}).get(f, v['topic']))
+                              for f, v in document['lasers'].items()}
+    image = render_report(packed, result,
                           nominal_wheel_radius_m=context.nominal_wheel_radius_m,
                           nominal_wheel_base_m=context.nominal_wheel_base_m,
                           initial_laser_pose=context.initial_laser_pose, truth=context.truth,

@@ -1,7 +1,7 @@
 """Human-readable summaries of a calibration result."""
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import math
 
@@ -9,6 +9,7 @@ import numpy as np
 
 from odom_laser_calib.core.estimator import REFINEMENT_NOT_RUN, CalibrationResult
 from odom_laser_calib.core.fit_quality import FitQuality, noise_causes
+from odom_laser_calib.core.joint import JointEstimate
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 
 #: Display label, unit, and the factor from SI (m, rad) to that unit, per parameter.
@@ -110,8 +111,10 @@ def estimate_title(result: CalibrationResult) -> str:
 
 
 def format_result(result: CalibrationResult, *, truth: Sequence[float] | None = None,
-                  show_closed_form: bool = False) -> str:
-    """The result table plus samples, noise and the observability advice."""
+                  show_closed_form: bool = False,
+                  laser_truths: Mapping[str, Sequence[float]] | None = None) -> str:
+    """The result table plus samples, noise and the observability advice; with several
+    lasers, :func:`format_lasers`."""
     est = result.estimate
     parts = [estimate_title(result), format_table(est.params, est.std, truth=truth)]
     if show_closed_form and result.refined:
@@ -129,4 +132,51 @@ def format_result(result: CalibrationResult, *, truth: Sequence[float] | None = 
               f'observability: {result.observability.summary()} (linear step condition '
               f'{result.observability.linear_condition:.3g}, Fisher condition '
               f'{result.observability.fisher_condition:.3g})']
+    if result.joint is not None:
+        parts += ['', *format_lasers(result.joint, truths=laser_truths)]
     return '\n'.join(parts)
+
+
+def format_lasers(joint: JointEstimate, *,
+                  truths: Mapping[str, Sequence[float]] | None = None) -> list[str]:
+    """Every laser of a joint estimate: its pose ± σ (with ``truths``, frame → true x, y,
+    yaw: err/σ), δ, samples, the agreement of its own wheels, or why it was left out; the
+    wheels' σ against the best single laser's; each laser in the first one's frame."""
+    lines = ['lasers (one estimate: the wheels shared, a pose and a time offset each):']
+    own_std = {}
+    for o in joint.lasers:
+        if o.result is not None:
+            own_std[o.frame] = o.result.estimate.std[:3]
+        if o.frame not in joint.used:
+            lines.append(f'  {o.frame} ({o.topic or "?"}): left out: {o.left_out}')
+            continue
+        est = joint.laser_estimate(o.frame)
+        p, sd = est.params[3:], est.std[3:]
+        cells = [f'x {p[0] * 1e3:.2f} ± {sd[0] * 1e3:.2f} mm',
+                 f'y {p[1] * 1e3:.2f} ± {sd[1] * 1e3:.2f} mm',
+                 f'yaw {math.degrees(p[2]):.3f} ± {math.degrees(sd[2]):.3f}°']
+        truth = None if truths is None else truths.get(o.frame)
+        if truth is not None:
+            err = p - np.asarray(truth, dtype=float)
+            err[2] = (err[2] + math.pi) % (2 * math.pi) - math.pi
+            cells.append('err/σ ' + ' '.join(f'{e / s:+.2f}' for e, s in zip(err, sd)))
+        t = o.result.time_offset if o.result is not None else None
+        if t is not None:
+            cells.append(f'δ {t.value_s * 1e3:+.2f} ± {t.std_s * 1e3:.2f} ms')
+        cells.append(f'{o.result.n_inliers} samples' if o.result is not None else '')
+        if o.disagreement_chi2 is not None:
+            cells.append(f'its wheels χ² {o.disagreement_chi2:.1f} against the others\'')
+        lines.append(f'  {o.frame} ({o.topic or "?"}): ' + ', '.join(c for c in cells if c))
+    joint_std = np.sqrt(np.diag(joint.covariance)[:3])
+    if own_std:
+        best = min(own_std, key=lambda f: float(np.prod(own_std[f])))
+        lines.append('  wheel σ (r_L, r_R, b): joint ' + ' / '.join(
+            f'{v * 1e3:.4f}' for v in joint_std) + f' mm; best single laser ({best}) ' +
+            ' / '.join(f'{v * 1e3:.4f}' for v in own_std[best]) + ' mm')
+    for other in joint.used[1:]:
+        rel, cov = joint.relative_pose(joint.used[0], other)
+        sd = np.sqrt(np.diag(cov))
+        lines.append(f'  {other} in {joint.used[0]}: x {rel[0] * 1e3:.2f} ± {sd[0] * 1e3:.2f} mm, '
+                     f'y {rel[1] * 1e3:.2f} ± {sd[1] * 1e3:.2f} mm, yaw '
+                     f'{math.degrees(rel[2]):.3f} ± {math.degrees(sd[2]):.3f}°')
+    return lines
