@@ -11,13 +11,20 @@ true ones differ by a few percent, with a cheap 360° laser (10 Hz, 360 beams, 1
 One true parameter may change during the drive (``change_parameter``): by ``change_step`` at
 ``change_at_s`` and then by ``change_rate_per_s`` per second (a ramp), as a tyre wears or a
 laser mount is knocked; :meth:`SimConfig.truth_at` gives the six true values at any time.
+
+More lasers may ride on the robot (``extra_lasers``, :class:`SimLaser`: pose, rate, beams,
+field of view and timing of their own; noise, dropouts, range limits and sweep timing of the
+main laser); :func:`with_lasers` adds the presets :data:`REAR_LASER` and :data:`TOP_LASER`.
+The main laser stays what the other fields describe, on :data:`MAIN_SCAN_TOPIC`; the
+``change_parameter`` moves the main laser only. ``extra_lasers`` is no ROS parameter (the sim
+node's ``lasers`` picks a preset).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -47,6 +54,39 @@ TRUTH_FIELDS: Mapping[str, str] = {
 #: The parameters of the wheels (the physics) and of the laser pose (the scans).
 WHEEL_PARAMETERS = ('wheel_radius_left', 'wheel_radius_right', 'wheel_base')
 LASER_PARAMETERS = ('laser_x', 'laser_y', 'laser_yaw')
+#: The main laser's topic (in bags; the sim node publishes the relative ``scan``).
+MAIN_SCAN_TOPIC = '/scan'
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimLaser:
+    """One more laser on the simulated robot: its true pose, sweeps and names. Range noise,
+    invalid beams, range limits and ``sweep_time_fraction`` are the main laser's."""
+
+    frame_id: str
+    #: Its topic in bags (the sim node publishes it relative, without the leading '/').
+    topic: str
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    rate_hz: float
+    beams: int
+    fov_rad: float
+    #: Delay of its first sweep after the first odometry message [s].
+    start_offset_s: float = 0.0
+    #: Added to each of its scan header stamps [s].
+    stamp_offset_s: float = 0.0
+
+    #: The SimConfig field each field stands for (validated as that field).
+    FIELDS: ClassVar[Mapping[str, str]] = {
+        'frame_id': 'laser_frame_id', 'x_m': 'laser_x_m', 'y_m': 'laser_y_m',
+        'yaw_rad': 'laser_yaw_rad', 'rate_hz': 'scan_rate_hz', 'beams': 'scan_beams',
+        'fov_rad': 'scan_fov_rad', 'start_offset_s': 'scan_start_offset_s',
+        'stamp_offset_s': 'scan_stamp_offset_s'}
+
+    def __post_init__(self) -> None:
+        if not self.topic.startswith('/') or len(self.topic) < 2:
+            raise ValueError(f'SimLaser.topic must be an absolute topic name, got {self.topic!r}')
 
 
 #: Fields that bound an interval from below and above.
@@ -146,6 +186,8 @@ class SimConfig:
     laser_frame_id: str = _param('laser', 'Frame of the laser scans')
     left_wheel_joint: str = _param('left_wheel_joint', 'Joint name of the left wheel')
     right_wheel_joint: str = _param('right_wheel_joint', 'Joint name of the right wheel')
+    # --- more lasers (no parameter: the sim node's ``lasers`` picks a preset) ---
+    extra_lasers: tuple[SimLaser, ...] = ()
 
     def __post_init__(self) -> None:
         for spec in SIM_PARAMETERS:
@@ -169,6 +211,55 @@ class SimConfig:
         if self.scan_fov_rad < 2.0 * math.pi and self.scan_beams < 2:
             raise ValueError('a partial field of view needs at least 2 beams')
         self._check_change()
+        self._check_lasers()
+
+    def _check_lasers(self) -> None:
+        """Extra lasers are SimLasers, valid as the main laser's fields (:meth:`laser_config`),
+        with frames and topics of their own."""
+        object.__setattr__(self, 'extra_lasers', tuple(self.extra_lasers))
+        frames, topics = [self.laser_frame_id], [MAIN_SCAN_TOPIC]
+        for i, extra in enumerate(self.extra_lasers, start=1):
+            if not isinstance(extra, SimLaser):
+                raise ValueError(f'SimConfig.extra_lasers[{i - 1}] must be a SimLaser, '
+                                 f'got {extra!r}')
+            try:
+                self.laser_config(i)
+            except ValueError as exc:
+                raise ValueError(f'SimConfig.extra_lasers[{i - 1}] ({extra.frame_id!r}): '
+                                 f'{exc}') from exc
+            for name, seen, value in (('frame_id', frames, extra.frame_id),
+                                      ('topic', topics, extra.topic)):
+                if value in seen:
+                    raise ValueError(f'SimConfig.extra_lasers[{i - 1}].{name} {value!r} is '
+                                     f'another laser\'s already')
+                seen.append(value)
+
+    @property
+    def lasers(self) -> int:
+        """How many lasers the robot carries (the main one and ``extra_lasers``)."""
+        return 1 + len(self.extra_lasers)
+
+    def laser_config(self, index: int) -> 'SimConfig':
+        """Laser ``index`` (0 the main one, i the extra ``extra_lasers[i - 1]``) as the main
+        laser of a config: this one for 0, else a copy with the extra's pose, sweeps, frame
+        and timing, no extra lasers and no change (the change moves the main laser only)."""
+        if index == 0:
+            return self
+        extra = self.extra_lasers[index - 1]
+        return replace(self, extra_lasers=(), change_parameter='', change_at_s=0.0,
+                       change_step=0.0, change_rate_per_s=0.0,
+                       **{field_: getattr(extra, name) for name, field_ in SimLaser.FIELDS.items()})
+
+    def laser_truths(self) -> dict[str, dict[str, Any]]:
+        """Every laser's true pose on the robot at the start, main first: frame id →
+        {topic, laser_x [m], laser_y [m], laser_yaw [rad]}."""
+        out = {}
+        for i in range(self.lasers):
+            c = self.laser_config(i)
+            out[c.laser_frame_id] = {
+                'topic': MAIN_SCAN_TOPIC if i == 0 else self.extra_lasers[i - 1].topic,
+                'laser_x': c.laser_x_m, 'laser_y': c.laser_y_m, 'laser_yaw': c.laser_yaw_rad}
+        return out
 
     def _check_change(self) -> None:
         """A change names its parameter and is not zero; without one, no step or rate; the
@@ -306,7 +397,8 @@ class SimConfig:
 
 #: Every SimConfig field as a parameter (the simulator node declares them under these names).
 SIM_PARAMETERS: tuple[ParamSpec, ...] = tuple(
-    dataclasses.replace(f.metadata['spec'], name=f.name, field=f.name) for f in fields(SimConfig))
+    dataclasses.replace(f.metadata['spec'], name=f.name, field=f.name) for f in fields(SimConfig)
+    if 'spec' in f.metadata)
 
 
 #: Diagonals of the covariances the simulated robot's Odometry messages carry, for (x, y, z,
@@ -317,3 +409,22 @@ TWIST_COVARIANCE_DIAG = (1e-3, 1e6, 1e6, 1e6, 1e6, 1e-2)
 #: A 270° scanner with 1081 beams (0.25°) at 40 Hz and 30 m range, e.g. a Hokuyo UTM-30LX.
 LIDAR_270_40HZ: Mapping[str, Any] = {'scan_rate_hz': 40.0, 'scan_beams': 1081,
                                      'scan_fov_rad': math.radians(270.0), 'range_max_m': 30.0}
+
+#: A rear 270° scanner at 15 Hz (811 beams, 1/3°), e.g. a SICK TiM571, facing backwards.
+REAR_LASER = SimLaser(frame_id='laser_rear', topic='/scan_rear', x_m=-0.20, y_m=0.05,
+                      yaw_rad=math.pi - 0.03, rate_hz=15.0, beams=811,
+                      fov_rad=math.radians(270.0), start_offset_s=0.0213)
+#: A 360° scanner at 12 Hz (720 beams, 0.5°), mounted on top, turned by -0.5 rad.
+TOP_LASER = SimLaser(frame_id='laser_top', topic='/scan_top', x_m=0.02, y_m=0.0, yaw_rad=-0.5,
+                     rate_hz=12.0, beams=720, fov_rad=2.0 * math.pi, start_offset_s=0.0411)
+#: The extra lasers of :func:`with_lasers`, in order.
+PRESET_LASERS: tuple[SimLaser, ...] = (REAR_LASER, TOP_LASER)
+
+
+def with_lasers(config: SimConfig, n: int) -> SimConfig:
+    """``config`` with ``n`` lasers (1 to 1 + len(PRESET_LASERS)): its main laser, then
+    :data:`REAR_LASER` (n ≥ 2) and :data:`TOP_LASER` (n = 3) as ``extra_lasers``."""
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 1 + len(PRESET_LASERS):
+        raise ValueError(f'the simulated robot carries 1 to {1 + len(PRESET_LASERS)} lasers, '
+                         f'got {n!r}')
+    return config.replace(extra_lasers=PRESET_LASERS[:n - 1])

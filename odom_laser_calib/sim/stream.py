@@ -8,7 +8,10 @@ bounded memory; :func:`generate` collects a drive with its ground truth for test
 
 Order: events are sorted by the time they become *available*: odometry and joint states at
 their stamp, a scan when its last beam has fired (``stamp + (n − 1) · time_increment``), as a
-driver publishes it. Each kind's stamps increase.
+driver publishes it. Each kind's stamps increase. Each laser (the main one, then
+SimConfig.extra_lasers) sweeps with its own timing and its own noise generator (child 2 + i of
+the seed's SeedSequence, so adding a laser changes no other event); at equal availability,
+scans come in laser order.
 
 A true parameter that changes during the drive (SimConfig.change_parameter) takes effect in
 the physics at each physics step's start time (the wheels) and in the scans at each beam's
@@ -27,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from odom_laser_calib.matching.scan import LaserScanData
 from odom_laser_calib.sim import laser
 from odom_laser_calib.sim import world as world_mod
-from odom_laser_calib.sim.config import LASER_PARAMETERS, SimConfig
+from odom_laser_calib.sim.config import LASER_PARAMETERS, MAIN_SCAN_TOPIC, SimConfig
 from odom_laser_calib.sim.driver import CommandRecord, TeleopDriver
 from odom_laser_calib.sim.navigation import NavigationDriver
 from odom_laser_calib.sim.robot import (
@@ -86,12 +89,15 @@ class JointEvent:
 @dataclass(frozen=True, slots=True)
 class ScanEvent:
     """``sensor_msgs/LaserScan``: one sweep, stamped with the time of its first beam (plus
-    ``stamp_offset_ns``, SimConfig.scan_stamp_offset_s, as a driver that stamps late does)."""
+    ``stamp_offset_ns``, SimConfig.scan_stamp_offset_s, as a driver that stamps late does),
+    on its laser's ``topic`` (its frame is ``scan.frame_id``)."""
 
     stamp_ns: int
     scan: LaserScanData
     #: The header stamp minus the true time of the first beam.
     stamp_offset_ns: int = 0
+    #: The laser's topic in bags: MAIN_SCAN_TOPIC or its SimLaser.topic.
+    topic: str = MAIN_SCAN_TOPIC
 
     @property
     def available_ns(self) -> int:
@@ -182,8 +188,10 @@ class Simulator:
                              f'the driver needs robot_radius_m + safety_margin_m = '
                              f'{config.robot_radius_m + config.safety_margin_m:.3f} m')
         self.start_ns = int(start_ns)
-        driver_rng, slip_rng, self._laser_rng = (np.random.default_rng(s) for s in
-                                                 np.random.SeedSequence(config.seed).spawn(3))
+        # Laser i draws its noise from child 2 + i: the others' streams do not depend on it.
+        driver_rng, slip_rng, *laser_rngs = (np.random.default_rng(s) for s in
+                                             np.random.SeedSequence(config.seed).spawn(
+                                                 2 + config.lasers))
         driver_class = NavigationDriver if config.driver == 'navigation' else TeleopDriver
         self._driver = driver_class(self.world, config, driver_rng)
         self._slips = SlipProcess(config, slip_rng, self.start_ns)
@@ -194,10 +202,10 @@ class Simulator:
         self._encoder_rad = np.zeros(2)
         self._active_slips: list[SlipEpisode] = []
         self._history: Trajectory | None = None  # the previous chunk, for sweeps that straddle
-        self._next_scan = 0
-        self._beam_angles = laser.beam_angles_rad(config)
-        self._beam_offsets_ns = laser.beam_offsets_ns(config)
-        chunk_ns = max(CHUNK_S * 1e9, 2.0 * config.scan_period_ns)
+        topics = [truth['topic'] for truth in config.laser_truths().values()]
+        self._lasers = [_Laser(config.laser_config(i), rng, topic)
+                        for i, (rng, topic) in enumerate(zip(laser_rngs, topics))]
+        chunk_ns = max(CHUNK_S * 1e9, *(2.0 * las.config.scan_period_ns for las in self._lasers))
         self.chunk_ns = int(math.ceil(chunk_ns / config.odom_period_ns)) * config.odom_period_ns
 
     @property
@@ -274,13 +282,30 @@ class Simulator:
                                      c.odom_stamp_offset_ns))
         return events
 
-    # --- the laser ---
+    # --- the lasers ---
     def _scan_events(self, trajectory: Trajectory) -> list[Event]:
-        c = self.config
         span = trajectory if self._history is None else \
             join_trajectories([self._history, trajectory])
         self._history = trajectory
-        first_stamp = self.start_ns + int(round(c.scan_start_offset_s * 1e9))
+        return [event for las in self._lasers
+                for event in las.scan_events(span, self.world, self.start_ns)]
+
+
+class _Laser:
+    """One laser of the Simulator: its config (:meth:`SimConfig.laser_config`), its own noise
+    generator, and the sweeps emitted so far."""
+
+    def __init__(self, config: SimConfig, rng: np.random.Generator, topic: str) -> None:
+        self.config, self._rng, self._topic = config, rng, topic
+        self._next_scan = 0
+        self._beam_angles = laser.beam_angles_rad(config)
+        self._beam_offsets_ns = laser.beam_offsets_ns(config)
+
+    def scan_events(self, span: Trajectory, world: NDArray[np.float64],
+                    start_ns: int) -> list[ScanEvent]:
+        """The sweeps whose last beam has fired within ``span`` (which covers their first)."""
+        c = self.config
+        first_stamp = start_ns + int(round(c.scan_start_offset_s * 1e9))
         last_offset = int(self._beam_offsets_ns[-1])
         limit = int(span.times_ns[-1])
         stamps = []
@@ -294,12 +319,13 @@ class Simulator:
             return []
         beam_times = np.asarray(stamps, dtype=np.int64)[:, None] + self._beam_offsets_ns[None, :]
         beam_times = beam_times.reshape(-1)
-        poses = laser_poses(span.pose_at(beam_times), c, since_start_ns=beam_times - self.start_ns)
+        poses = laser_poses(span.pose_at(beam_times), c, since_start_ns=beam_times - start_ns)
         angles = np.tile(self._beam_angles, len(stamps))
-        ranges = laser.true_ranges_m(self.world, poses, angles).reshape(len(stamps), -1)
+        ranges = laser.true_ranges_m(world, poses, angles).reshape(len(stamps), -1)
         off = c.scan_stamp_offset_ns
         return [ScanEvent(stamp + off, laser.make_scan(stamp + off,
-                                                       laser.corrupt(r, c, self._laser_rng), c), off)
+                                                       laser.corrupt(r, c, self._rng), c), off,
+                          self._topic)
                 for stamp, r in zip(stamps, ranges)]
 
 
@@ -390,10 +416,12 @@ class SimStream:
         """The six true values at a stamp ``t_ns`` [ns] (``truth`` holds those at the start)."""
         return self.config.truth_at_ns(int(t_ns) - self.start_ns)
 
-    def laser_pose_at(self, t_ns: ArrayLike) -> NDArray[np.float64]:
-        """True world pose of the laser (x, y, yaw) at times within the drive, shape (..., 3)."""
+    def laser_pose_at(self, t_ns: ArrayLike, *, laser_index: int = 0) -> NDArray[np.float64]:
+        """True world pose (x, y, yaw) of a laser (0 the main one, i
+        ``config.extra_lasers[i - 1]``) at times within the drive, shape (..., 3)."""
         t = np.asarray(t_ns, dtype=np.int64)
-        return laser_poses(self.trajectory.pose_at(t), self.config, since_start_ns=t - self.start_ns)
+        return laser_poses(self.trajectory.pose_at(t), self.config.laser_config(laser_index),
+                           since_start_ns=t - self.start_ns)
 
     def slipping(self, t_ns: ArrayLike) -> NDArray[np.bool_]:
         """Whether a wheel slips at each time."""
