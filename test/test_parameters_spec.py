@@ -93,7 +93,8 @@ def test_params_file_refuses_a_string_for_a_number_and_takes_an_int():
 # -- one description -----------------------------------------------------------------------
 def test_the_simulator_is_described_with_the_same_spec_type():
     assert all(isinstance(s, ParamSpec) for s in PARAMETERS + SIM_PARAMETERS)
-    assert [s.name for s in SIM_PARAMETERS] == [f.name for f in dataclasses.fields(SimConfig)]
+    assert [s.name for s in SIM_PARAMETERS] == [f.name for f in dataclasses.fields(SimConfig)
+                                                if f.name != 'extra_lasers']  # no parameter
     default = SimConfig()
     for spec in SIM_PARAMETERS:
         assert getattr(default, spec.name) == spec.default, spec.name
