@@ -9,7 +9,8 @@ the bag. ``--joint-states-topic`` reads wheel angles from sensor_msgs/JointState
 from the params file) instead of nav_msgs/Odometry.
 
 ``odom-laser-calib simulate-bag PATH [--duration 600] [--format sqlite3|mcap|ros1]
-[--seed N] [--odometry-source both]`` records a simulated drive with known ground truth.
+[--seed N] [--odometry-source both] [--lasers 1|2|3]`` records a simulated drive with known
+ground truth (``--lasers``: the presets of ``sim.config.with_lasers``, each on its topic).
 
 Exit status: 0 done; 1 the data cannot be calibrated; 2 unusable input (bag, topics, params).
 """
@@ -119,6 +120,9 @@ def add_arguments(subparsers: Any) -> None:
     sim.add_argument('--seed', type=non_negative_int, default=0, help='simulation seed (default 0)')
     sim.add_argument('--odometry-source', choices=ODOMETRY_SOURCES, default='both',
                      help='odometry topics to record (default both)')
+    sim.add_argument('--lasers', type=int, choices=(1, 2, 3), default=1,
+                     help='lasers on the robot (default 1, /scan): 2 adds a rear 270° scanner '
+                          '(/scan_rear, 15 Hz), 3 also a 360° one (/scan_top, 12 Hz)')
     sim.set_defaults(run=run_simulate_bag)
 
 
@@ -190,8 +194,9 @@ def run_bag(args: argparse.Namespace) -> int:
 def run_simulate_bag(args: argparse.Namespace) -> int:
     from odom_laser_calib.sim import SimConfig, iter_events
     from odom_laser_calib.sim.bag import write_sim_bag
+    from odom_laser_calib.sim.config import with_lasers
 
-    config = dataclasses.replace(SimConfig(), seed=args.seed)
+    config = with_lasers(dataclasses.replace(SimConfig(), seed=args.seed), args.lasers)
     t0 = time.monotonic()
     info = write_sim_bag(args.path, iter_events(args.duration, config), fmt=args.format,
                          odometry_source=args.odometry_source, config=config)
@@ -200,4 +205,8 @@ def run_simulate_bag(args: argparse.Namespace) -> int:
     print(f'wrote {info.path} ({info.fmt}, {args.duration:g} s simulated, seed {args.seed}, '
           f'{time.monotonic() - t0:.1f} s): {counts}')
     print(f'ground truth ({info.truth_path}): {truth}')
+    if config.extra_lasers:
+        for frame, pose in config.laser_truths().items():
+            print(f'  {frame} on {pose["topic"]}: ' + ', '.join(
+                f'{k} {v:.6g}' for k, v in pose.items() if k != 'topic'))
     return EXIT_OK

@@ -6,7 +6,8 @@ rosbag2, ROS 1 Noetic for ROS 1), with the same content as ``sim_node`` publishe
 - ``/odom`` (nav_msgs/msg/Odometry, ``odom_frame_id`` → ``base_frame_id``): the robot's own
   odometry, integrated with the *nominal* wheel radius and base;
 - ``/joint_states`` (sensor_msgs/msg/JointState): the same encoder readings as wheel angles;
-- ``/scan`` (sensor_msgs/msg/LaserScan, ``laser_frame_id``), stamped with its first beam.
+- ``/scan`` (sensor_msgs/msg/LaserScan, ``laser_frame_id``), stamped with its first beam;
+  each of ``extra_lasers`` on its own topic (its SimLaser.topic and frame_id).
 
 Every message's log time is the time it became available (a scan's last beam), as a recorder
 would have received it; header stamps are the simulated sensor times.
@@ -63,11 +64,12 @@ class SimBagInfo:
 
 def truth_document(config: SimConfig) -> dict[str, Any]:
     """The ground truth of a simulated drive: the six true values (SI, radians), the nominal
-    values its odometry uses, and the seed."""
-    return {'truth': config.truth(), 'nominal': config.nominal(), 'seed': int(config.seed)}
-
-
-
+    values its odometry uses, and the seed; with extra lasers also ``lasers``, every laser's
+    pose (:meth:`SimConfig.laser_truths`, main first)."""
+    doc = {'truth': config.truth(), 'nominal': config.nominal(), 'seed': int(config.seed)}
+    if config.extra_lasers:
+        doc['lasers'] = config.laser_truths()
+    return doc
 
 
 class _Messages:
@@ -78,18 +80,18 @@ class _Messages:
         self._t, self._ros1, self._config = t, ros1, config
         self._time = t['builtin_interfaces/msg/Time']
         self._header = t['std_msgs/msg/Header']
-        self._seq = {ODOMETRY_TYPE: 0, JOINT_STATE_TYPE: 0, LASER_SCAN_TYPE: 0}
+        self._seq: dict[str, int] = {}  # ROS 1 header seq, per topic
         self._pose_cov = np.diag(POSE_COVARIANCE_DIAG).reshape(-1).astype(np.float64)
         self._twist_cov = np.diag(TWIST_COVARIANCE_DIAG).reshape(-1).astype(np.float64)
         self._empty32 = np.zeros(0, dtype=np.float32)
         self._empty64 = np.zeros(0, dtype=np.float64)
 
-    def header(self, stamp_ns: int, frame_id: str, msgtype: str) -> Any:
+    def header(self, stamp_ns: int, frame_id: str, topic: str) -> Any:
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
         stamp = self._time(sec=sec, nanosec=nanosec)
         if self._ros1:
-            self._seq[msgtype] += 1
-            return self._header(seq=self._seq[msgtype], stamp=stamp, frame_id=frame_id)
+            self._seq[topic] = self._seq.get(topic, 0) + 1
+            return self._header(seq=self._seq[topic], stamp=stamp, frame_id=frame_id)
         return self._header(stamp=stamp, frame_id=frame_id)
 
     def odometry(self, ev: OdomEvent) -> Any:
@@ -103,7 +105,7 @@ class _Messages:
         twist = t['geometry_msgs/msg/Twist'](linear=vec(x=float(ev.twist[0]), y=0.0, z=0.0),
                                              angular=vec(x=0.0, y=0.0, z=float(ev.twist[1])))
         return t[ODOMETRY_TYPE](
-            header=self.header(ev.stamp_ns, c.odom_frame_id, ODOMETRY_TYPE),
+            header=self.header(ev.stamp_ns, c.odom_frame_id, ODOM_TOPIC),
             child_frame_id=c.base_frame_id,
             pose=t['geometry_msgs/msg/PoseWithCovariance'](pose=pose, covariance=self._pose_cov),
             twist=t['geometry_msgs/msg/TwistWithCovariance'](twist=twist,
@@ -112,7 +114,7 @@ class _Messages:
     def joint_state(self, ev: JointEvent) -> Any:
         c = self._config
         return self._t[JOINT_STATE_TYPE](
-            header=self.header(ev.stamp_ns, '', JOINT_STATE_TYPE),
+            header=self.header(ev.stamp_ns, '', JOINT_STATES_TOPIC),
             name=[c.left_wheel_joint, c.right_wheel_joint],
             position=np.asarray(ev.positions_rad, dtype=np.float64),
             velocity=np.asarray(ev.velocities_rad_s, dtype=np.float64), effort=self._empty64)
@@ -120,8 +122,7 @@ class _Messages:
     def laser_scan(self, ev: ScanEvent) -> Any:
         s = ev.scan
         return self._t[LASER_SCAN_TYPE](
-            header=self.header(s.stamp_ns, s.frame_id or self._config.laser_frame_id,
-                               LASER_SCAN_TYPE),
+            header=self.header(s.stamp_ns, s.frame_id or self._config.laser_frame_id, ev.topic),
             angle_min=float(s.angle_min_rad),
             angle_max=float(s.angle_min_rad + (s.n_beams - 1) * s.angle_increment_rad),
             angle_increment=float(s.angle_increment_rad), time_increment=float(s.time_increment_s),
@@ -180,11 +181,11 @@ def write_sim_bag(path: str | os.PathLike[str], events_or_stream: SimStream | It
     typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_JAZZY)
     serialize = typestore.serialize_ros1 if ros1 else typestore.serialize_cdr
     build = _Messages(typestore, config, ros1=ros1)
-    topics = [(SCAN_TOPIC, LASER_SCAN_TYPE)]
+    topics = [(truth['topic'], LASER_SCAN_TYPE) for truth in config.laser_truths().values()]
+    if odometry_source in ('joint_states', 'both'):
+        topics.insert(0, (JOINT_STATES_TOPIC, JOINT_STATE_TYPE))
     if odometry_source in ('odom', 'both'):
         topics.insert(0, (ODOM_TOPIC, ODOMETRY_TYPE))
-    if odometry_source in ('joint_states', 'both'):
-        topics.insert(-1, (JOINT_STATES_TOPIC, JOINT_STATE_TYPE))
     truth = truth_document(config)
     counts = {topic: 0 for topic, _ in topics}
     writer: Any
@@ -199,8 +200,7 @@ def write_sim_bag(path: str | os.PathLike[str], events_or_stream: SimStream | It
         with writer:
             conns = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
                      for topic, msgtype in topics}
-            odom, joints, scan = (conns.get(t) for t in (ODOM_TOPIC, JOINT_STATES_TOPIC,
-                                                          SCAN_TOPIC))
+            odom, joints = conns.get(ODOM_TOPIC), conns.get(JOINT_STATES_TOPIC)
             for ev in events_or_stream:
                 if isinstance(ev, OdomEvent):
                     if odom is None:
@@ -211,7 +211,10 @@ def write_sim_bag(path: str | os.PathLike[str], events_or_stream: SimStream | It
                         continue
                     conn, msg, msgtype = joints, build.joint_state(ev), JOINT_STATE_TYPE
                 elif isinstance(ev, ScanEvent):
-                    conn, msg, msgtype = scan, build.laser_scan(ev), LASER_SCAN_TYPE
+                    if ev.topic not in conns:
+                        raise SimBagError(f'a scan on {ev.topic}, the topic of no laser of the '
+                                          f'config given')
+                    conn, msg, msgtype = conns[ev.topic], build.laser_scan(ev), LASER_SCAN_TYPE
                 else:
                     raise SimBagError(f'not a simulator event: {ev!r}')
                 writer.write(conn, int(ev.available_ns), serialize(msg, msgtype))
