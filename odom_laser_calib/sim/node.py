@@ -6,7 +6,9 @@ Topics (stamps are simulated time, starting at ``start_ns``, not the wall clock)
   with the *nominal* wheel radius and base from quantised encoders (with wheel slip);
 - ``joint_states`` (sensor_msgs/JointState): the same encoder readings as wheel angles;
 - ``scan`` (sensor_msgs/LaserScan, sensor-data QoS unless ``scan_reliable``), each published
-  when its last beam has fired;
+  when its last beam has fired; with ``lasers`` 2 or 3 also ``scan_rear`` and ``scan_top``
+  (the presets of :func:`~odom_laser_calib.sim.config.with_lasers`; the same QoS), each in its
+  laser's frame;
 - ``/clock`` (rosgraph_msgs/Clock) when ``publish_clock`` is true.
 
 Events are paced by the wall clock: ``rate_factor`` simulated seconds per wall second (0 = as
@@ -45,7 +47,14 @@ from odom_laser_calib.sim import (
     iter_events,
 )
 from odom_laser_calib.parameters import STANDARD_PARAMETERS, ParamSpec, check_values
-from odom_laser_calib.sim.config import POSE_COVARIANCE_DIAG, SIM_PARAMETERS, TWIST_COVARIANCE_DIAG
+from odom_laser_calib.sim.config import (
+    MAIN_SCAN_TOPIC,
+    POSE_COVARIANCE_DIAG,
+    PRESET_LASERS,
+    SIM_PARAMETERS,
+    TWIST_COVARIANCE_DIAG,
+    with_lasers,
+)
 
 NODE_NAME = 'simulated_robot'
 ODOMETRY_SOURCES = ('odom', 'joint_states', 'both')
@@ -76,6 +85,9 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'exit)'),
     ParamSpec('start_ns', DEFAULT_START_NS, 'Stamp of the first odometry message', 'ns', 0,
               2**63 - 1),
+    ParamSpec('lasers', 1, 'Lasers on the robot: 1 the main one (scan); 2 adds a rear 270° '
+              'scanner at 15 Hz (scan_rear, frame laser_rear); 3 also a 360° one at 12 Hz '
+              '(scan_top, frame laser_top)', '', 1, 1 + len(PRESET_LASERS)),
 )
 #: Where the unknown-name message sends a user for the valid names.
 PARAMETERS_HINT = 'doc/simulator.md lists them all'
@@ -141,8 +153,11 @@ class StreamPublisher:
     """Publishes simulator events on a node's topics; the caller decides when (pacing).
 
     ``odometry_source`` selects 'odom', 'joint_states' or 'both'. ``scan_qos`` defaults to the
-    sensor-data profile (best effort). With ``publish_clock`` each event whose availability time
-    is later than the last clock published is preceded by a /clock message at that time.
+    sensor-data profile (best effort). The main laser's scans go to ``scan_topic``, those of
+    each of ``names.extra_lasers`` to its SimLaser.topic made relative (no leading '/'), so
+    remapping and namespaces apply to them as to ``scan``. With ``publish_clock`` each event
+    whose availability time is later than the last clock published is preceded by a /clock
+    message at that time.
     """
 
     def __init__(self, node: Node, *, odometry_source: str = 'both',
@@ -157,11 +172,18 @@ class StreamPublisher:
                       if odometry_source in ('odom', 'both') else None)
         self._joints = (node.create_publisher(JointState, joint_states_topic, odom_qos)
                         if odometry_source in ('joint_states', 'both') else None)
-        self._scan = node.create_publisher(LaserScan, scan_topic, scan_qos)
+        #: Event topic -> (LaserScan publisher, key of counts).
+        self._scans = {MAIN_SCAN_TOPIC: (node.create_publisher(LaserScan, scan_topic, scan_qos),
+                                         'scan')}
+        for extra in names.extra_lasers:
+            relative = extra.topic.lstrip('/')
+            self._scans[extra.topic] = (node.create_publisher(LaserScan, relative, scan_qos),
+                                        relative)
         self._clock = node.create_publisher(ClockMsg, '/clock', 10) if publish_clock else None
         self._last_clock_ns = -1
-        #: Messages published per topic kind.
-        self.counts = {'odom': 0, 'joint_states': 0, 'scan': 0, 'clock': 0}
+        #: Messages published per topic kind (an extra laser's: by its relative topic).
+        self.counts = {'odom': 0, 'joint_states': 0, 'scan': 0, 'clock': 0,
+                       **{key: 0 for _, key in self._scans.values()}}
 
     def publish(self, event: Event) -> None:
         """Publish one event (and the clock before it, if enabled)."""
@@ -180,21 +202,26 @@ class StreamPublisher:
                     event, joint_names=(self._names.left_wheel_joint, self._names.right_wheel_joint)))
                 self.counts['joint_states'] += 1
         elif isinstance(event, ScanEvent):
-            self._scan.publish(laser_scan_message(event.scan))
-            self.counts['scan'] += 1
+            if event.topic not in self._scans:
+                raise ValueError(f'a scan on {event.topic}, the topic of no laser of names '
+                                 f'(SimConfig.extra_lasers)')
+            publisher, key = self._scans[event.topic]
+            publisher.publish(laser_scan_message(event.scan))
+            self.counts[key] += 1
         else:
             raise TypeError(f'not a simulator event: {event!r}')
 
+    def _publishers(self) -> list[Any]:
+        return [pub for pub in (self._odom, self._joints, self._clock) if pub is not None] + \
+            [pub for pub, _ in self._scans.values()]
+
     def subscribed(self) -> bool:
         """Whether every topic published (odometry, scans, /clock) has a subscriber."""
-        return all(pub.get_subscription_count() > 0
-                   for pub in (self._odom, self._joints, self._scan, self._clock)
-                   if pub is not None)
+        return all(pub.get_subscription_count() > 0 for pub in self._publishers())
 
     def destroy(self, node: Node) -> None:
-        for pub in (self._odom, self._joints, self._scan, self._clock):
-            if pub is not None:
-                node.destroy_publisher(pub)
+        for pub in self._publishers():
+            node.destroy_publisher(pub)
 
 
 # --- the node ---
@@ -209,7 +236,8 @@ class SimulatedRobotNode(Node):
         node_kwargs['automatically_declare_parameters_from_overrides'] = True  # _declare()
         super().__init__(NODE_NAME, **node_kwargs)
         p = self._declare()
-        self.config = SimConfig(**{s.name: p[s.name] for s in SIM_PARAMETERS})
+        self.config = with_lasers(SimConfig(**{s.name: p[s.name] for s in SIM_PARAMETERS}),
+                                  int(p['lasers']))
         self.duration_s = float(p['duration_s'])
         self.rate_factor = float(p['rate_factor'])
         self.keep_alive = bool(p['keep_alive'])
@@ -231,6 +259,11 @@ class SimulatedRobotNode(Node):
             f'simulating {self.duration_s:.1f} s at rate_factor {self.rate_factor:g} '
             f'(seed {self.config.seed}); truth: {truth}; nominal: r={self.config.nominal_wheel_radius_m}, '
             f'b={self.config.nominal_wheel_base_m}')
+        if self.config.extra_lasers:
+            self.get_logger().info('lasers: ' + '; '.join(
+                f'{frame} on {pose["topic"].lstrip("/")}: x={pose["laser_x"]:.4f}, '
+                f'y={pose["laser_y"]:.4f}, yaw={pose["laser_yaw"]:.4f}'
+                for frame, pose in self.config.laser_truths().items()))
 
     def _declare(self) -> dict[str, Any]:
         """Declare every parameter with its spec's descriptor; their values by name. Given

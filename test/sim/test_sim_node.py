@@ -56,13 +56,15 @@ def context():
 class Listener:
     """A second node that records every message of the simulator's topics with its arrival time."""
 
-    def __init__(self, context: Context) -> None:
-        self.node = rclpy.create_node('sim_listener', context=context)
+    def __init__(self, context: Context, scans: tuple[str, ...] = ('scan',),
+                 namespace: str = '') -> None:
+        self.node = rclpy.create_node('sim_listener', context=context, namespace=namespace)
         self.messages: dict[str, list] = defaultdict(list)
         self.arrival_s: dict[str, list] = defaultdict(list)
         best_effort = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
         for topic, kind, qos in (('odom', Odometry, 200), ('joint_states', JointState, 200),
-                                 ('scan', LaserScan, best_effort), ('/clock', Clock, 200)):
+                                 *((scan, LaserScan, best_effort) for scan in scans),
+                                 ('/clock', Clock, 200)):
             self.node.create_subscription(kind, topic, self._recorder(topic), qos)
 
     def _recorder(self, topic: str):
@@ -138,6 +140,36 @@ def test_node_publishes_odometry_joint_states_scans_and_clock_at_the_requested_p
     assert 0.2 < wall_s < 1.0
 
 
+def test_three_lasers_publish_on_their_topics_namespaced_and_remapped(context):
+    """lasers 3: scan, scan_rear and scan_top, relative names (here in namespace /r1, scan_top
+    remapped to top/scan), each in its frame with its beams; the drive waits for all three."""
+    listener = Listener(context, scans=('scan', 'scan_rear', 'top/scan'), namespace='r1')
+    sim = SimulatedRobotNode(context=context, namespace='r1', cli_args=[
+        '--ros-args', '-r', 'scan_top:=top/scan'], parameter_overrides=[
+        Parameter('duration_s', value=2.0), Parameter('rate_factor', value=10.0),
+        Parameter('start_delay_s', value=0.0), Parameter('wait_for_subscribers', value=True),
+        Parameter('lasers', value=3)])
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        executor.add_node(sim)
+        executor.add_node(listener.node)
+        _spin(executor, lambda: sim.finished)
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+        listener.node.destroy_node()
+    assert sim.finished
+    published = sim.publisher.counts
+    # Sweeps whose last beam fired within 2 s: 10 Hz, 15 Hz (811 beams), 12 Hz (720).
+    assert (published['scan'], published['scan_rear'], published['scan_top']) == (19, 29, 23)
+    for topic, key, frame, beams in (('scan', 'scan', 'laser', 360),
+                                     ('scan_rear', 'scan_rear', 'laser_rear', 811),
+                                     ('top/scan', 'scan_top', 'laser_top', 720)):
+        got = listener.messages[topic]
+        assert len(got) >= BEST_EFFORT_SHARE * published[key], topic
+        assert {(m.header.frame_id, len(m.ranges)) for m in got} == {(frame, beams)}, topic
+
+
 def test_the_drive_waits_for_its_subscribers(context):
     """wait_for_subscribers: nothing is published, and the drive's time does not run, until
     every topic has a subscriber; then the whole drive comes out."""
@@ -180,6 +212,7 @@ def test_joint_states_only_reliable_scans_as_fast_as_possible(context):
     ('scan_beams', 1, InvalidParameterValueException),
     ('rate_factor', -1.0, InvalidParameterValueException),
     ('command_min_s', 5.0, ValueError),
+    ('lasers', 4, InvalidParameterValueException),
 ])
 def test_bad_parameters_are_rejected_with_the_parameter_named(context, name, value, error):
     with pytest.raises(error, match=name):
