@@ -375,6 +375,32 @@ class PlausibilityConfig:
 
 
 @dataclass(frozen=True)
+class CrossCheckConfig:
+    """Several lasers: their relative pose matched directly while the robot stands still,
+    against the joint estimate's (``pipeline.cross_check``)."""
+
+    #: Both scans of a pair within this of each other [s].
+    max_stamp_gap_s: float = 0.05
+    #: The wheels still from this before the pair to this after it [s].
+    still_margin_s: float = 0.3
+    #: Largest wheel rotation that is still [rad] (0.05 mm of travel on a 5 cm wheel).
+    still_tolerance_rad: float = 1e-3
+    #: Pairs kept per two lasers, and the least data time between two of them [s].
+    max_pairs: int = 30
+    min_spacing_s: float = 2.0
+    #: A match overlaps when its correspondences are this fraction of the smaller scan.
+    min_overlap_fraction: float = 0.15
+    #: Fewest overlapping pairs for a verdict.
+    min_pairs: int = 3
+    #: Systematic error of matching two different scanners (their range biases, beam
+    #: widths, mixed pixels), added to the σ of the comparison [m], [rad].
+    floor_m: float = 0.003
+    floor_rad: float = 0.002
+    #: They agree when every component differs by at most this many combined σ.
+    agreement_sigma: float = 3.0
+
+
+@dataclass(frozen=True)
 class TimeOffsetConfig:
     """The time offset δ of the laser stamps against the odometry's clock
     (``time_offset.*``; ``core.time_offset``): δ = laser stamp − true capture time.

@@ -20,6 +20,7 @@ from typing import Any, Iterable, Mapping
 from odom_laser_calib.config import (
     MONITOR_KEYFRAMES,
     ConvergenceConfig,
+    CrossCheckConfig,
     EstimatorConfig,
     IcpConfig,
     InitialConfig,
@@ -50,7 +51,8 @@ SECTIONS: dict[str, type] = {
     'icp': IcpConfig, 'scan': ScanConfig, 'input': InputConfig,
     'time_offset': TimeOffsetConfig, 'plausibility': PlausibilityConfig, 'node': NodeConfig,
     'worker': WorkerConfig, 'output': OutputConfig, 'convergence': ConvergenceConfig,
-    'paths': PathsConfig, 'tf': TfConfig, 'initial': InitialConfig}
+    'paths': PathsConfig, 'tf': TfConfig, 'initial': InitialConfig,
+    'cross_check': CrossCheckConfig}
 #: The drift monitor's own section (:data:`MONITOR_PARAMETERS`; not in build_configs).
 MONITOR_SECTION = 'monitor'
 #: The monitor node's default name.

@@ -9,6 +9,7 @@ parameters and where the files are. Exit status 0 only if every error is within
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import subprocess
@@ -38,6 +39,9 @@ def add_arguments(subparsers: Any) -> None:
     p.add_argument('--rate', type=float, default=3.0,
                    help='simulated seconds per wall second (default 3)')
     p.add_argument('--seed', type=int, default=7, help='simulation seed (default 7)')
+    p.add_argument('--lasers', type=int, choices=(1, 2, 3), default=1,
+                   help='lasers on the simulated robot (default 1): 2 adds a rear 270° '
+                        'scanner at 15 Hz, 3 also a 360° one; all calibrated in one estimate')
     p.add_argument('--output', default='',
                    help='directory for the files (default: a new temporary directory)')
     p.add_argument('--sigma-limit', type=float, default=3.0,
@@ -49,10 +53,24 @@ def add_arguments(subparsers: Any) -> None:
     p.set_defaults(run=run)
 
 
-def _truth(seed: int) -> tuple[dict[str, float], dict[str, float]]:
-    from odom_laser_calib.sim.config import SimConfig
-    config = SimConfig(seed=seed)
-    return config.truth(), config.nominal()
+def _truth(seed: int, lasers: int = 1) -> tuple[dict[str, float], dict[str, float],
+                                                dict[str, dict[str, Any]]]:
+    """The six true values, the nominal ones and every laser's true pose (main first)."""
+    from odom_laser_calib.sim.config import SimConfig, with_lasers
+    config = with_lasers(SimConfig(seed=seed), lasers)
+    return config.truth(), config.nominal(), config.laser_truths()
+
+
+def _laser_parameters(lasers: dict[str, dict[str, Any]]) -> dict[str, str]:
+    """The calibration node's ``scan.topics`` and ``initial.laser_poses`` for the lasers:
+    the guesses are the true poses rounded to 0.1 m and 0.1 rad, as a user measures them."""
+    if len(lasers) == 1:
+        return {}
+    topics = [t['topic'].lstrip('/') for t in lasers.values()]
+    guesses = [round(t[k], 1) for t in list(lasers.values())[1:]
+               for k in ('laser_x', 'laser_y', 'laser_yaw')]
+    return {'scan.topics': '[' + ','.join(topics) + ']',
+            'initial.laser_poses': '[' + ','.join(f'{g:.1f}' for g in guesses) + ']'}
 
 
 def _environment(domain_id: int, log_dir: Path) -> dict[str, str]:
@@ -131,7 +149,7 @@ def _progress_line(elapsed_s: float, values: dict[str, str]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    truth, nominal = _truth(args.seed)
+    truth, nominal, lasers = _truth(args.seed, args.lasers)
     out = Path(args.output) if args.output else Path(tempfile.mkdtemp(prefix='odom_laser_calib_demo_'))
     out.mkdir(parents=True, exist_ok=True)
     env = _environment(args.domain_id, out / 'ros_logs')
@@ -142,15 +160,16 @@ def run(args: argparse.Namespace) -> int:
           f'{nominal["wheel_base"] * 1e3:.1f} mm; the truth is hidden from the calibration node')
     node = _start('odom_laser_calib.ros.node', {
         'odometry.nominal_wheel_radius': nominal['wheel_radius'],
-        'odometry.nominal_wheel_base': nominal['wheel_base'], 'output.directory': str(out)},
-        env, out / 'calibration_node.log')
+        'odometry.nominal_wheel_base': nominal['wheel_base'], 'output.directory': str(out),
+        **_laser_parameters(lasers)}, env, out / 'calibration_node.log')
     monitor = _Monitor(args.domain_id)
     sim = None
     try:
         monitor.spin_for(2.0)  # let the node come up and subscribe before the drive starts
         sim = _start('odom_laser_calib.sim.node', {
             'duration_s': float(args.duration), 'rate_factor': float(args.rate),
-            'seed': int(args.seed), 'odometry_source': 'odom', 'wait_for_subscribers': True},
+            'seed': int(args.seed), 'odometry_source': 'odom', 'wait_for_subscribers': True,
+            'lasers': int(args.lasers)},
             env, out / 'simulated_robot.log')
         t0 = time.monotonic()
         next_print = t0
@@ -183,23 +202,42 @@ def run(args: argparse.Namespace) -> int:
     if not response.success:
         print(f'~/save failed: {response.message}', file=sys.stderr)
         return EXIT_FAILED
-    return _report(Path(response.message), truth, args.sigma_limit)
+    return _report(Path(response.message), truth, args.sigma_limit,
+                   lasers if args.lasers > 1 else None)
 
 
-def _report(yaml_path: Path, truth: dict[str, float], sigma_limit: float) -> int:
+def _report(yaml_path: Path, truth: dict[str, float], sigma_limit: float,
+            lasers: dict[str, dict[str, Any]] | None = None) -> int:
     doc = yaml.safe_load(yaml_path.read_text())
     est = [doc[n] for n in PARAM_NAMES]
     std = [doc['std'][n] for n in PARAM_NAMES]
     true = [truth[n] for n in PARAM_NAMES]
     print()
     print(format_table(est, std, truth=true))
+    z = [abs(e - t) / s for e, t, s in zip(est, true, std)]
+    for frame, t in (lasers or {}).items():
+        entry = doc.get('lasers', {}).get(frame, {})
+        if 'laser_x' not in entry:
+            print(f'laser {frame}: not calibrated: {entry.get("left_out", "no samples")}')
+            z.append(math.inf)
+            continue
+        errors = []
+        for name in ('laser_x', 'laser_y', 'laser_yaw'):
+            err = entry[name] - t[name]
+            if name == 'laser_yaw':
+                err = (err + math.pi) % (2 * math.pi) - math.pi
+            errors.append(err / entry['std'][name])
+        z += [abs(e) for e in errors]
+        print(f'laser {frame} ({entry["topic"]}): x {entry["laser_x"] * 1e3:.1f} mm, y '
+              f'{entry["laser_y"] * 1e3:.1f} mm, yaw {math.degrees(entry["laser_yaw"]):.2f}°; '
+              'err/σ ' + ' '.join(f'{e:+.2f}' for e in errors))
     print(f'\nsamples used {doc["samples_used"]}, rejected {doc["samples_rejected"]}; '
           f'observability: {doc["observability"]}')
     print(f'files: {yaml_path}')
     for p in sorted(yaml_path.parent.iterdir()):
         if p != yaml_path and p.is_file() and not p.name.endswith('.log'):
             print(f'       {p}')
-    worst = max(abs(e - t) / s for e, t, s in zip(est, true, std))
+    worst = max(z)
     verdict = 'PASS' if worst <= sigma_limit else 'FAIL'
     print(f'{verdict}: largest error {worst:.2f} σ (limit {sigma_limit:g} σ)')
     return EXIT_OK if worst <= sigma_limit else EXIT_OUT_OF_TOLERANCE

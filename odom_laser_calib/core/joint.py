@@ -60,6 +60,8 @@ class JointEstimate:
     used: tuple[str, ...]
     params: NDArray[np.float64]
     covariance: NDArray[np.float64]
+    #: The lasers' relative poses matched directly (``pipeline.cross_check.CrossCheck``).
+    cross_checks: tuple[Any, ...] = ()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -84,6 +86,7 @@ class JointEstimate:
         ia, ib = self._index(a)[3:], self._index(b)[3:]
         la, lb = self.params[ia], self.params[ib]
         rel = se2.compose(se2.inverse(la), lb)
+        rel[2] = se2.wrap_angle(rel[2])
         c, s = np.cos(la[2]), np.sin(la[2])
         d = lb[:2] - la[:2]
         # ∂rel/∂ℓ_a and ∂rel/∂ℓ_b of rel = (Rᵀ(a)(b_xy − a_xy), b_θ − a_θ).
@@ -99,7 +102,8 @@ class JointEstimate:
     def to_dict(self) -> dict[str, Any]:
         return {'names': list(self.names), 'params': self.params.tolist(),
                 'covariance': self.covariance.tolist(), 'used': list(self.used),
-                'left_out': {o.frame: o.left_out for o in self.lasers if o.left_out}}
+                'left_out': {o.frame: o.left_out for o in self.lasers if o.left_out},
+                'cross_checks': [c.to_dict() for c in self.cross_checks]}
 
 
 def combine(outcomes: Sequence[LaserOutcome],

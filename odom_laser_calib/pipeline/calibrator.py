@@ -116,7 +116,8 @@ class Calibrator:
     None; the drift monitor's)."""
 
     def __init__(self, configs: dict[str, Any] | None = None, *, threaded: bool = False,
-                 log: Logger = no_log, policy: Policy | None = None) -> None:
+                 log: Logger = no_log, policy: Policy | None = None,
+                 on_scan: Callable[[LaserScanData], None] | None = None) -> None:
         configs = build_configs({}) if configs is None else configs
         odo, node = configs['odometry'], configs['node']
         self.configs, self.odometry_config, self.node_config = configs, odo, node
@@ -145,6 +146,8 @@ class Calibrator:
         self.worker = CalibrationWorker(collector, policy,
                                         queue_size=configs['worker'].queue_size, log=log)
         self._threaded = threaded
+        #: Sees every scan the pipeline takes (upright), e.g. pipeline.cross_check's.
+        self._on_scan = on_scan
         #: The input side: messages, freeze, reset (re-entrant: a message method calls the
         #: input method beneath it).
         self._lock = threading.RLock()
@@ -203,6 +206,13 @@ class Calibrator:
         y [m], yaw [rad])), None when it was ignored."""
         problem = self.add_odometry_message(msg)
         return problem, None if problem else self.last_odometry_pose
+
+    @_locked
+    def still(self, start_ns: int, end_ns: int) -> bool | None:
+        """Whether the wheels stood still over the span (None: the odometry does not cover
+        it), :meth:`Frontend.still`."""
+        tolerance = self.configs['cross_check'].still_tolerance_rad
+        return self.frontend.still(start_ns, end_ns, tolerance_rad=tolerance)
 
     @_locked
     def received_counts(self) -> dict[str, int]:
@@ -279,8 +289,12 @@ class Calibrator:
         if self.frozen:
             self.ignored['scans_while_frozen'] += 1
             return
+        if scan.frame_id:
+            self._frames.setdefault('scan', scan.frame_id)
         if self.configs['scan'].upside_down:
             scan = mirrored_scan(scan)
+        if self._on_scan is not None:
+            self._on_scan(scan)
         self._submit(self._frontend().add_scan(scan))
 
     def _new_frontend(self) -> Frontend:

@@ -233,6 +233,14 @@ class Frontend:
             self._new_chain()
         return verdict
 
+    def still(self, start_ns: int, end_ns: int, *, tolerance_rad: float) -> bool | None:
+        """Whether neither wheel turned more than ``tolerance_rad`` from ``start_ns`` to
+        ``end_ns``; None while the odometry does not cover the span (yet, or any more)."""
+        if not self._buffer.no_gap_between(start_ns, end_ns):
+            return None
+        _, wheels = self._buffer.path(start_ns, end_ns)
+        return bool(np.all(np.ptp(wheels, axis=0) <= tolerance_rad))
+
     def add_scan(self, scan: LaserScanData) -> list[KeyframeJob]:
         if scan.n_beams == 0:
             self.counts['scan_empty'] += 1

@@ -10,6 +10,7 @@ frame_id; a topic whose scans carry a frame another topic has is refused.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import threading
 from collections import Counter
 from typing import Any, Sequence
@@ -20,6 +21,7 @@ from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import CalibrationContext, Calibrator
+from odom_laser_calib.pipeline.cross_check import StillPairs, cross_check
 from odom_laser_calib.pipeline.frontend import Logger, no_log
 from odom_laser_calib.pipeline.worker import WorkerStatus
 
@@ -52,7 +54,12 @@ class LaserSet:
         self.topics = tuple(topics)
         if len(set(self.topics)) != len(self.topics):
             raise ValueError(f'scan topics {list(self.topics)} name a topic twice')
-        self.lanes = [Calibrator(lane_configs(configs, k), threaded=threaded, log=log)
+        several = len(self.topics) > 1
+        #: Scans of two lasers taken standing still, for the cross-check.
+        self.still_pairs = StillPairs(len(self.topics), self._still, configs['cross_check'])
+        self.lanes = [Calibrator(lane_configs(configs, k), threaded=threaded, log=log,
+                                 on_scan=functools.partial(self.still_pairs.add, k)
+                                 if several else None)
                       for k in range(len(self.topics))]
         first = self.lanes[0]
         self.configs, self.odometry_config = first.configs, first.odometry_config
@@ -61,6 +68,9 @@ class LaserSet:
         self._joint: tuple[tuple[int, ...], WorkerStatus] | None = None
         #: (lane, frame, other lane) of the first scans whose frame another lane has.
         self._clash: dict[int, str] = {}
+
+    def _still(self, start_ns: int, end_ns: int) -> bool | None:
+        return self.lanes[0].still(start_ns, end_ns)
 
     @property
     def several(self) -> bool:
@@ -134,6 +144,7 @@ class LaserSet:
         with self._lock:
             self._joint = None
             self._clash.clear()
+        self.still_pairs.clear()
 
     # -- what the sessions read ------------------------------------------------------------
     def lane_frames(self) -> list[str]:
@@ -249,7 +260,13 @@ class LaserSet:
             return self.lanes[0].final_estimate(samples, refine=refine)
         frames = self.lane_frames()
         groups = [(f, t, [s for s in samples if s.laser == f]) for f, t in zip(frames, self.topics)]
-        return calibrate_lasers(
+        result = calibrate_lasers(
             groups, lambda k, mine: self.lanes[k].final_estimate(mine, refine=refine),
             self.plausibility, self.configs['plausibility'])
+        if result.joint is None:
+            return result
+        checks = cross_check(self.still_pairs, frames, result.joint, icp=self.configs['icp'],
+                             scan=self.configs['scan'], config=self.configs['cross_check'])
+        return dataclasses.replace(result, joint=dataclasses.replace(result.joint,
+                                                                     cross_checks=checks))
 

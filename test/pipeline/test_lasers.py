@@ -28,6 +28,8 @@ TOPICS = ('/scan', '/scan_rear', '/scan_top')
 GUESSES = {'initial.laser_poses': [-0.2, 0.0, 3.1, 0.0, 0.0, -0.5]}
 #: |error| / σ allowed for every parameter of every laser.
 MAX_Z = 3.0
+#: How far [σ] the estimate from the saved samples file may differ from the bag's.
+FILE_ROUNDING_SIGMA = 1e-4
 
 
 def _configs() -> dict:
@@ -138,12 +140,17 @@ def test_a_bag_and_its_samples_file_give_the_same_joint_estimate(tmp_path, confi
     run = calibrate_bag(bag, configs, scan_topic=['/scan', '/scan_rear'])
     joint = run.result.joint
     assert joint is not None and joint.used == ('laser', 'laser_rear')
-    assert {o.topic for o in joint.lasers} == {'scan', 'scan_rear'}
+    assert [o.topic for o in joint.lasers] == ['/scan', '/scan_rear']
     paths = save_bag_outputs(tmp_path / 'out', run)
     samples, meta = read_samples(paths['samples'])
     again = solve_samples(samples, *meta_settings(meta))
-    np.testing.assert_allclose(again.joint.params, joint.params, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(again.joint.covariance, joint.covariance, rtol=1e-6, atol=1e-15)
+    # The file rounds the odometry edges: the estimates agree to far below their σ.
+    std = np.sqrt(np.diag(joint.covariance))
+    assert np.all(np.abs(again.joint.params - joint.params) < FILE_ROUNDING_SIGMA * std)
+    again_std = np.sqrt(np.diag(again.joint.covariance))
+    np.testing.assert_allclose(again_std, std, rtol=1e-4)
+    np.testing.assert_allclose(again.joint.covariance / np.outer(again_std, again_std),
+                               joint.covariance / np.outer(std, std), atol=1e-4)
 
 
 def meta_settings(meta):
