@@ -138,10 +138,12 @@ def format_result(result: CalibrationResult, *, truth: Sequence[float] | None = 
 
 
 def format_lasers(joint: JointEstimate, *,
-                  truths: Mapping[str, Sequence[float]] | None = None) -> list[str]:
+                  truths: Mapping[str, Sequence[float]] | None = None,
+                  compact: bool = False) -> list[str]:
     """Every laser of a joint estimate: its pose ± σ (with ``truths``, frame → true x, y,
     yaw: err/σ), δ, samples, the agreement of its own wheels, or why it was left out; the
-    wheels' σ against the best single laser's; each laser in the first one's frame."""
+    wheels' σ against the best single laser's; each laser in the first one's frame; the
+    cross-checks. ``compact``: the poses and the cross-checks' verdicts only (the picture)."""
     lines = ['lasers (one estimate: the wheels shared, a pose and a time offset each):']
     own_std = {}
     for o in joint.lasers:
@@ -161,12 +163,19 @@ def format_lasers(joint: JointEstimate, *,
             err[2] = (err[2] + math.pi) % (2 * math.pi) - math.pi
             cells.append('err/σ ' + ' '.join(f'{e / s:+.2f}' for e, s in zip(err, sd)))
         t = o.result.time_offset if o.result is not None else None
+        if compact:
+            lines.append(f'  {o.frame}: ' + ', '.join(cells))
+            continue
         if t is not None:
             cells.append(f'δ {t.value_s * 1e3:+.2f} ± {t.std_s * 1e3:.2f} ms')
         cells.append(f'{o.result.n_inliers} samples' if o.result is not None else '')
         if o.disagreement_chi2 is not None:
             cells.append(f'its wheels χ² {o.disagreement_chi2:.1f} against the others\'')
         lines.append(f'  {o.frame} ({o.topic or "?"}): ' + ', '.join(c for c in cells if c))
+    if compact:
+        return lines + [f'  cross-check {c.b} in {c.a}: ' + (
+            'no verdict' if c.agree is None else 'agrees' if c.agree else 'DISAGREES')
+            for c in joint.cross_checks]
     joint_std = np.sqrt(np.diag(joint.covariance)[:3])
     if own_std:
         best = min(own_std, key=lambda f: float(np.prod(own_std[f])))
@@ -179,4 +188,5 @@ def format_lasers(joint: JointEstimate, *,
         lines.append(f'  {other} in {joint.used[0]}: x {rel[0] * 1e3:.2f} ± {sd[0] * 1e3:.2f} mm, '
                      f'y {rel[1] * 1e3:.2f} ± {sd[1] * 1e3:.2f} mm, yaw '
                      f'{math.degrees(rel[2]):.3f} ± {math.degrees(sd[2]):.3f}°')
+    lines += [f'  cross-check: {c.summary()}' for c in joint.cross_checks]
     return lines

@@ -27,7 +27,7 @@ from odom_laser_calib.io.picture.style import (
     TEXT_COLOR,
     TITLE_FONT,
 )
-from odom_laser_calib.io.report import DISPLAY, time_offset_line
+from odom_laser_calib.io.report import DISPLAY, format_lasers, time_offset_line
 
 #: Rows of the table [px]: the column heads' baseline below the panel's top, the row pitch.
 _HEAD_Y, _ROW_H = 44, 23
@@ -87,7 +87,10 @@ def paragraphs(result: CalibrationResult) -> list[tuple[str, Color]]:
          f'χ²/dof {n.chi2_per_dof:.2f}', TEXT_COLOR),
         (time_offset_line(result), TEXT_COLOR),
         (f'observability: {result.observability.summary()}',
-         TEXT_COLOR if ok else HIST_OUTLIER_COLOR)]
+         TEXT_COLOR if ok else HIST_OUTLIER_COLOR),
+        *(() if result.joint is None else
+          ((line.strip(), HIST_OUTLIER_COLOR if 'left out' in line or 'DISAGREES' in line
+            else TEXT_COLOR) for line in format_lasers(result.joint, compact=True)))]
 
 
 def draw_table(img: NDArray, box: Box, result: CalibrationResult, initial: NDArray,
