@@ -194,8 +194,16 @@ def _write_picture(path: str, run: Any) -> Path:
 
 
 def run_monitor(args: argparse.Namespace) -> int:
-    from odom_laser_calib.io.reference_file import ReferenceFileError, read_reference
-    from odom_laser_calib.session.monitor_bag import monitor_bag
+    """Each ``--scan-topic`` against its laser in the reference (several: the reference's
+    ``lasers:``, matched by topic); the exit status is the worst laser's."""
+    import dataclasses
+
+    from odom_laser_calib.io.reference_file import (
+        ReferenceFileError,
+        laser_documents,
+        read_reference,
+        reference_from_document,
+    )
 
     configs, monitor = _configs(args)
     reference_path = args.reference or monitor.reference
@@ -205,12 +213,38 @@ def run_monitor(args: argparse.Namespace) -> int:
                                  "bag' wrote), or monitor.reference in the params file")
     reference, reference_doc = read_reference(reference_path)
     scan_topics = args.scan_topic or ['/scan']
-    if len(scan_topics) > 1:
-        raise ReferenceFileError('the monitor watches one laser: give one --scan-topic (the '
-                                 "reference's first laser's, or run it once per laser)")
+    if len(scan_topics) == 1:
+        return _monitor_one(args, configs, monitor, reference, reference_doc, scan_topics[0],
+                            args.picture)
+    path = Path(reference.source)
+    by_topic = {t.lstrip('/'): d for t, d in laser_documents(reference_doc, path).items()}
+    statuses = []
+    for topic in scan_topics:
+        doc = by_topic.get(topic.lstrip('/'))
+        if doc is None:
+            raise ReferenceFileError(f'{path} has no calibrated laser on {topic} (its lasers: '
+                                     f'{", ".join(by_topic) or "none: a one-laser file"})')
+        frame = doc['frames']['laser']
+        print(f'== laser {frame} ({topic}) ==')
+        upside_down = float(doc.get('static_transform', {}).get('roll', 0.0)) != 0.0
+        laser_configs = {**configs, 'node': dataclasses.replace(configs['node'], laser_frame=''),
+                         'scan': dataclasses.replace(configs['scan'], upside_down=upside_down)}
+        picture = None if not args.picture else \
+            str(Path(args.picture).with_stem(f'{Path(args.picture).stem}_{frame}'))
+        statuses.append(_monitor_one(args, laser_configs, monitor,
+                                     reference_from_document(doc, path), doc, topic, picture))
+        print()
+    return EXIT_DRIFT if EXIT_DRIFT in statuses else max(statuses)
+
+
+def _monitor_one(args: argparse.Namespace, configs: dict[str, Any], monitor: MonitorConfig,
+                 reference: Reference, reference_doc: dict[str, Any], scan_topic: str,
+                 picture: str | None) -> int:
+    from odom_laser_calib.session.monitor_bag import monitor_bag
+
     run = read_with_progress(args, PROG, lambda progress: monitor_bag(
         args.path, configs, monitor, reference, reference_doc, odom_topic=args.odom_topic,
-        scan_topic=scan_topics[0],
+        scan_topic=scan_topic,
         joint_states_topic=args.joint_states_topic or '/joint_states', progress=progress))
     for line in design_lines(reference, monitor):
         print(line)
@@ -231,6 +265,6 @@ def run_monitor(args: argparse.Namespace) -> int:
         print(line)
     print()
     print(f'status: {run.status.level.upper()} ({run.status.state}): {run.status.summary}')
-    if args.picture:
-        print(f'wrote {_write_picture(args.picture, run)}')
+    if picture:
+        print(f'wrote {_write_picture(picture, run)}')
     return EXIT_DRIFT if run.status.state in DRIFT_STATES else EXIT_OK

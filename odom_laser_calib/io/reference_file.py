@@ -151,6 +151,35 @@ def reference_from_document(doc: Any, path: Path) -> Reference:
                      time_offset_s=delta_s, source=str(path), made=made, save_id=save_id)
 
 
+def laser_documents(doc: Mapping[str, Any], path: Path) -> dict[str, dict[str, Any]]:
+    """A calibration.yaml of several lasers (``lasers:``) as one document per calibrated
+    laser, by topic: the wheels, that laser's pose, its block of ``joint_covariance``, its
+    time offset and frame, as a one-laser file has them; ``{}`` for a one-laser file.
+    Raises ReferenceFileError for a ``lasers:`` entry it cannot read."""
+    lasers, joint = doc.get('lasers'), doc.get('joint_covariance')
+    if not isinstance(lasers, Mapping):
+        return {}
+    try:
+        names = list(joint['names'])
+        cov = np.array(joint['matrix'], dtype=float)
+        out = {}
+        for frame, entry in lasers.items():
+            if 'laser_x' not in entry:
+                continue  # left out of the calibration
+            index = [names.index(n) for n in PARAM_NAMES[:3]] + \
+                [names.index(f'{frame}.{n}') for n in PARAM_NAMES[3:]]
+            one = {**doc, **{n: entry[n] for n in PARAM_NAMES[3:]}}
+            one['covariance'] = cov[np.ix_(index, index)].tolist()
+            one['frames'] = {**doc.get('frames', {}), 'laser': str(frame)}
+            one['time_offset'] = entry.get('time_offset', {})
+            one['static_transform'] = entry.get('static_transform', {})
+            out[str(entry['topic'])] = one
+        return out
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise ReferenceFileError(f'{path}: its lasers: and joint_covariance: do not fit '
+                                 f'together ({type(exc).__name__}: {exc})') from exc
+
+
 def read_reference(path: str | os.PathLike[str]) -> tuple[Reference, dict[str, Any]]:
     """The reference in a calibration.yaml (a directory: its calibration.yaml) and the whole
     document (frames, nominal values). Raises ReferenceFileError."""
