@@ -76,17 +76,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 def solve_samples(samples: MotionSamples, config: EstimatorConfig,
                   time_offset: TimeOffsetConfig = TimeOffsetConfig(),
-                  gate: Callable[[CalibrationResult], Plausibility] | None = None
-                  ) -> CalibrationResult:
+                  gate: Callable[[CalibrationResult], Plausibility] | None = None,
+                  lasers: dict[str, str] | None = None) -> CalibrationResult:
     """The one solve of ``solve``, for all samples and for each fold: checks of the result
     belong here. The time offset is estimated when the samples carry the odometry around
     their ends (the node's and ``bag``'s do). Samples of several lasers are solved per laser
-    and combined (:mod:`odom_laser_calib.core.joint`; ``gate`` judges each laser). Raises
-    CalibrationError."""
+    and combined (:mod:`odom_laser_calib.core.joint`; ``gate`` judges each laser), the
+    lasers in the order of ``lasers`` (frame → topic, the file's ``meta.lasers``), whatever
+    the order of the lines. Raises CalibrationError."""
     groups = samples.by_laser()
     if len(groups) == 1:
         return calibrate_with_time_offset(samples, config, time_offset)
-    return calibrate_lasers([(name, '', group) for name, group in groups],
+    order = list(lasers or {})
+    groups.sort(key=lambda g: order.index(g[0]) if g[0] in order else len(order))
+    return calibrate_lasers([(name, (lasers or {}).get(name, ''), group)
+                             for name, group in groups],
                             lambda _, group: calibrate_with_time_offset(group, config,
                                                                         time_offset),
                             gate or (lambda _: Plausibility(())))
@@ -127,11 +131,14 @@ def _solve(args: argparse.Namespace) -> int:
     config, time_offset = solve_settings(sample_file, args)
     # A drive that is over: advice says what to record next time.
     gate = _plausibility(sample_file.meta, args)
-    result = solve_samples(sample_file.samples, config, time_offset, gate).recorded()
+    lasers = sample_file.meta.get('lasers') if isinstance(sample_file.meta.get('lasers'),
+                                                          dict) else None
+    result = solve_samples(sample_file.samples, config, time_offset, gate, lasers).recorded()
     _gate(result, sample_file.meta, args)
     folds = None if args.folds is None else run_folds(
         sample_file.samples, args.folds, lambda subset: solve_samples(subset, config,
-                                                                      time_offset, gate))
+                                                                      time_offset, gate,
+                                                                      lasers))
     if args.json:
         out = result.to_dict(include_closed_form=args.both)
         if folds is not None:

@@ -76,6 +76,7 @@ def lasers_document(joint: Any, *, base_frame: str,
                                     'determined': bool(t.determined)}
         if o.result is not None:
             entry['samples_used'] = o.result.n_inliers
+            entry['observability'] = o.result.observability.summary()
             entry['own_estimate'] = {n: float(v) for n, v in
                                      zip(PARAM_NAMES, o.result.estimate.params)}
         if o.disagreement_chi2 is not None:

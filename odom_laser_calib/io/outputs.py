@@ -111,6 +111,8 @@ def save_outputs(directory: str | os.PathLike[str], result: CalibrationResult,
                             'source': context.source}
     if context.truth is not None:
         meta['truth'] = {k: float(v) for k, v in context.truth.items()}
+    if context.laser_topics:
+        meta['lasers'] = dict(context.laser_topics)
     if context.settings is not None:
         meta['settings'] = settings_meta(*context.settings)
     items = list(samples)

@@ -171,6 +171,8 @@ def format_lasers(joint: JointEstimate, *,
         cells.append(f'{o.result.n_inliers} samples' if o.result is not None else '')
         if o.disagreement_chi2 is not None:
             cells.append(f'its wheels χ² {o.disagreement_chi2:.1f} against the others\'')
+        if o.result is not None and not o.result.observability.sufficient:
+            cells.append(f'observability: {o.result.observability.summary()}')
         lines.append(f'  {o.frame} ({o.topic or "?"}): ' + ', '.join(c for c in cells if c))
     if compact:
         return lines + [f'  cross-check {c.b} in {c.a}: ' + (

@@ -103,3 +103,18 @@ def test_monitor_watches_each_laser_and_names_the_knocked_one(saved, tmp_path) -
     front, rear = text.split('== laser laser_rear')
     assert 'status: OK' in front
     assert '(drift): laser yaw' in rear
+
+
+def test_the_order_of_the_lasers_lines_changes_nothing(saved, tmp_path) -> None:
+    """The rear laser's lines first: the same joint estimate, the same first laser."""
+    import json
+    _, _, out, _, _ = saved
+    header, *lines = (out / 'samples.jsonl').read_text().splitlines()
+    rear = [line for line in lines if json.loads(line).get('laser') == 'laser_rear']
+    front = [line for line in lines if line not in rear]
+    moved = tmp_path / 'samples.jsonl'
+    moved.write_text('\n'.join([header, *rear, *front]) + '\n')
+    results = [json.loads(_run('solve', str(path), '--json')[1])['joint']
+               for path in (out / 'samples.jsonl', moved)]
+    assert results[0]['names'] == results[1]['names']
+    np.testing.assert_allclose(results[1]['params'], results[0]['params'], rtol=1e-12)
