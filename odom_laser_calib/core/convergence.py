@@ -10,7 +10,7 @@ parameter, a rough guide rather than a promise.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,6 +54,15 @@ class Convergence:
                 f'(about {self.more_samples} more samples at the current mix)')
 
 
+def _named(c: Convergence, frame: str) -> Convergence:
+    """``c`` with its laser parameters named after the laser ``frame``."""
+    def name(n: str) -> str:
+        return f'{frame}.{n}' if n.startswith('laser_') else n
+    return replace(c, remaining=tuple(name(n) for n in c.remaining),
+                   std={**c.std, **{name(n): v for n, v in c.std.items()}},
+                   targets={**c.targets, **{name(n): v for n, v in c.targets.items()}})
+
+
 def _fmt(name: str, value: float) -> str:
     return f'{math.degrees(value):.3g}°' if name.endswith('yaw') else f'{value * 1e3:.3g} mm'
 
@@ -67,7 +76,22 @@ def target_std(config: ConvergenceConfig) -> NDArray[np.float64]:
 
 def assess_convergence(result: CalibrationResult,
                        config: ConvergenceConfig = ConvergenceConfig()) -> Convergence:
-    """Compare ``result``'s 1σ with the targets; advise on the parameters above them."""
+    """Compare ``result``'s 1σ with the targets; advise on the parameters above them. With
+    several lasers (``result.joint``) every laser in the estimate must converge: the laser
+    that needs the most samples is reported, its parameters named ``<frame>.laser_x`` …."""
+    joint = result.joint
+    if joint is not None and len(joint.used) > 1:
+        worst: Convergence | None = None
+        for frame in joint.used:
+            own = joint.outcome(frame).result
+            assert own is not None
+            c = assess_convergence(replace(own, estimate=joint.laser_estimate(frame),
+                                           joint=None), config)
+            if worst is None or (c.converged, -c.more_samples) < (worst.converged,
+                                                                   -worst.more_samples):
+                worst = _named(c, frame) if frame != joint.used[0] else c
+        assert worst is not None
+        return worst
     targets = target_std(config)
     std = np.asarray(result.estimate.std, dtype=float)
     ratios = std / targets
