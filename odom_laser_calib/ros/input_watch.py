@@ -25,7 +25,7 @@ class StreamFacts:
     """``what``: how the user calls the stream ('odometry',
     'joint states', 'scans'); ``topic``: the resolved (remapped) name; ``remap_from``: the
     node's own topic name (``-r remap_from:=…``); ``launch_argument``: the launch file's
-    argument for it; ``subscription_reliability``: RELIABLE or BEST_EFFORT;
+    argument for it ('' when it has none); ``subscription_reliability``: RELIABLE or BEST_EFFORT;
     ``received``: messages so far; ``silent_s``: wall time since the last message (or since the
     start); ``same_type_topics``: other topics of this message type; ``alternative``: a
     parameter change that would read another kind of topic, with the topics it would read
@@ -90,15 +90,16 @@ def stream_problem(facts: StreamFacts, *, timeout_s: float) -> str:
                 '(a driver stopped, a bag paused?)')
     fixes = []
     others = [t for t in facts.same_type_topics if t != facts.topic]
+    launch = f' (launch: {facts.launch_argument}:=…)' if facts.launch_argument else ''
     for topic in others[:3]:
-        fixes.append(f'-r {facts.remap_from}:={topic} (launch: {facts.launch_argument}:={topic})')
+        fixes.append(f'-r {facts.remap_from}:={topic}' + launch.replace('…', topic))
     text = f'{head}; it has no publisher'
     if fixes:
         text += f'. {facts.type_name} is published on {", ".join(others[:3])}: remap with ' + \
             ' or '.join(fixes)
     else:
         text += (f' and no topic has type {facts.type_name}: start its driver, or remap with '
-                 f'-r {facts.remap_from}:=/your/topic (launch: {facts.launch_argument}:=…)')
+                 f'-r {facts.remap_from}:=/your/topic{launch}')
     if facts.alternative:
         text += f'; or {facts.alternative}'
     return text

@@ -11,10 +11,12 @@ dropped unseen, so it cannot be counted; a stream of only such messages shows as
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
+from collections import Counter
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -120,28 +122,46 @@ def stream_facts(node: Node, *, kind_key: str, topic: str, reliability: str, rec
 
 
 class NodeInputs:
-    """The inputs of both nodes, in one callback group: scans on ``scan``; odometry on
+    """The inputs of both nodes, in one callback group: scans on each of ``scan_topics``
+    (relative names, remappable; ``scan`` by default), each scan handed on with its
+    configured topic name when there are several; odometry on
     ``odom`` (nav_msgs/Odometry) or ``joint_states`` (sensor_msgs/JointState) as ``source``
     (odometry.source) says, reliable or best effort as ``mode`` (odometry.reliability; 'auto'
     subscribes best effort once a best-effort odometry publisher appears: a reliable
     subscription never receives from one). Each message goes to ``session``'s
     ``add_odometry_message``, ``add_joint_state_message`` or ``add_scan_message``, a problem
     it reports to a throttled warning; ``on_pose(frame_id, pose)`` gets each odometry pose
-    the session accepted. :meth:`watch` says whether each input arrives."""
+    the session accepted. :meth:`watch` says whether each input arrives;
+    :attr:`latest_scan` is the first scan topic's last scan."""
 
     def __init__(self, node: Node, session: Any, *, source: str, mode: str, timeout_s: float,
-                 on_pose: Callable[[str, tuple], None] | None = None) -> None:
+                 on_pose: Callable[[str, tuple], None] | None = None,
+                 scan_topics: Sequence[str] = ('scan',)) -> None:
         self._node, self._session, self._on_pose = node, session, on_pose
         self._source, self._mode, self._timeout_s = source, mode, timeout_s
         self._group = MutuallyExclusiveCallbackGroup()
         self.latest_scan: LaserScan | None = None
-        self.scan_subscription = node.create_subscription(
-            LaserScan, 'scan', self.take_scan, SCAN_QOS, callback_group=self._group)
+        self.scan_topics = tuple(scan_topics)
+        #: Scans through each topic's callback (several topics; the pipeline counts one).
+        self._scans_received: Counter[str] = Counter()
+        self.scan_subscriptions = [node.create_subscription(
+            LaserScan, topic, self._scan_callback(topic), SCAN_QOS, callback_group=self._group)
+            for topic in self.scan_topics]
         self.reliability = BEST_EFFORT if mode == 'best_effort' else RELIABLE
         self.odometry_subscription = self._subscribe_odometry(self.reliability)
         self._started_s = time.monotonic()
         self._last_arrival_s: dict[str, float] = {}
         self._warned_at: dict[str, float] = {}
+
+    @property
+    def scan_subscription(self) -> Any:
+        """The first scan topic's subscription."""
+        return self.scan_subscriptions[0]
+
+    def _scan_callback(self, topic: str) -> Callable[[LaserScan], None]:
+        if len(self.scan_topics) == 1:
+            return self.take_scan
+        return lambda msg: self.take_scan(msg, topic)
 
     def _subscribe_odometry(self, reliability: str) -> Any:
         qos = QoSProfile(depth=ODOMETRY_QUEUE_DEPTH, reliability=(
@@ -165,10 +185,18 @@ class NodeInputs:
         self._last_arrival_s['odometry'] = time.monotonic()
         self._warn(self._session.add_joint_state_message(msg))
 
-    def take_scan(self, msg: LaserScan) -> None:
-        self._last_arrival_s['scan'] = time.monotonic()
-        self.latest_scan = msg
-        self._warn(self._session.add_scan_message(msg))
+    def take_scan(self, msg: LaserScan, topic: str = '') -> None:
+        """A scan of the one scan topic, or of ``topic`` (one of several)."""
+        if not topic:
+            self._last_arrival_s['scan'] = time.monotonic()
+            self.latest_scan = msg
+            self._warn(self._session.add_scan_message(msg))
+            return
+        self._last_arrival_s[f'scan.{topic}'] = time.monotonic()
+        self._scans_received[topic] += 1
+        if topic == self.scan_topics[0]:
+            self.latest_scan = msg
+        self._warn(self._session.add_scan_message(msg, topic))
 
     def _warn(self, problem: str) -> None:
         if problem:
@@ -186,23 +214,33 @@ class NodeInputs:
         received = self._session.pipeline.received_counts()
         now = time.monotonic()
         descriptions, problems = {}, []
-        for stream, kind in (('odometry', self._source), ('scan', 'scan')):
-            topic = self.odometry_subscription.topic_name if stream == 'odometry' else \
-                self.scan_subscription.topic_name
+        for stream, kind, subscription, count in self._streams(received):
             silent = now - self._last_arrival_s.get(stream, self._started_s)
             reliability = self.reliability if stream == 'odometry' else BEST_EFFORT
-            count = received.get('joint_states' if kind == 'joint_states' else stream, 0)
-            facts = stream_facts(self._node, kind_key=kind, topic=topic,
+            facts = stream_facts(self._node, kind_key=kind, topic=subscription.topic_name,
                                  reliability=reliability, received=count, silent_s=silent,
                                  with_graph=silent >= self._timeout_s)
             if stream == 'odometry' and self._maybe_accept_best_effort(facts):
                 continue
+            if stream.startswith('scan.'):  # one of several: remapped by its own name
+                facts = dataclasses.replace(facts, remap_from=stream[5:], launch_argument='')
             descriptions[stream] = describe_stream(facts)
             problem = '' if frozen else stream_problem(facts, timeout_s=self._timeout_s)
             if problem:
                 problems.append(problem)
                 self.warn_throttled(f'input.{stream}', problem, throttle_s)
         return descriptions, problems
+
+    def _streams(self, received: dict[str, int]) -> list[tuple[str, str, Any, int]]:
+        """(stream, kind, subscription, messages received) of each input: 'odometry', then
+        'scan', or 'scan.<topic>' for each of several scan topics."""
+        kind = self._source
+        out = [('odometry', kind, self.odometry_subscription,
+                received.get('joint_states' if kind == 'joint_states' else 'odometry', 0))]
+        if len(self.scan_topics) == 1:
+            return out + [('scan', 'scan', self.scan_subscription, received.get('scan', 0))]
+        return out + [(f'scan.{t}', 'scan', sub, self._scans_received[t])
+                      for t, sub in zip(self.scan_topics, self.scan_subscriptions)]
 
     def _maybe_accept_best_effort(self, facts: StreamFacts) -> bool:
         if self._mode != 'auto' or self.reliability != RELIABLE \

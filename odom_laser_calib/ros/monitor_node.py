@@ -105,7 +105,8 @@ class MonitorNode(Node):
         services = MutuallyExclusiveCallbackGroup()
         self._inputs = NodeInputs(
             self, self._session, source=self._odom_cfg.source,
-            mode=self._odom_cfg.reliability, timeout_s=configs['input'].timeout_s)
+            mode=self._odom_cfg.reliability, timeout_s=configs['input'].timeout_s,
+            scan_topics=configs['scan'].topics[:1])
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._drift_pub = self.create_publisher(Float64MultiArray, '~/drift', DRIFT_QOS)
         create_deferred_service(self, Trigger, '~/accept', self._on_accept,
@@ -127,6 +128,11 @@ class MonitorNode(Node):
             self.get_logger().info(
                 f'ignored {len(ignored)} parameters the calibration node uses and the monitor '
                 f'does not ({", ".join(ignored[:SHOWN_IGNORED])}{more})')
+        topics = configs['scan'].topics
+        if len(topics) > 1:
+            self.get_logger().warning(
+                f'the monitor watches one laser: scans on {self._scan_sub.topic_name} (the '
+                f'first of scan.topics); {", ".join(topics[1:])} not read')
         made = reference.made or 'at an unknown time'
         self.get_logger().info(
             f'monitoring against {reference.source} (made {made}) from {self._odom_cfg.source} '

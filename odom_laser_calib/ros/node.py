@@ -63,7 +63,7 @@ class CalibrationNode(Node):
         self._inputs = NodeInputs(
             self, self._session, source=self._odom_cfg.source,
             mode=self._odom_cfg.reliability, timeout_s=cfg['input'].timeout_s,
-            on_pose=self._on_pose)
+            on_pose=self._on_pose, scan_topics=cfg['scan'].topics)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         create_deferred_service(self, Trigger, '~/save', self._on_save, callback_group=services)
         self.create_service(SetBool, '~/freeze', self._on_freeze, callback_group=services)
@@ -79,8 +79,9 @@ class CalibrationNode(Node):
                 'are results the node sets (a params file of ros2 param dump?), not inputs')
         self.get_logger().info(
             f'calibrating from {self._odom_cfg.source} on {self._odom_sub.topic_name} and '
-            f'scans on {self._scan_sub.topic_name}; drive straight runs, turns in place and '
-            f'arcs; call ~/save to freeze and write {self.output_directory()}')
+            f'scans on {", ".join(s.topic_name for s in self._inputs.scan_subscriptions)}; '
+            'drive straight runs, turns in place and arcs; call ~/save to freeze and write '
+            f'{self.output_directory()}')
 
     @property
     def session(self) -> LiveSession:
