@@ -20,7 +20,8 @@ from odom_laser_calib.parameters import ParamSpec
 def descriptor(name: str | ParamSpec, description: str = '', *, default: Any = None,
                lo: float | None = None, hi: float | None = None,
                read_only: bool = True) -> ParameterDescriptor:
-    """A descriptor with the description and, for numbers, the inclusive range [lo, hi].
+    """A descriptor with the description and, for numbers, the inclusive range [lo, hi]
+    (for a list, in ``additional_constraints``: the node checks it at start-up).
 
     Given a :class:`~odom_laser_calib.parameters.ParamSpec` instead of a name, all of it
     comes from the spec: the description with its unit and choices, the range, and
@@ -37,6 +38,8 @@ def descriptor(name: str | ParamSpec, description: str = '', *, default: Any = N
                                                      step=0.0)]
     elif lo is not None and isinstance(default, int) and not isinstance(default, bool):
         d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    elif lo is not None and isinstance(default, tuple):  # rclpy checks no range of an array
+        d.additional_constraints = f'each element in [{lo:g}, {hi:g}]'
     return d
 
 
