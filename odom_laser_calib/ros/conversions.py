@@ -9,7 +9,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.estimator import CalibrationResult, Estimate
 from odom_laser_calib.session.status import ERROR, OK, WARN, CalibrationStatus
 from odom_laser_calib.ros.visuals import quaternion
 
@@ -31,25 +31,25 @@ def calibration_array(result: CalibrationResult | None) -> Float64MultiArray:
     return msg
 
 
-def laser_pose_message(result: CalibrationResult | None, *, frame_id: str, stamp_ns: int,
+def laser_pose_message(estimate: Estimate | None, *, frame_id: str, stamp_ns: int,
                        upside_down: bool = False) -> PoseWithCovarianceStamped:
-    """The laser pose in ``frame_id`` (with roll π when mounted upside down); covariance
-    filled for x, y and yaw (indices 0, 1, 5). For None (no estimate: after ~/reset) every
-    number is NaN."""
+    """The laser pose of ``estimate`` (a result's, or one laser's of a joint estimate) in
+    ``frame_id`` (with roll π when mounted upside down); covariance filled for x, y and yaw
+    (indices 0, 1, 5). For None (no estimate: after ~/reset) every number is NaN."""
     msg = PoseWithCovarianceStamped()
     msg.header.frame_id = frame_id
     msg.header.stamp = ns_to_stamp(stamp_ns)
-    if result is None:
+    if estimate is None:
         p, o = msg.pose.pose.position, msg.pose.pose.orientation
         p.x = p.y = p.z = o.x = o.y = o.z = o.w = math.nan
         msg.pose.covariance = [math.nan] * 36
         return msg
-    x, y, yaw = (float(v) for v in result.estimate.params[3:6])
+    x, y, yaw = (float(v) for v in estimate.params[3:6])
     msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
     o = msg.pose.pose.orientation
     o.x, o.y, o.z, o.w = quaternion(yaw, math.pi if upside_down else 0.0)
     cov = np.zeros((6, 6))
-    block = result.estimate.covariance[3:6, 3:6]
+    block = estimate.covariance[3:6, 3:6]
     for a, i in enumerate((0, 1, 5)):
         for b, j in enumerate((0, 1, 5)):
             cov[i, j] = block[a, b]

@@ -1,10 +1,12 @@
-"""What the calibration node publishes of an estimate: ``~/calibration``, ``~/laser_pose``,
-the calibrated /tf_static, the ``calibration.*`` result parameters, the paths and the scan at
+"""What the calibration node publishes of an estimate: ``~/calibration``, ``~/laser_pose``
+(and ``~/laser_pose/<frame>`` of each laser with several), the calibrated /tf_static (every
+laser's), the ``calibration.*`` result parameters, the paths and the scan at
 the estimated pose. Called by the output timer and after a save, from either thread: one
 short lock keeps a publication whole."""
 from __future__ import annotations
 
 import math
+import re
 import threading
 import time
 from typing import Any, Callable, Mapping
@@ -19,7 +21,7 @@ from sensor_msgs.msg import LaserScan, PointCloud2
 from std_msgs.msg import Float64MultiArray
 
 from odom_laser_calib.core import se2
-from odom_laser_calib.core.estimator import CalibrationResult
+from odom_laser_calib.core.estimator import CalibrationResult, Estimate
 from odom_laser_calib.core.samples import MotionSample, MotionSamples
 from odom_laser_calib.parameters import RESULT_PARAMETERS
 from odom_laser_calib.pipeline.calibrator import mirrored_scan
@@ -45,6 +47,13 @@ PATHS_PERIOD_S = 2.0
 PATH_MAX_POSES = 5000
 
 
+def topic_token(frame: str) -> str:
+    """A frame id as a relative topic name: characters a name cannot have become '_', empty
+    tokens are dropped, a token starting with a digit gets a leading '_'."""
+    tokens = [re.sub(r'\W', '_', t, flags=re.ASCII) for t in frame.split('/') if t]
+    return '/'.join(f'_{t}' if t[0].isdigit() else t for t in tokens) or '_'
+
+
 class ResultPublisher:
     """The estimate's topics and parameters on ``node``. ``set_results`` updates the
     result parameters (:meth:`NodeParameters.set_results`); ``laser_frame`` names the laser
@@ -64,6 +73,8 @@ class ResultPublisher:
                                                       LATCHED)
         self._pose_pub = node.create_publisher(PoseWithCovarianceStamped, '~/laser_pose',
                                                LATCHED)
+        #: ``~/laser_pose/<frame>`` of each laser, with several (by frame).
+        self._frame_pose_pubs: dict[str, Any] = {}
         self._path_pubs = {k: node.create_publisher(Path, topic, LATCHED)
                            for k, topic in PATH_TOPICS.items()}
         self._cloud_pub = node.create_publisher(PointCloud2, '~/scan_calibrated', 10)
@@ -77,20 +88,25 @@ class ResultPublisher:
         """An estimate on the latched topics, /tf_static and the result parameters; not if
         a :meth:`clear` came since ``generation`` (the :attr:`generation` read before the
         estimate was: a reset in another thread must not be undone by an old estimate)."""
-        upside_down = self._upside_down
+        base = self._cfg.base_frame
+        lasers = self._lasers(result)
         with self._lock:
             if generation is not None and generation != self.generation:
                 return
             self._calibration_pub.publish(calibration_array(result))
-            self._pose_pub.publish(laser_pose_message(result, frame_id=self._cfg.base_frame,
+            self._pose_pub.publish(laser_pose_message(result.estimate, frame_id=base,
                                                       stamp_ns=stamp_ns,
-                                                      upside_down=upside_down))
+                                                      upside_down=lasers[0][2]))
+            if result.joint is not None:
+                for frame, estimate, upside_down in lasers:
+                    self._frame_pose_pub(frame).publish(laser_pose_message(
+                        estimate, frame_id=base, stamp_ns=stamp_ns, upside_down=upside_down))
             if self._tf is not None:
                 tf_type, pub = self._tf
+                stamp = self._node.get_clock().now().to_msg()
                 pub.publish(tf_type(transforms=[laser_transform(
-                    result.estimate.params, parent=self._cfg.base_frame,
-                    child=f'{self._laser_frame()}_calibrated',
-                    stamp=self._node.get_clock().now().to_msg(), upside_down=upside_down)]))
+                    estimate.params, parent=base, child=f'{frame}_calibrated', stamp=stamp,
+                    upside_down=upside_down) for frame, estimate, upside_down in lasers]))
             p = result.estimate.params
             params = [Parameter(name, value=float(v)) for (name, _), v in
                       zip(RESULT_PARAMETERS[:6], p)]
@@ -104,6 +120,25 @@ class ResultPublisher:
                                         value=float(offset.std_s)))
             self._set_results(params)
 
+    def _lasers(self, result: CalibrationResult) -> list[tuple[str, Estimate, bool]]:
+        """(frame, estimate, upside down) of each laser the estimate has, the result's own
+        first: with several, those in the joint estimate (only the first scan topic's laser
+        can be upside down, ``scan.upside_down``)."""
+        joint = result.joint
+        if joint is None:
+            return [(self._laser_frame(), result.estimate, self._upside_down)]
+        first_topic = joint.lasers[0].frame
+        return [(f, joint.laser_estimate(f), self._upside_down and f == first_topic)
+                for f in joint.used]
+
+    def _frame_pose_pub(self, frame: str) -> Any:
+        """``~/laser_pose/<frame>`` (made when first needed; the frame as a topic name)."""
+        pub = self._frame_pose_pubs.get(frame)
+        if pub is None:
+            pub = self._frame_pose_pubs[frame] = self._node.create_publisher(
+                PoseWithCovarianceStamped, f'~/laser_pose/{topic_token(frame)}', LATCHED)
+        return pub
+
     def clear(self, paths_frame: str) -> None:
         """After ~/reset: NaN on the latched topics (late subscribers must not get the old
         estimate), empty paths, the result parameters at their defaults, and a new
@@ -116,8 +151,10 @@ class ResultPublisher:
                 old, self._tf = self._tf[1], tf_static_publisher(node, LATCHED)
                 node.destroy_publisher(old)
             self._calibration_pub.publish(calibration_array(None))
-            self._pose_pub.publish(laser_pose_message(
-                None, frame_id=self._cfg.base_frame, stamp_ns=node.get_clock().now().nanoseconds))
+            nan_pose = laser_pose_message(None, frame_id=self._cfg.base_frame,
+                                          stamp_ns=node.get_clock().now().nanoseconds)
+            for pub in (self._pose_pub, *self._frame_pose_pubs.values()):
+                pub.publish(nan_pose)
             stamp = node.get_clock().now().to_msg()
             for pub in self._path_pubs.values():
                 pub.publish(path_message(np.zeros((0, 3)), frame_id=paths_frame, stamp=stamp))
@@ -167,10 +204,16 @@ class ResultPublisher:
         if result is None or scan is None or last is not None and last[0] is scan and \
                 last[1] is result or self._cloud_pub.get_subscription_count() == 0:
             return
+        pose = result.estimate.params[3:6]
+        if result.joint is not None:  # the first scan topic's laser, if in the estimate
+            frame = result.joint.lasers[0].frame
+            if frame not in result.joint.used:
+                return
+            pose = result.joint.laser_estimate(frame).params[3:6]
         self._cloud_of = (scan, result)
         data = laser_scan_to_data(scan)
         if self._upside_down:
             data = mirrored_scan(data)
-        points = se2.transform_points(result.estimate.params[3:6], scan_points_m(data))
+        points = se2.transform_points(pose, scan_points_m(data))
         self._cloud_pub.publish(cloud_message(points, frame_id=self._cfg.base_frame,
                                               stamp=ns_to_stamp(data.stamp_ns)))
