@@ -45,6 +45,24 @@ def estimate_values(result) -> list[tuple[str, str]]:
     return out
 
 
+def laser_values(joint) -> list[tuple[str, str]]:
+    """Several lasers (``core.joint.JointEstimate``): ``('laser.<frame>', 'x … ± …, y …,
+    yaw … (topic)')`` of each laser in the joint estimate, why it is left out for the
+    others."""
+    out = []
+    for o in joint.lasers:
+        if o.frame not in joint.used:
+            out.append((f'laser.{o.frame}', f'left out: {o.left_out} ({o.topic})'))
+            continue
+        est = joint.laser_estimate(o.frame)
+        parts = []
+        for name, v, sd in list(zip(PARAM_NAMES, est.params, est.std))[3:]:
+            label, unit, k = DISPLAY[name]
+            parts.append(f'{label.split()[-1]} {v * k:.3f} ± {sd * k:.3f} {unit}')
+        out.append((f'laser.{o.frame}', f'{", ".join(parts)} ({o.topic})'))
+    return out
+
+
 def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, int],
                        received: dict[str, int], missing: dict[str, int],
                        ignored: dict[str, int], worker_alive: bool,
@@ -95,6 +113,8 @@ def calibration_status(status: WorkerStatus, *, frozen: bool, counts: dict[str, 
                if k.startswith('beams_')]
     if result is not None:
         values += estimate_values(result)
+        if result.joint is not None:
+            values += laser_values(result.joint)
         values.append(('observability', result.observability.summary()))
         if result.fit is not None:
             values.append(('fit', unexplained_line(result.fit)))
