@@ -214,7 +214,7 @@ class NodeInputs:
         received = self._session.pipeline.received_counts()
         now = time.monotonic()
         descriptions, problems = {}, []
-        for stream, kind, subscription, count in self._streams(received):
+        for stream, kind, subscription, count, name in self._streams(received):
             silent = now - self._last_arrival_s.get(stream, self._started_s)
             reliability = self.reliability if stream == 'odometry' else BEST_EFFORT
             facts = stream_facts(self._node, kind_key=kind, topic=subscription.topic_name,
@@ -222,8 +222,12 @@ class NodeInputs:
                                  with_graph=silent >= self._timeout_s)
             if stream == 'odometry' and self._maybe_accept_best_effort(facts):
                 continue
-            if stream.startswith('scan.'):  # one of several: remapped by its own name
-                facts = dataclasses.replace(facts, remap_from=stream[5:], launch_argument='')
+            if name != kind:  # a scan topic of another name: remapped by it, not launched
+                facts = dataclasses.replace(facts, remap_from=name, launch_argument='')
+            if kind == 'scan' and len(self.scan_topics) > 1:  # not the other lasers' topics
+                mine = {sub.topic_name for sub in self.scan_subscriptions}
+                facts = dataclasses.replace(facts, same_type_topics=tuple(
+                    t for t in facts.same_type_topics if t not in mine))
             descriptions[stream] = describe_stream(facts)
             problem = '' if frozen else stream_problem(facts, timeout_s=self._timeout_s)
             if problem:
@@ -231,15 +235,16 @@ class NodeInputs:
                 self.warn_throttled(f'input.{stream}', problem, throttle_s)
         return descriptions, problems
 
-    def _streams(self, received: dict[str, int]) -> list[tuple[str, str, Any, int]]:
-        """(stream, kind, subscription, messages received) of each input: 'odometry', then
-        'scan', or 'scan.<topic>' for each of several scan topics."""
+    def _streams(self, received: dict[str, int]) -> list[tuple[str, str, Any, int, str]]:
+        """(stream, kind, subscription, messages received, the node's topic name) of each
+        input: 'odometry', then 'scan', or 'scan.<topic>' for each of several scan topics."""
         kind = self._source
         out = [('odometry', kind, self.odometry_subscription,
-                received.get('joint_states' if kind == 'joint_states' else 'odometry', 0))]
+                received.get('joint_states' if kind == 'joint_states' else 'odometry', 0), kind)]
         if len(self.scan_topics) == 1:
-            return out + [('scan', 'scan', self.scan_subscription, received.get('scan', 0))]
-        return out + [(f'scan.{t}', 'scan', sub, self._scans_received[t])
+            return out + [('scan', 'scan', self.scan_subscription, received.get('scan', 0),
+                           self.scan_topics[0])]
+        return out + [(f'scan.{t}', 'scan', sub, self._scans_received[t], t)
                       for t, sub in zip(self.scan_topics, self.scan_subscriptions)]
 
     def _maybe_accept_best_effort(self, facts: StreamFacts) -> bool:
