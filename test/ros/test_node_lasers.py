@@ -35,6 +35,8 @@ TOPICS = ['scan_front', 'scan_rear', 'scan_dup']
 FRONT, REAR = 'laser', 'laser_rear'
 #: Scans published on scan_front alone first, so that it has its frame before scan_dup.
 DUP_AFTER_SCANS = 5
+#: A drive long enough for input.timeout (1 s) to call the silent topic missing [s].
+MISSING_DRIVE_S = 2.0
 #: /tf_static needs tf2_msgs (not every install has it; test_startup checks the refusal).
 HAS_TF2_MSGS = importlib.util.find_spec('tf2_msgs') is not None
 #: Two lasers fed the same scans have the same pose: their relative pose is this close to
@@ -163,6 +165,27 @@ def test_a_topic_with_another_topics_frame_is_refused_and_said(run):
                             'scans on scan_front') and m.endswith('scan ignored')
                for m in said), said
     assert 'left_out' in doc['lasers']['scan_dup'] and 'laser_x' not in doc['lasers']['scan_dup']
+
+
+def test_a_missing_scan_topic_is_named_by_its_topic(tmp_path):
+    """scan.topics [scan, scan_rear], only /scan published: /scan_rear is said missing, with
+    the remapping of its own name (the launch file has no argument for it), and not the
+    other laser's topic as the fix."""
+    stream = generate(MISSING_DRIVE_S, SimConfig(seed=5))
+    overrides = node_overrides(stream, tmp_path, **{'scan.topics': ['scan', 'scan_rear'],
+                                                    'input.timeout': 1.0})
+    with Harness(overrides) as h:
+        h.play(stream, rate=1.0)
+        assert h.wait_for(lambda: h.values().get('state') == 'waiting_for_input', 10.0), \
+            h.values()
+        message = h.status().message
+        assert message.startswith('waiting_for_input: no scans on /scan_rear '
+                                  '(sensor_msgs/msg/LaserScan): nothing in '), message
+        assert '-r scan_rear:=' in message and 'launch:' not in message, message
+        assert 'scan_rear:=/scan ' not in message and not message.endswith('scan_rear:=/scan')
+        values = h.values()
+        assert values['input.scan.scan'].startswith('/scan: 1 publisher (/test_driver)')
+        assert values['input.scan.scan_rear'].endswith('nothing received yet')
 
 
 def test_list_parameters_from_a_params_file(tmp_path):
