@@ -172,7 +172,12 @@ class ResultPublisher:
     def publish_paths(self, key: tuple[int, int, int], samples: list[MotionSample],
                       result: CalibrationResult | None, *, frame: str,
                       anchor: tuple[float, float, float] | None) -> None:
-        """The three paths of ``samples`` (those of ``result`` when there is one)."""
+        """The three paths of ``samples`` (those of ``result`` when there is one); with
+        several lasers, of one laser's samples: the result's, else the first with samples."""
+        if samples and samples[0].laser:
+            joint = None if result is None else result.joint
+            laser = samples[0].laser if joint is None else joint.used[0]
+            samples = [s for s in samples if s.laser == laser]
         if result is not None:
             if len(samples) < result.n_samples:
                 return  # the copy of the samples is behind the estimate: next time
