@@ -167,6 +167,14 @@ def test_a_topic_with_another_topics_frame_is_refused_and_said(run):
     assert 'left_out' in doc['lasers']['scan_dup'] and 'laser_x' not in doc['lasers']['scan_dup']
 
 
+def test_reset_puts_nan_on_every_laser_pose(run):
+    """Last of the tests on the shared node: ~/reset drops its estimate."""
+    h = run[0]
+    assert h.reset().success
+    for topic in ('laser_pose', FRONT, REAR):
+        assert h.wait_for(lambda: math.isnan(h.received[topic][-1].pose.pose.position.x), 5.0)
+
+
 def test_a_missing_scan_topic_is_named_by_its_topic(tmp_path):
     """scan.topics [scan, scan_rear], only /scan published: /scan_rear is said missing, with
     the remapping of its own name (the launch file has no argument for it), and not the
