@@ -202,6 +202,8 @@ def test_the_params_files_read_back_as_every_default():
         assert list(values) == [p.name for p in specs], file
         for p in specs:
             default = values[p.name]
+            if isinstance(p.default, tuple):  # a YAML list is a list parameter
+                default = tuple(default)
             assert type(default) is type(p.default), (file, p.name)
             assert default == p.default or math.isinf(default) and math.isinf(p.default), \
                 (file, p.name)

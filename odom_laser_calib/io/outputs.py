@@ -101,11 +101,15 @@ def save_outputs(directory: str | os.PathLike[str], result: CalibrationResult,
     old set stays complete, a partial staging directory is removed)."""
     check_output_directory(directory, config=config)
     save_id = save_id or new_save_id()
+    laser_frame, upside_down = context.laser_frame, context.upside_down
+    if result.joint is not None and result.joint.used[0] != laser_frame:
+        # The first laser was left out: the top level is the first laser in the estimate.
+        laser_frame, upside_down = result.joint.used[0], False
     document = {SAVE_ID_KEY: save_id, **calibration_document(
         result, nominal_wheel_radius_m=context.nominal_wheel_radius_m,
         nominal_wheel_base_m=context.nominal_wheel_base_m, base_frame=context.base_frame,
-        laser_frame=context.laser_frame, samples_rejected=context.samples_rejected,
-        upside_down=context.upside_down)}
+        laser_frame=laser_frame, samples_rejected=context.samples_rejected,
+        upside_down=upside_down)}
     meta: dict[str, Any] = {'nominal': document['nominal'], 'frames': document['frames'],
                             'initial_laser_pose': [float(v) for v in context.initial_laser_pose],
                             'source': context.source}

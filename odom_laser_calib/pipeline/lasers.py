@@ -66,7 +66,7 @@ class LaserSet:
         self.node_config, self.estimator_config = first.node_config, first.estimator_config
         self._lock = threading.Lock()
         self._joint: tuple[tuple[int, ...], WorkerStatus] | None = None
-        #: (lane, frame, other lane) of the first scans whose frame another lane has.
+        #: Lane → the frame of another lane its scans carried (refused).
         self._clash: dict[int, str] = {}
 
     def _still(self, start_ns: int, end_ns: int) -> bool | None:
@@ -120,6 +120,14 @@ class LaserSet:
                     'topics of one laser, or a driver\'s default frame): scan ignored'))
         return self.lanes[k].add_scan_message(msg)
 
+    def _clash_text(self, k: int) -> str:
+        """Why lane ``k`` has no laser of its own ('' when it has): its scans carry another
+        topic's frame."""
+        frame = self._clash.get(k)
+        if frame is None or self.lanes[k].seen_laser_frame:
+            return ''
+        return f'its scans carry frame {frame!r}, that of another scan topic\'s laser'
+
     def _lane_of(self, topic: str) -> int | None:
         if not self.several:
             return 0
@@ -171,8 +179,8 @@ class LaserSet:
                     queued=sum(s.queued for s in states),
                     last_stamp_ns=max(s.last_stamp_ns for s in states))
         frames = self.lane_frames()
-        outcomes = [LaserOutcome(f, t, s.result, s.plausibility)
-                    for f, t, s in zip(frames, self.topics, states)]
+        outcomes = [LaserOutcome(f, t, s.result, s.plausibility, left_out=self._clash_text(k))
+                    for k, (f, t, s) in enumerate(zip(frames, self.topics, states))]
         joint = combine(outcomes, self.configs['plausibility'])
         result = None if joint is None else joint_result(joint)
         errors = '; '.join(f'laser {f}: {s.error}' for f, s in zip(frames, states) if s.error)

@@ -158,3 +158,21 @@ def meta_settings(meta):
 
     estimator, time_offset, _ = settings_from_meta(meta)
     return estimator, time_offset
+
+
+def test_the_first_laser_left_out_the_files_show_the_next(events, config, tmp_path) -> None:
+    from odom_laser_calib.io.outputs import save_outputs
+    import yaml
+
+    lasers = LaserSet(_configs(), topics=TOPICS)
+    _feed(lasers, events, change=lambda ev: mirrored_scan(ev.scan) if ev.topic == '/scan'
+          else ev.scan)
+    samples = lasers.samples()
+    result = lasers.final_estimate(samples, refine=False)
+    assert result.joint.used == ('laser_rear', 'laser_top')
+    assert 'upside down' in result.joint.outcome('laser').left_out
+    paths = save_outputs(tmp_path, result, samples, lasers.context(source='test'))
+    doc = yaml.safe_load(paths['calibration'].read_text())
+    assert doc['frames']['laser'] == doc['static_transform']['child'] == 'laser_rear'
+    assert doc['laser_x'] == doc['lasers']['laser_rear']['laser_x']
+    assert 'left_out' in doc['lasers']['laser']
