@@ -228,7 +228,7 @@ def _report(yaml_path: Path, truth: dict[str, float], sigma_limit: float,
                 err = (err + math.pi) % (2 * math.pi) - math.pi
             errors.append(err / entry['std'][name])
         z += [abs(e) for e in errors]
-        print(f'laser {frame} ({entry["topic"]}): x {entry["laser_x"] * 1e3:.1f} mm, y '
+        print(f'{frame} ({entry["topic"]}): x {entry["laser_x"] * 1e3:.1f} mm, y '
               f'{entry["laser_y"] * 1e3:.1f} mm, yaw {math.degrees(entry["laser_yaw"]):.2f}°; '
               'err/σ ' + ' '.join(f'{e:+.2f}' for e in errors))
     print(f'\nsamples used {doc["samples_used"]}, rejected {doc["samples_rejected"]}; '
