@@ -168,7 +168,9 @@ def laser_documents(doc: Mapping[str, Any], path: Path) -> dict[str, dict[str, A
                 continue  # left out of the calibration
             index = [names.index(n) for n in PARAM_NAMES[:3]] + \
                 [names.index(f'{frame}.{n}') for n in PARAM_NAMES[3:]]
-            one = {**doc, **{n: entry[n] for n in PARAM_NAMES[3:]}}
+            one = {k: v for k, v in doc.items()
+                   if k not in ('lasers', 'relative_poses', 'joint_covariance')}
+            one.update({n: entry[n] for n in PARAM_NAMES[3:]})
             one['covariance'] = cov[np.ix_(index, index)].tolist()
             one['frames'] = {**doc.get('frames', {}), 'laser': str(frame)}
             one['time_offset'] = entry.get('time_offset', {})
