@@ -26,6 +26,7 @@
     icp.max_iterations: 40  # PL-ICP iterations before giving up [iterations]
     icp.range_noise_std: 0.01  # the laser's range noise (1 sigma): line fits with more residual are bent (corners) [m]
     scan.topics: ['scan']  # the scan topics, one per laser on the robot (each with its own frame_id): the odometry and every laser are calibrated in one estimate
+    scan.upside_down_lasers: [false]  # for each laser after the first (scan.topics), whether it is mounted upside down (false where not given); the first laser's is scan.upside_down
     scan.deskew: true  # motion-compensate scans with odometry over the sweep
     scan.upside_down: false  # the laser is mounted upside down (roll pi, beams sweep clockwise seen from above): scans are mirrored, the outputs add roll pi
     scan.min_range: 0.0  # readings below max(range_min, this) are dropped [m]

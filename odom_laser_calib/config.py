@@ -131,6 +131,11 @@ class ScanConfig:
     topics: tuple[str, ...] = param(
         ('scan',), 'scan.topics', 'the scan topics, one per laser on the robot (each with its '
         'own frame_id): the odometry and every laser are calibrated in one estimate')
+    #: ROS has no empty typed list: [false] is "none".
+    upside_down_lasers: tuple[bool, ...] = param(
+        (False,), 'scan.upside_down_lasers', 'for each laser after the first (scan.topics), '
+        'whether it is mounted upside down (false where not given); the first laser\'s is '
+        'scan.upside_down')
     deskew: bool = param(True, 'scan.deskew',
                          'motion-compensate scans with odometry over the sweep')
     #: The scans are mirrored where they enter the pipeline (beam angles negated) and the

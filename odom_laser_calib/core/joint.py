@@ -49,6 +49,9 @@ class LaserOutcome:
     left_out: str = ''
     #: χ² of its wheels against the other lasers' joint wheels (3 dof; None: not compared).
     disagreement_chi2: float | None = None
+    #: Its scans were mirrored (mounted upside down): its pose is the upright frame's, its
+    #: transform adds roll π.
+    upside_down: bool = False
 
 
 @dataclass(frozen=True)

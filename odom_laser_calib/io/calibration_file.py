@@ -69,7 +69,8 @@ def lasers_document(joint: Any, *, base_frame: str,
             entry.update({'laser_x': x, 'laser_y': y, 'laser_yaw': yaw,
                           'std': dict(zip(('laser_x', 'laser_y', 'laser_yaw'), std))})
             entry['static_transform'] = static_transform(
-                base_frame, o.frame, x, y, yaw, upside_down=o.frame == upside_down_frame)
+                base_frame, o.frame, x, y, yaw,
+                upside_down=o.upside_down or o.frame == upside_down_frame)
         if o.result is not None and o.result.time_offset is not None:
             t = o.result.time_offset
             entry['time_offset'] = {'value': float(t.value_s), 'std': float(t.std_s),

@@ -19,6 +19,7 @@ from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.joint import LaserOutcome, calibrate_lasers, combine, joint_result
 from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample
+from odom_laser_calib.errors import ImplausibleResultError
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import CalibrationContext, Calibrator
 from odom_laser_calib.pipeline.cross_check import StillPairs, cross_check
@@ -31,13 +32,15 @@ _ODOMETRY_COUNTS = ('odom', 'joint_states')
 
 def lane_configs(configs: dict[str, Any], k: int) -> dict[str, Any]:
     """The configs of laser ``k`` (0: the first, as configured): the others take any frame,
-    are upright, and start from their ``initial.laser_poses`` guess (0 where not given)."""
+    are upside down as ``scan.upside_down_lasers`` says, and start from their
+    ``initial.laser_poses`` guess (0 where not given)."""
     if k == 0:
         return configs
-    guess = configs['initial']
+    guess, scan = configs['initial'], configs['scan']
     pose = (list(guess.laser_poses[3 * (k - 1):3 * k]) + [0.0, 0.0, 0.0])[:3]
+    flipped = k - 1 < len(scan.upside_down_lasers) and scan.upside_down_lasers[k - 1]
     return {**configs, 'node': dataclasses.replace(configs['node'], laser_frame=''),
-            'scan': dataclasses.replace(configs['scan'], upside_down=False),
+            'scan': dataclasses.replace(scan, upside_down=flipped),
             'initial': dataclasses.replace(guess, laser_x_m=pose[0], laser_y_m=pose[1],
                                            laser_yaw_rad=pose[2])}
 
@@ -179,7 +182,9 @@ class LaserSet:
                     queued=sum(s.queued for s in states),
                     last_stamp_ns=max(s.last_stamp_ns for s in states))
         frames = self.lane_frames()
-        outcomes = [LaserOutcome(f, t, s.result, s.plausibility, left_out=self._clash_text(k))
+        outcomes = [LaserOutcome(f, t, s.result, s.plausibility, left_out=self._clash_text(k)
+                                 or ('' if s.result is not None else s.error),
+                                 upside_down=self.lanes[k].configs['scan'].upside_down)
                     for k, (f, t, s) in enumerate(zip(frames, self.topics, states))]
         joint = combine(outcomes, self.configs['plausibility'])
         result = None if joint is None else joint_result(joint)
@@ -268,13 +273,24 @@ class LaserSet:
             return self.lanes[0].final_estimate(samples, refine=refine)
         frames = self.lane_frames()
         groups = [(f, t, [s for s in samples if s.laser == f]) for f, t in zip(frames, self.topics)]
-        result = calibrate_lasers(
-            groups, lambda k, mine: self.lanes[k].final_estimate(mine, refine=refine),
-            self.plausibility, self.configs['plausibility'])
+        def solve(k: int, mine: list[MotionSample]) -> CalibrationResult:
+            try:
+                return self.lanes[k].final_estimate(mine, refine=refine)
+            except ImplausibleResultError as exc:
+                if k == 0 or 'upside down' not in str(exc):
+                    raise
+                raise ImplausibleResultError(
+                    f'{exc} For the laser on {self.topics[k]} that is '
+                    f'scan.upside_down_lasers[{k - 1}]: true.') from exc
+
+        result = calibrate_lasers(groups, solve, self.plausibility,
+                                  self.configs['plausibility'])
         if result.joint is None:
             return result
         checks = cross_check(self.still_pairs, frames, result.joint, icp=self.configs['icp'],
                              scan=self.configs['scan'], config=self.configs['cross_check'])
-        return dataclasses.replace(result, joint=dataclasses.replace(result.joint,
-                                                                     cross_checks=checks))
+        lasers = tuple(dataclasses.replace(o, upside_down=lane.configs['scan'].upside_down)
+                       for o, lane in zip(result.joint.lasers, self.lanes))
+        return dataclasses.replace(result, joint=dataclasses.replace(
+            result.joint, cross_checks=checks, lasers=lasers))
 

@@ -122,14 +122,12 @@ class ResultPublisher:
 
     def _lasers(self, result: CalibrationResult) -> list[tuple[str, Estimate, bool]]:
         """(frame, estimate, upside down) of each laser the estimate has, the result's own
-        first: with several, those in the joint estimate (only the first scan topic's laser
-        can be upside down, ``scan.upside_down``)."""
+        first: with several, those in the joint estimate (``scan.upside_down``,
+        ``scan.upside_down_lasers``)."""
         joint = result.joint
         if joint is None:
             return [(self._laser_frame(), result.estimate, self._upside_down)]
-        first_topic = joint.lasers[0].frame
-        return [(f, joint.laser_estimate(f), self._upside_down and f == first_topic)
-                for f in joint.used]
+        return [(f, joint.laser_estimate(f), joint.outcome(f).upside_down) for f in joint.used]
 
     def _frame_pose_pub(self, frame: str) -> Any:
         """``~/laser_pose/<frame>`` (made when first needed; the frame as a topic name)."""

@@ -120,7 +120,9 @@ class LiveSession:
         the wheels, or a plausible ``result`` exists), and whether it is new (to warn)."""
         if result is not None:
             return '', False
-        samples = self.samples_snapshot()[:MOUNTING_CHECK_SAMPLES]
+        first = self._calibrator.lane_frames()[0]  # scan.upside_down is the first laser's
+        samples = [s for s in self.samples_snapshot() if s.laser in ('', first)]
+        samples = samples[:MOUNTING_CHECK_SAMPLES]
         epoch, seen, advice = self._mounting
         if epoch == self.epoch and seen == len(samples):
             return advice, False

@@ -176,3 +176,23 @@ def test_the_first_laser_left_out_the_files_show_the_next(events, config, tmp_pa
     assert doc['frames']['laser'] == doc['static_transform']['child'] == 'laser_rear'
     assert doc['laser_x'] == doc['lasers']['laser_rear']['laser_x']
     assert 'left_out' in doc['lasers']['laser']
+
+
+def test_a_rear_laser_said_upside_down_calibrates_and_its_transform_rolls(events, config,
+                                                                          tmp_path) -> None:
+    from odom_laser_calib.io.outputs import save_outputs
+    import yaml
+
+    lasers = LaserSet(build_configs({'scan.topics': list(TOPICS), **GUESSES,
+                                     'scan.upside_down_lasers': [True]}), topics=TOPICS)
+    _feed(lasers, events, change=lambda ev: mirrored_scan(ev.scan) if ev.topic == '/scan_rear'
+          else ev.scan)
+    samples = lasers.samples()
+    result = lasers.final_estimate(samples, refine=False)
+    assert result.joint.used == ('laser', 'laser_rear', 'laser_top')
+    z = _z(result.joint, config.laser_truths())
+    assert all(abs(v) < MAX_Z for v in z.values()), z
+    doc = yaml.safe_load(save_outputs(tmp_path, result, samples, lasers.context(
+        source='test'))['calibration'].read_text())
+    assert doc['lasers']['laser_rear']['static_transform']['roll'] == pytest.approx(math.pi)
+    assert doc['lasers']['laser_top']['static_transform']['roll'] == 0.0
