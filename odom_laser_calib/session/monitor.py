@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import threading
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -24,10 +25,17 @@ from odom_laser_calib.core.drift import DriftMonitor, DriftState, Reference
 from odom_laser_calib.core.systematic import MatchingFloor
 from odom_laser_calib.core.samples import MotionSample
 from odom_laser_calib.errors import CalibrationError
-from odom_laser_calib.io.reference_file import made_from_save_id, write_accepted
+from odom_laser_calib.io.reference_file import (
+    ReferenceFileError,
+    laser_documents,
+    made_from_save_id,
+    reference_from_document,
+    write_accepted,
+)
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
 from odom_laser_calib.pipeline.live_estimate import FixedPrediction
+from odom_laser_calib.pipeline.worker import WorkerStatus
 from odom_laser_calib.session.jobs import JobThread
 from odom_laser_calib.session.monitor_status import (
     does_not_fit,
@@ -236,3 +244,138 @@ class MonitorSession:
         with self._drift_lock:
             self._drift = DriftMonitor(self._reference, self.config, self._floor)
 
+
+
+def same_topic(a: str, b: str) -> bool:
+    """Whether two topic names are one: equal without a leading '/', or one is the other
+    under a namespace ('/robot1/scan' and 'scan'), as the pipeline's lanes match them."""
+    a, b = a.lstrip('/'), b.lstrip('/')
+    return a == b or a.endswith('/' + b) or b.endswith('/' + a)
+
+
+@dataclass(frozen=True)
+class LaserReference:
+    """One laser of a several-laser reference, as its monitor runs it: its ``frame`` and
+    scan ``topic`` (as configured), ``configs`` (any frame_id on its topic, upside down as
+    its ``static_transform`` says), its :class:`Reference` and one-laser ``document``."""
+
+    frame: str
+    topic: str
+    configs: dict[str, Any]
+    reference: Reference
+    document: dict[str, Any]
+
+
+def laser_references(configs: dict[str, Any], reference_doc: Mapping[str, Any], path: Path,
+                     topics: Sequence[str]) -> list[LaserReference]:
+    """Each of several scan ``topics`` with its laser in the reference at ``path`` (matched
+    by :func:`same_topic`). Raises ReferenceFileError naming the topics when the reference
+    is of one laser, or has no laser on one of them."""
+    documents = laser_documents(reference_doc, path)
+    if not documents:
+        raise ReferenceFileError(
+            f'scan topics {", ".join(topics)} are {len(topics)} lasers, but {path} calibrates '
+            'one: give one scan topic, or calibrate every laser in one drive (calibration_node '
+            'or odom-laser-calib bag with these scan topics) and monitor against that')
+    known = ', '.join(f"{d['frames']['laser']} on {t}" for t, d in documents.items())
+    out = []
+    for topic in topics:
+        found = [d for t, d in documents.items() if t.lstrip('/') == topic.lstrip('/')] or             [d for t, d in documents.items() if same_topic(t, topic)]
+        if len(found) != 1:
+            raise ReferenceFileError(
+                f'{path} has {"no" if not found else "more than one"} calibrated laser on '
+                f'{topic} (scan topics {", ".join(topics)}; its lasers: {known})')
+        doc = found[0]
+        upside_down = float(doc.get('static_transform', {}).get('roll', 0.0)) != 0.0
+        laser_configs = {**configs, 'node': dataclasses.replace(configs['node'], laser_frame=''),
+                         'scan': dataclasses.replace(configs['scan'], upside_down=upside_down)}
+        out.append(LaserReference(str(doc['frames']['laser']), topic, laser_configs,
+                                  reference_from_document(doc, path), doc))
+    return out
+
+
+class MonitorPipelines:
+    """The pipelines of a :class:`MonitorSet` read as one, through the narrow interface the
+    node's inputs and tools read: the first's odometry counts with every laser's scans, the
+    queues and samples summed."""
+
+    def __init__(self, pipelines: Sequence[Calibrator]) -> None:
+        self._pipelines = list(pipelines)
+        self.configs = self._pipelines[0].configs
+
+    def received_counts(self) -> dict[str, int]:
+        out = Counter(self._pipelines[0].received_counts())
+        for pipeline in self._pipelines[1:]:
+            out['scan'] += pipeline.received_counts().get('scan', 0)
+        return dict(out)
+
+    def status(self) -> WorkerStatus:
+        """The first's status with every pipeline's samples and queued scans."""
+        states = [p.status() for p in self._pipelines]
+        return dataclasses.replace(states[0], n_samples=sum(s.n_samples for s in states),
+                                   queued=sum(s.queued for s in states))
+
+    def wait_idle(self, timeout_s: float) -> bool:
+        return all([p.wait_idle(timeout_s) for p in self._pipelines])
+
+
+class MonitorSet:
+    """One :class:`MonitorSession` per scan topic (``topics``, several, in order), each
+    against its laser in ``reference_doc`` (the several-laser calibration.yaml at ``path``;
+    see :func:`laser_references`: ValueError naming the topics when they do not fit it).
+    :attr:`sessions` maps each laser's frame to its session; each odometry message goes to
+    every session, each scan to its topic's. ``~/accept`` has no counterpart: one laser's
+    accepted set would move the wheels the other lasers share."""
+
+    def __init__(self, configs: dict[str, Any], monitor: MonitorConfig,
+                 reference_doc: Mapping[str, Any], path: Path, *, topics: Sequence[str],
+                 threaded: bool, log: Logger = no_log) -> None:
+        try:
+            lasers = laser_references(configs, reference_doc, path, topics)
+        except ReferenceFileError as exc:
+            raise ValueError(str(exc)) from exc
+        self.topics = tuple(topics)
+        self.lasers = lasers
+        self.sessions: dict[str, MonitorSession] = {}
+        for laser in lasers:
+            self.sessions[laser.frame] = MonitorSession(
+                laser.configs, monitor, laser.reference, laser.document, threaded=threaded,
+                log=lambda level, text, frame=laser.frame: log(level, f'laser {frame}: {text}'))
+        self._by_topic = dict(zip(self.topics, self.sessions.values()))
+        first = lasers[0]
+        self.reference = first.reference  # the first laser's: where accepted sets would go
+        self.pipeline = MonitorPipelines([s.pipeline for s in self.sessions.values()])
+
+    def stop(self) -> None:
+        for session in self.sessions.values():
+            session.stop()
+
+    def output_directory(self) -> Path:
+        return next(iter(self.sessions.values())).output_directory()
+
+    # -- inputs (any thread) ----------------------------------------------------------------
+    def add_odometry_message(self, msg: Any) -> tuple[str, tuple | None]:
+        """To every session: the first's answer."""
+        answers = [s.add_odometry_message(msg) for s in self.sessions.values()]
+        return answers[0]
+
+    def add_joint_state_message(self, msg: Any) -> str:
+        return [s.add_joint_state_message(msg) for s in self.sessions.values()][0]
+
+    def add_scan_message(self, msg: Any, topic: str) -> str:
+        """A scan of ``topic`` (one of :attr:`topics`, or it under a namespace)."""
+        session = self._by_topic.get(topic) or next(
+            (s for t, s in self._by_topic.items() if same_topic(t, topic)), None)
+        if session is None:
+            return f'scan from {topic!r}, which is none of the scan topics {list(self.topics)}'
+        return session.add_scan_message(msg)
+
+    # -- queries and commands ---------------------------------------------------------------
+    def states(self) -> dict[str, DriftState | None]:
+        """Each laser's drift state, by frame."""
+        return {frame: s.state() for frame, s in self.sessions.items()}
+
+    def reset(self) -> None:
+        """Every laser's test starts afresh."""
+        for session in self.sessions.values():
+            session.reset()
