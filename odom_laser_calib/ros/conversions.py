@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -61,14 +62,16 @@ def laser_pose_message(estimate: Estimate | None, *, frame_id: str, stamp_ns: in
 LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
 
 
-def diagnostics_message(*, name: str, stamp: Time, report: CalibrationStatus,
-                        hardware_id: str) -> DiagnosticArray:
-    """One DiagnosticStatus named ``name``: the report's level, summary, state and values."""
+def diagnostics_message(*, stamp: Time, hardware_id: str,
+                        reports: Sequence[tuple[str, CalibrationStatus]]) -> DiagnosticArray:
+    """One DiagnosticStatus per (name, report) of ``reports``: the report's level, summary,
+    state and values."""
     msg = DiagnosticArray()
     msg.header.stamp = stamp
-    status = DiagnosticStatus(level=LEVELS[report.level], name=name, message=report.summary,
-                              hardware_id=hardware_id)
-    status.values = [KeyValue(key='state', value=report.state)] + \
-        [KeyValue(key=k, value=v) for k, v in report.values]
-    msg.status = [status]
+    for name, report in reports:
+        status = DiagnosticStatus(level=LEVELS[report.level], name=name,
+                                  message=report.summary, hardware_id=hardware_id)
+        status.values = [KeyValue(key='state', value=report.state)] + \
+            [KeyValue(key=k, value=v) for k, v in report.values]
+        msg.status.append(status)
     return msg

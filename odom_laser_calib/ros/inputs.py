@@ -152,6 +152,9 @@ class NodeInputs:
         self._started_s = time.monotonic()
         self._last_arrival_s: dict[str, float] = {}
         self._warned_at: dict[str, float] = {}
+        #: The last :meth:`watch`'s problem of each input that has one, by stream
+        #: ('odometry', 'scan' or 'scan.<topic>').
+        self.problems: dict[str, str] = {}
 
     @property
     def scan_subscription(self) -> Any:
@@ -213,7 +216,7 @@ class NodeInputs:
         warns (throttled) about each missing one."""
         received = self._session.pipeline.received_counts()
         now = time.monotonic()
-        descriptions, problems = {}, []
+        descriptions, problems, by_stream = {}, [], {}
         for stream, kind, subscription, count, name in self._streams(received):
             silent = now - self._last_arrival_s.get(stream, self._started_s)
             reliability = self.reliability if stream == 'odometry' else BEST_EFFORT
@@ -232,7 +235,9 @@ class NodeInputs:
             problem = '' if frozen else stream_problem(facts, timeout_s=self._timeout_s)
             if problem:
                 problems.append(problem)
+                by_stream[stream] = problem
                 self.warn_throttled(f'input.{stream}', problem, throttle_s)
+        self.problems = by_stream
         return descriptions, problems
 
     def _streams(self, received: dict[str, int]) -> list[tuple[str, str, Any, int, str]]:

@@ -140,8 +140,8 @@ class CalibrationNode(Node):
                                 mounting=mounting, output_directory=self.output_directory())
         fqn = self.get_fully_qualified_name()
         self._diagnostics_pub.publish(diagnostics_message(
-            name=f'{fqn}: calibration', hardware_id=fqn, stamp=self.get_clock().now().to_msg(),
-            report=report))
+            hardware_id=fqn, stamp=self.get_clock().now().to_msg(),
+            reports=[(f'{fqn}: calibration', report)]))
 
     def _targets(self) -> ConvergenceConfig:
         values = {p.name: self.get_parameter(p.name).value for p in PARAMETERS
