@@ -280,7 +280,8 @@ def laser_references(configs: dict[str, Any], reference_doc: Mapping[str, Any], 
     known = ', '.join(f"{d['frames']['laser']} on {t}" for t, d in documents.items())
     out = []
     for topic in topics:
-        found = [d for t, d in documents.items() if t.lstrip('/') == topic.lstrip('/')] or             [d for t, d in documents.items() if same_topic(t, topic)]
+        found = [d for t, d in documents.items() if t.lstrip('/') == topic.lstrip('/')] or \
+            [d for t, d in documents.items() if same_topic(t, topic)]
         if len(found) != 1:
             raise ReferenceFileError(
                 f'{path} has {"no" if not found else "more than one"} calibrated laser on '
