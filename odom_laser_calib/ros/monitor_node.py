@@ -9,10 +9,17 @@ clock) publishes ``/diagnostics`` and, with each new drift state, ``~/drift``
 writes the monitor's estimate as a new calibration set (the old one stays), in the session's
 thread and answered when done (:mod:`odom_laser_calib.ros.deferred`), and ``~/reset`` starts
 the test afresh. A few seconds after start-up it warns when other nodes have its name.
+
+With several ``scan.topics`` and a reference of several lasers, a
+:class:`~odom_laser_calib.session.monitor.MonitorSet` watches each laser against its entry:
+a DiagnosticStatus per laser (``<node>: drift monitor <frame>``), ``~/drift/<frame>`` per
+laser (``~/drift`` stays the first's), ``~/reset`` resets every laser's test, and
+``~/accept`` is refused (one drive with calibration_node calibrates every laser).
 """
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import Any, Iterable
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -39,9 +46,10 @@ from odom_laser_calib.ros.inputs import LOG_THROTTLE_S, NodeInputs, log_to
 from odom_laser_calib.ros.monitor_results import DRIFT_QOS, AlarmLog, drift_array
 from odom_laser_calib.ros.node import PUBLISH_PERIOD_S
 from odom_laser_calib.ros.node_parameters import RESULT_NAMES, NodeParameters, shown
+from odom_laser_calib.ros.results import topic_token
 from odom_laser_calib.ros.usage import monitor_usage
 from odom_laser_calib.ros.util import run_node
-from odom_laser_calib.session.monitor import AcceptResult, MonitorSession
+from odom_laser_calib.session.monitor import AcceptResult, MonitorSession, MonitorSet
 
 #: The monitor node's parameters: the inputs' (as the calibration node has them) and its own.
 MONITOR_SPECS = MONITOR_INPUT_PARAMETERS + MONITOR_PARAMETERS
@@ -54,6 +62,10 @@ WHAT_TO_GIVE = ("give the calibration.yaml (or its directory) that calibration_n
                 'reference:=PATH with the launch file\'s mode:=monitor')
 #: The ignored names the start-up message shows at most.
 SHOWN_IGNORED = 3
+#: ~/accept's answer with several lasers.
+ACCEPT_SEVERAL = ('~/accept writes one laser\'s calibration set; with several lasers the '
+                  'wheels they share would move for one of them only: recalibrate with '
+                  'calibration_node instead (one drive calibrates every laser)')
 #: The graph is looked up for another node of the same name this long after start-up (once
 #: discovery has seen it) [s].
 DUPLICATE_CHECK_S = 3.0
@@ -92,23 +104,37 @@ class MonitorNode(Node):
         configs, monitor = build_monitor_configs(self._params.values)
         reference, document = load_reference(monitor.reference)
         self._odom_cfg = configs['odometry']
-        self._session = MonitorSession(configs, monitor, reference, document, threaded=True,
-                                       log=self._log)
-        try:
-            self._check_accept_directory(bool(monitor.output_directory))
-        except ValueError:
-            self._session.stop()
-            raise
-        self._published: DriftState | None = None
-        self._alarms = AlarmLog()
+        topics = configs['scan'].topics
+        self._session: MonitorSession | MonitorSet
+        if len(topics) == 1:
+            self._session = MonitorSession(configs, monitor, reference, document,
+                                           threaded=True, log=self._log)
+            #: Each laser's session by the frame its outputs are named with ('': one laser).
+            self._monitors: dict[str, MonitorSession] = {'': self._session}
+            try:
+                self._check_accept_directory(bool(monitor.output_directory))
+            except ValueError:
+                self._session.stop()
+                raise
+        else:
+            self._session = MonitorSet(configs, monitor, document, Path(reference.source),
+                                       topics=topics, threaded=True, log=self._log)
+            self._monitors = dict(self._session.sessions)
+        self._topics = dict(zip(self._monitors, topics))
+        self._published: dict[str, DriftState | None] = dict.fromkeys(self._monitors)
+        self._alarms = {frame: AlarmLog() for frame in self._monitors}
 
         services = MutuallyExclusiveCallbackGroup()
         self._inputs = NodeInputs(
             self, self._session, source=self._odom_cfg.source,
             mode=self._odom_cfg.reliability, timeout_s=configs['input'].timeout_s,
-            scan_topics=configs['scan'].topics[:1])
+            scan_topics=topics)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._drift_pub = self.create_publisher(Float64MultiArray, '~/drift', DRIFT_QOS)
+        #: ``~/drift/<frame>`` of each laser, with several.
+        self._frame_drift_pubs = {frame: self.create_publisher(
+            Float64MultiArray, f'~/drift/{topic_token(frame)}', DRIFT_QOS)
+            for frame in self._monitors if frame}
         create_deferred_service(self, Trigger, '~/accept', self._on_accept,
                                 callback_group=services)
         self.create_service(Trigger, '~/reset', self._on_reset, callback_group=services)
@@ -128,20 +154,19 @@ class MonitorNode(Node):
             self.get_logger().info(
                 f'ignored {len(ignored)} parameters the calibration node uses and the monitor '
                 f'does not ({", ".join(ignored[:SHOWN_IGNORED])}{more})')
-        topics = configs['scan'].topics
-        if len(topics) > 1:
-            self.get_logger().warning(
-                f'the monitor watches one laser: scans on {self._scan_sub.topic_name} (the '
-                f'first of scan.topics); {", ".join(topics[1:])} not read')
         made = reference.made or 'at an unknown time'
+        scans = ', '.join(f'{sub.topic_name} (laser {frame})' if frame else sub.topic_name
+                          for frame, sub in zip(self._monitors, self._inputs.scan_subscriptions))
+        accepts = f'~/accept writes into {self._session.output_directory()}' \
+            if isinstance(self._session, MonitorSession) else '~/accept is refused'
         self.get_logger().info(
             f'monitoring against {reference.source} (made {made}) from {self._odom_cfg.source} '
-            f'on {self._odom_sub.topic_name} and scans on {self._scan_sub.topic_name}; '
-            f'~/accept writes into {self._session.output_directory()}')
+            f'on {self._odom_sub.topic_name} and scans on {scans}; {accepts}')
 
     @property
-    def session(self) -> MonitorSession:
-        """The monitor this node adapts (for tests and tools)."""
+    def session(self) -> MonitorSession | MonitorSet:
+        """The monitor this node adapts (for tests and tools): a MonitorSet with several
+        lasers."""
         return self._session
 
     _odom_sub = property(lambda self: self._inputs.odometry_subscription)
@@ -181,24 +206,48 @@ class MonitorNode(Node):
 
     # -- outputs ---------------------------------------------------------------------------
     def _on_timer(self) -> None:
-        state = self._session.state()  # before the report: the report is of it or newer
+        # The states before the reports: each report is of its state or newer.
+        states = {frame: s.state() for frame, s in self._monitors.items()}
         inputs, problems = self._inputs.watch(frozen=False, throttle_s=LOG_THROTTLE_S)
-        report = self._session.report(inputs=inputs, problems=problems)
         fqn = self.get_fully_qualified_name()
+        reports = {frame: session.report(**self._laser_inputs(frame, inputs, problems))
+                   for frame, session in self._monitors.items()}
         self._diagnostics_pub.publish(diagnostics_message(
-            name=f'{fqn}: drift monitor', hardware_id=fqn,
-            stamp=self.get_clock().now().to_msg(), report=report))
-        if state is not self._published:
-            self._published = state
-            self._drift_pub.publish(drift_array(state))
-        if self._alarms.new(state):
-            self.get_logger().warning(report.summary)
+            hardware_id=fqn, stamp=self.get_clock().now().to_msg(),
+            reports=[(f'{fqn}: drift monitor {frame}'.rstrip(), report)
+                     for frame, report in reports.items()]))
+        first = next(iter(self._monitors))
+        for frame, state in states.items():
+            if state is not self._published[frame]:
+                self._published[frame] = state
+                msg = drift_array(state)
+                if frame == first:
+                    self._drift_pub.publish(msg)
+                if frame:
+                    self._frame_drift_pubs[frame].publish(msg)
+            if self._alarms[frame].new(state):
+                said = reports[frame].summary
+                self.get_logger().warning(f'laser {frame}: {said}' if frame else said)
+
+    def _laser_inputs(self, frame: str, inputs: dict[str, str],
+                      problems: list[str]) -> dict[str, Any]:
+        """A laser's report's inputs: all with one laser; with several, the odometry's and
+        its own scan topic's."""
+        if not frame:
+            return {'inputs': inputs, 'problems': problems}
+        mine = ('odometry', f'scan.{self._topics[frame]}')
+        return {'inputs': {k: v for k, v in inputs.items() if k in mine},
+                'problems': [p for k, p in self._inputs.problems.items() if k in mine]}
 
     # -- services --------------------------------------------------------------------------
-    def _on_accept(self, request: Trigger.Request, response: Trigger.Response) -> Deferred:
+    def _on_accept(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Deferred | Trigger.Response:
         """Write the reference moved by the drift as a new set, in the session's thread (not
         the executor's); answered when done (see :meth:`MonitorSession.accept`)."""
         del request
+        if isinstance(self._session, MonitorSet):
+            response.success, response.message = False, ACCEPT_SEVERAL
+            return response
         answer = Deferred()
 
         def done(result: AcceptResult) -> None:
@@ -212,7 +261,8 @@ class MonitorNode(Node):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
-        """Start the test afresh (blocks, CUSUMs, alarms) against the current reference."""
+        """Start the test afresh (blocks, CUSUMs, alarms) against the current reference
+        (every laser's)."""
         del request
         self._session.reset()
         response.success = True
