@@ -195,15 +195,10 @@ def _write_picture(path: str, run: Any) -> Path:
 
 def run_monitor(args: argparse.Namespace) -> int:
     """Each ``--scan-topic`` against its laser in the reference (several: the reference's
-    ``lasers:``, matched by topic); the exit status is the worst laser's."""
-    import dataclasses
-
-    from odom_laser_calib.io.reference_file import (
-        ReferenceFileError,
-        laser_documents,
-        read_reference,
-        reference_from_document,
-    )
+    ``lasers:``, matched by topic: :func:`~odom_laser_calib.session.monitor.laser_references`);
+    the exit status is the worst laser's."""
+    from odom_laser_calib.io.reference_file import ReferenceFileError, read_reference
+    from odom_laser_calib.session.monitor import laser_references
 
     configs, monitor = _configs(args)
     reference_path = args.reference or monitor.reference
@@ -216,23 +211,13 @@ def run_monitor(args: argparse.Namespace) -> int:
     if len(scan_topics) == 1:
         return _monitor_one(args, configs, monitor, reference, reference_doc, scan_topics[0],
                             args.picture)
-    path = Path(reference.source)
-    by_topic = {t.lstrip('/'): d for t, d in laser_documents(reference_doc, path).items()}
     statuses = []
-    for topic in scan_topics:
-        doc = by_topic.get(topic.lstrip('/'))
-        if doc is None:
-            raise ReferenceFileError(f'{path} has no calibrated laser on {topic} (its lasers: '
-                                     f'{", ".join(by_topic) or "none: a one-laser file"})')
-        frame = doc['frames']['laser']
-        print(f'== laser {frame} ({topic}) ==')
-        upside_down = float(doc.get('static_transform', {}).get('roll', 0.0)) != 0.0
-        laser_configs = {**configs, 'node': dataclasses.replace(configs['node'], laser_frame=''),
-                         'scan': dataclasses.replace(configs['scan'], upside_down=upside_down)}
+    for laser in laser_references(configs, reference_doc, Path(reference.source), scan_topics):
+        print(f'== laser {laser.frame} ({laser.topic}) ==')
         picture = None if not args.picture else \
-            str(Path(args.picture).with_stem(f'{Path(args.picture).stem}_{frame}'))
-        statuses.append(_monitor_one(args, laser_configs, monitor,
-                                     reference_from_document(doc, path), doc, topic, picture))
+            str(Path(args.picture).with_stem(f'{Path(args.picture).stem}_{laser.frame}'))
+        statuses.append(_monitor_one(args, laser.configs, monitor, laser.reference,
+                                     laser.document, laser.topic, picture))
         print()
     return EXIT_DRIFT if EXIT_DRIFT in statuses else max(statuses)
 
