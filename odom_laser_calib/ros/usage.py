@@ -79,10 +79,11 @@ def monitor_usage() -> str:
         'reference:=/path/calibration.yaml',
         '',
         'subscribes: odom (nav_msgs/Odometry) or joint_states (sensor_msgs/JointState), '
-        'scan (sensor_msgs/LaserScan)',
-        'publishes:  ~/drift (std_msgs/Float64MultiArray), /diagnostics',
+        'scan (sensor_msgs/LaserScan; each of scan.topics)',
+        'publishes:  ~/drift (std_msgs/Float64MultiArray), /diagnostics; with several lasers '
+        'also ~/drift/<frame> and a status per laser',
         'services:   ~/accept (std_srvs/Trigger): write the monitor\'s estimate as a new '
-        'calibration set; ~/reset (std_srvs/Trigger)',
+        'calibration set (one laser only); ~/reset (std_srvs/Trigger)',
         f'(~ is the node name, /{MONITOR_NODE_NAME} unless renamed)',
         '',
         'parameters (name, default, unit: description):',
