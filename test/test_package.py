@@ -220,3 +220,12 @@ def test_launch_file_and_entry_points_are_installed():
         assert entry in setup
     assert "glob('launch/*.launch.py')" in setup
     compile((ROOT / 'launch' / 'calibration.launch.py').read_text(), 'launch', 'exec')
+
+
+def test_test_files_have_unique_names():
+    """pytest imports test files by their base name (no packages under test/): a second
+    test_x.py in another folder is an error at collection."""
+    from collections import Counter
+
+    names = Counter(p.name for p in (ROOT / 'test').rglob('test_*.py'))
+    assert not [n for n, k in names.items() if k > 1]
