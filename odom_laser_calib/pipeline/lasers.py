@@ -45,6 +45,13 @@ def lane_configs(configs: dict[str, Any], k: int) -> dict[str, Any]:
                                            laser_yaw_rad=pose[2])}
 
 
+def same_topic(a: str, b: str) -> bool:
+    """Whether two topic names are one: equal without a leading '/', or one is the other
+    under a namespace ('/robot1/scan' and 'scan')."""
+    a, b = a.lstrip('/'), b.lstrip('/')
+    return a == b or a.endswith('/' + b) or b.endswith('/' + a)
+
+
 class LaserSet:
     """The pipeline of ``topics`` (one lane each, in order; the first is the primary laser,
     whose frame and pose the one-laser outputs show). ``configs`` as for
@@ -132,11 +139,13 @@ class LaserSet:
         return f'its scans carry frame {frame!r}, that of another scan topic\'s laser'
 
     def _lane_of(self, topic: str) -> int | None:
+        """The lane of ``topic``: the one named so, else one :func:`same_topic` says."""
         if not self.several:
             return 0
-        name = topic.lstrip('/')
+        if topic in self.topics:
+            return self.topics.index(topic)
         for k, t in enumerate(self.topics):
-            if t.lstrip('/') == name or name.endswith('/' + t.lstrip('/')):
+            if same_topic(topic, t):
                 return k
         return None
 

@@ -34,6 +34,7 @@ from odom_laser_calib.io.reference_file import (
 )
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
+from odom_laser_calib.pipeline.lasers import same_topic
 from odom_laser_calib.pipeline.live_estimate import FixedPrediction
 from odom_laser_calib.pipeline.worker import WorkerStatus
 from odom_laser_calib.session.jobs import JobThread
@@ -244,13 +245,6 @@ class MonitorSession:
         with self._drift_lock:
             self._drift = DriftMonitor(self._reference, self.config, self._floor)
 
-
-
-def same_topic(a: str, b: str) -> bool:
-    """Whether two topic names are one: equal without a leading '/', or one is the other
-    under a namespace ('/robot1/scan' and 'scan'), as the pipeline's lanes match them."""
-    a, b = a.lstrip('/'), b.lstrip('/')
-    return a == b or a.endswith('/' + b) or b.endswith('/' + a)
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,8 @@ from odom_laser_calib.io.bag import InputBag
 from odom_laser_calib.io.reference_file import read_reference
 from odom_laser_calib.parameters import build_configs, build_monitor_configs
 from odom_laser_calib.session.bag import calibrate_bag, save_bag_outputs
-from odom_laser_calib.session.monitor import MonitorSet, same_topic
+from odom_laser_calib.pipeline.lasers import same_topic
+from odom_laser_calib.session.monitor import MonitorSet
 from odom_laser_calib.session.status import OK
 from odom_laser_calib.sim import SimConfig, iter_events
 from odom_laser_calib.sim.bag import write_sim_bag
