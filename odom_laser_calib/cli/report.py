@@ -10,13 +10,17 @@ by the node), or from the options, which take precedence.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 from pathlib import Path
 from typing import Any
 
 from odom_laser_calib.cli.args import add_outlier_options, positive_float
 from odom_laser_calib.cli.inputs import load_samples, load_truth, note, solve_settings
-from odom_laser_calib.core.estimator import calibrate
+from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
+from odom_laser_calib.core.estimator import CalibrationResult, calibrate
+from odom_laser_calib.core.plausibility import assess_plausibility
+from odom_laser_calib.core.samples import MotionSamples
 from odom_laser_calib.errors import CalibrationError
 from odom_laser_calib.io.outputs import PNG_SAVE_ID_KEYWORD, complete_saved_set
 from odom_laser_calib.io.picture import render_report, write_report
@@ -88,6 +92,23 @@ def initial_laser_pose(meta: dict[str, Any], *, source: str) -> tuple[float, flo
     return 0.0, 0.0, 0.0
 
 
+def pictured(samples: MotionSamples, meta: dict[str, Any], config: EstimatorConfig,
+             time_offset: TimeOffsetConfig, *, nominal_wheel_radius_m: float | None,
+             nominal_wheel_base_m: float | None) -> tuple[MotionSamples, CalibrationResult]:
+    """The samples the picture shows and their result (a drive that is over): all of them;
+    with several lasers, solved as ``solve`` does, the first laser's."""
+    if len(samples.by_laser()) == 1:
+        return samples, calibrate(samples, config).recorded()
+    from odom_laser_calib.cli.main import solve_samples
+
+    lasers = meta.get('lasers') if isinstance(meta.get('lasers'), dict) else None
+    gate = functools.partial(assess_plausibility, nominal_wheel_radius_m=nominal_wheel_radius_m,
+                             nominal_wheel_base_m=nominal_wheel_base_m)
+    result = solve_samples(samples, config, time_offset, gate, lasers).recorded()
+    first = result.joint.used[0] if result.joint is not None else samples.by_laser()[0][0]
+    return dict(samples.by_laser())[first], result
+
+
 def run(args: argparse.Namespace) -> int:
     """Calibrate ``args.samples`` and write the picture; prints its path. Returns 0."""
     for text in complete_saved_set(args.samples):  # a save interrupted, files mixed
@@ -96,8 +117,9 @@ def run(args: argparse.Namespace) -> int:
     samples, meta = sample_file.samples, sample_file.meta
     radius, base = nominal_values(meta, wheel_radius_m=args.nominal_wheel_radius,
                                   wheel_base_m=args.nominal_wheel_base, source=args.samples)
-    config, _ = solve_settings(sample_file, args)
-    result = calibrate(samples, config).recorded()  # a drive that is over
+    config, time_offset = solve_settings(sample_file, args)
+    samples, result = pictured(samples, meta, config, time_offset, nominal_wheel_radius_m=radius,
+                               nominal_wheel_base_m=base)
     output = Path(args.output) if args.output else \
         Path(args.samples).parent / DEFAULT_PICTURE
     image = render_report(samples, result, nominal_wheel_radius_m=radius,

@@ -118,3 +118,18 @@ def test_the_order_of_the_lasers_lines_changes_nothing(saved, tmp_path) -> None:
                for path in (out / 'samples.jsonl', moved)]
     assert results[0]['names'] == results[1]['names']
     np.testing.assert_allclose(results[1]['params'], results[0]['params'], rtol=1e-12)
+
+
+def test_report_pictures_the_first_lasers_samples_with_the_joint_result(saved, tmp_path) -> None:
+    from odom_laser_calib.cli.report import pictured
+    from odom_laser_calib.io.samples_file import read_samples, settings_from_meta
+
+    _, _, out, _, _ = saved
+    samples, meta = read_samples(out / 'samples.jsonl')
+    estimator, time_offset, _ = settings_from_meta(meta)
+    shown, result = pictured(samples, meta, estimator, time_offset, nominal_wheel_radius_m=0.05,
+                             nominal_wheel_base_m=0.3)
+    assert result.joint is not None and result.joint.used == ('laser', 'laser_rear')
+    assert len(shown) == result.n_samples == int(np.sum(samples.laser == 'laser'))
+    code, _ = _run('report', str(out / 'samples.jsonl'), '--output', str(tmp_path / 'r.png'))
+    assert code == EXIT_OK and (tmp_path / 'r.png').stat().st_size > 0
