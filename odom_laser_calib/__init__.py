@@ -38,6 +38,8 @@ _EXPORTS = {
     'PARAM_NAMES': 'odom_laser_calib.core.likelihood',
     'LaserScanData': 'odom_laser_calib.matching.scan',
     'Calibrator': 'odom_laser_calib.pipeline.calibrator',
+    'LaserSet': 'odom_laser_calib.pipeline.lasers',
+    'calibrate_lasers': 'odom_laser_calib.core.joint',
     'read_samples': 'odom_laser_calib.io.samples_file',
     'read_sample_file': 'odom_laser_calib.io.samples_file',
     'write_samples': 'odom_laser_calib.io.samples_file',
@@ -57,6 +59,7 @@ if TYPE_CHECKING:  # the names for type checkers and editors
         CalibrationResult,
         calibrate,
     )
+    from odom_laser_calib.core.joint import calibrate_lasers  # noqa: F401
     from odom_laser_calib.core.likelihood import PARAM_NAMES  # noqa: F401
     from odom_laser_calib.core.plausibility import assess_plausibility  # noqa: F401
     from odom_laser_calib.core.samples import MotionSample, MotionSamples  # noqa: F401
@@ -73,6 +76,7 @@ if TYPE_CHECKING:  # the names for type checkers and editors
     from odom_laser_calib.matching.scan import LaserScanData  # noqa: F401
     from odom_laser_calib.parameters import build_configs  # noqa: F401
     from odom_laser_calib.pipeline.calibrator import Calibrator  # noqa: F401
+    from odom_laser_calib.pipeline.lasers import LaserSet  # noqa: F401
     from odom_laser_calib.session.bag import calibrate_bag  # noqa: F401
 
 

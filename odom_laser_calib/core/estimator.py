@@ -38,6 +38,7 @@ from odom_laser_calib.core.samples import MotionSamples
 from odom_laser_calib.core.systematic import MatchingFloor, systematic_covariance
 from odom_laser_calib.errors import (
     ImplausibleResultError,
+    SampleFormatError,
     SingularLinearStepError,
     SpinOnlyError,
     StraightOnlyError,
@@ -175,6 +176,11 @@ def calibrate(samples: MotionSamples, config: EstimatorConfig = EstimatorConfig(
     determine them, and ImplausibleResultError instead of returning a negative radius.
     """
     n = len(samples)
+    if samples.laser is not None and len(set(samples.laser.tolist())) > 1:
+        raise SampleFormatError(
+            f'the samples come from the lasers {", ".join(dict.fromkeys(samples.laser))}: '
+            'one laser\'s pose per solve; solve them together with core.joint.calibrate_lasers '
+            '(as odom-laser-calib solve does)')
     if n < config.min_samples:
         raise TooFewSamplesError(f'{n} motion samples, at least {config.min_samples} needed.')
     _check_motion_content(samples, config)

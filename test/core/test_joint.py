@@ -3,6 +3,7 @@ within its σ, the wheels sharper than the best single laser's, σ honest over r
 a wrong laser named and left out, the relative pose and its σ."""
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -143,3 +144,12 @@ def test_no_laser_calibrates_raises_the_first_ones_error(n_bad: int) -> None:
     with pytest.raises(CalibrationError) as info:
         _solve(groups)
     assert len(getattr(info.value, '__notes__', [])) == n_bad - 1
+
+
+def test_calibrate_refuses_the_samples_of_several_lasers() -> None:
+    from odom_laser_calib.errors import SampleFormatError
+
+    groups = _groups(np.random.default_rng(9), 50, ('front', 'rear'))
+    items = [dataclasses.replace(s, laser=f) for f, _, g in groups for s in g.to_list()]
+    with pytest.raises(SampleFormatError, match='front, rear'):
+        calibrate(MotionSamples.pack(items))
