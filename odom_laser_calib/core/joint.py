@@ -32,8 +32,14 @@ from odom_laser_calib.core import se2
 from odom_laser_calib.core.estimator import CalibrationResult, Estimate
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.core.plausibility import Plausibility
+from odom_laser_calib.errors import CalibrationError
 
 WHEEL_NAMES, POSE_NAMES = PARAM_NAMES[:3], PARAM_NAMES[3:]
+
+
+def _block(k: int) -> list[int]:
+    """The indices in θ of the wheels and laser ``k``'s pose (its six parameters)."""
+    return [0, 1, 2, 3 + 3 * k, 4 + 3 * k, 5 + 3 * k]
 
 
 @dataclass(frozen=True)
@@ -74,8 +80,7 @@ class JointEstimate:
         return next(o for o in self.lasers if o.frame == frame)
 
     def _index(self, frame: str) -> list[int]:
-        k = self.used.index(frame)
-        return [0, 1, 2, 3 + 3 * k, 4 + 3 * k, 5 + 3 * k]
+        return _block(self.used.index(frame))
 
     def laser_estimate(self, frame: str) -> Estimate:
         """The six parameters (wheels, this laser's pose) and their covariance."""
@@ -122,9 +127,8 @@ def combine(outcomes: Sequence[LaserOutcome],
         chi2 = {i: _disagreement([out[j] for j in used if j != i], out[i]) for i in used}
         for i, value in chi2.items():
             out[i] = replace(out[i], disagreement_chi2=value)
-        worst = max(used, key=lambda i: (chi2[i] or 0.0, _misfit(out[i])))
-        if len(used) == 2:
-            worst = max(used, key=lambda i: _misfit(out[i]))
+        worst = max(used, key=lambda i: _misfit(out[i]) if len(used) == 2
+                    else (chi2[i] or 0.0, _misfit(out[i])))
         if chi2[worst] is None or chi2[worst] <= config.max_laser_disagreement_chi2:
             return _fuse(out, [out[i] for i in used])
         others = ', '.join(out[j].frame for j in used if j != worst)
@@ -150,8 +154,6 @@ def calibrate_lasers(groups: Sequence[tuple[str, str, Any]],
     judge each by ``gate`` and :func:`combine`. When no laser calibrates, the first laser's
     CalibrationError is raised, with the others' as notes; when every one calibrates but none
     is plausible, the first one's result is returned (its gate says why)."""
-    from odom_laser_calib.errors import CalibrationError
-
     outcomes, errors = [], []
     for k, (frame, topic, samples) in enumerate(groups):
         try:
@@ -202,7 +204,7 @@ def _fuse(outcomes: list[LaserOutcome], used: list[LaserOutcome]) -> JointEstima
     info, vec = np.zeros((n, n)), np.zeros(n)
     for k, o in enumerate(used):
         assert o.result is not None
-        idx = [0, 1, 2, 3 + 3 * k, 4 + 3 * k, 5 + 3 * k]
+        idx = _block(k)
         z = np.array(o.result.estimate.params, dtype=float)
         w = np.linalg.inv(o.result.estimate.covariance)
         info[np.ix_(idx, idx)] += w
