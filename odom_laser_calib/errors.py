@@ -46,6 +46,11 @@ class ImplausibleResultError(CalibrationError):
     """The solve finished but gave a physically impossible result (e.g. a negative radius)."""
 
 
+class UpsideDownError(ImplausibleResultError):
+    """Both wheel radii came out negative: the laser turns opposite to the wheels (mounted
+    upside down, or the wheels swapped or both inverted)."""
+
+
 class SampleFormatError(CalibrationError):
     """A sample file or record is malformed; the message names the line."""
 

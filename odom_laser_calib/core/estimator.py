@@ -43,6 +43,7 @@ from odom_laser_calib.errors import (
     SpinOnlyError,
     StraightOnlyError,
     TooFewSamplesError,
+    UpsideDownError,
 )
 
 if TYPE_CHECKING:  # filled by core.time_offset and core.joint, which import this module
@@ -342,7 +343,7 @@ def _check_plausible(params: NDArray) -> None:
     if not np.all(np.isfinite(params)):
         raise ImplausibleResultError(f'The solve produced a non-finite result {params}.')
     if params[0] <= 0.0 and params[1] <= 0.0:
-        raise ImplausibleResultError(
+        raise UpsideDownError(
             f'Both wheel radii came out negative ({params[0]:.4g}, {params[1]:.4g} m): the '
             'laser turns opposite to the wheels. A laser mounted upside down does this (set '
             'scan.upside_down true); so do wheels swapped left for right or both inverted.')

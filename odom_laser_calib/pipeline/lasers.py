@@ -19,7 +19,7 @@ from odom_laser_calib.core.estimator import CalibrationResult
 from odom_laser_calib.core.joint import LaserOutcome, calibrate_lasers, combine, joint_result
 from odom_laser_calib.core.plausibility import Plausibility
 from odom_laser_calib.core.samples import MotionSample
-from odom_laser_calib.errors import ImplausibleResultError
+from odom_laser_calib.errors import UpsideDownError
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.pipeline.calibrator import CalibrationContext, Calibrator
 from odom_laser_calib.pipeline.cross_check import StillPairs, cross_check
@@ -285,10 +285,10 @@ class LaserSet:
         def solve(k: int, mine: list[MotionSample]) -> CalibrationResult:
             try:
                 return self.lanes[k].final_estimate(mine, refine=refine)
-            except ImplausibleResultError as exc:
-                if k == 0 or 'upside down' not in str(exc):
+            except UpsideDownError as exc:
+                if k == 0:
                     raise
-                raise ImplausibleResultError(
+                raise UpsideDownError(
                     f'{exc} For the laser on {self.topics[k]} that is '
                     f'scan.upside_down_lasers[{k - 1}]: true.') from exc
 
