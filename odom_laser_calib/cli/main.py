@@ -24,7 +24,7 @@ from odom_laser_calib.cli.inputs import PROG, load_samples, load_truth, note, so
 from odom_laser_calib.cli.report import nominal_values
 from odom_laser_calib.config import EstimatorConfig, TimeOffsetConfig
 from odom_laser_calib.core.estimator import CalibrationResult
-from odom_laser_calib.core.joint import calibrate_lasers
+from odom_laser_calib.core.joint import LaserOutcome, calibrate_lasers
 from odom_laser_calib.core.likelihood import PARAM_NAMES
 from odom_laser_calib.core.plausibility import Plausibility, assess_plausibility
 from odom_laser_calib.core.samples import MotionSamples
@@ -89,7 +89,7 @@ def solve_samples(samples: MotionSamples, config: EstimatorConfig,
         return calibrate_with_time_offset(samples, config, time_offset)
     order = list(lasers or {})
     groups.sort(key=lambda g: order.index(g[0]) if g[0] in order else len(order))
-    return calibrate_lasers([(name, (lasers or {}).get(name, ''), group)
+    return calibrate_lasers([(LaserOutcome(name, (lasers or {}).get(name, ''), None), group)
                              for name, group in groups],
                             lambda _, group: calibrate_with_time_offset(group, config,
                                                                         time_offset),

@@ -146,23 +146,24 @@ def joint_result(joint: JointEstimate) -> CalibrationResult:
     return replace(first.result, estimate=joint.laser_estimate(first.frame), joint=joint)
 
 
-def calibrate_lasers(groups: Sequence[tuple[str, str, Any]],
+def calibrate_lasers(lasers: Sequence[tuple[LaserOutcome, Any]],
                      solve: Callable[[int, Any], CalibrationResult],
                      gate: Callable[[CalibrationResult], Plausibility],
                      config: PlausibilityConfig = PlausibilityConfig()) -> CalibrationResult:
-    """``solve(k, samples)`` each laser's samples (``groups[k]``: frame, topic, samples),
-    judge each by ``gate`` and :func:`combine`. When no laser calibrates, the first laser's
-    CalibrationError is raised, with the others' as notes; when every one calibrates but none
-    is plausible, the first one's result is returned (its gate says why)."""
+    """``solve(k, samples)`` each laser's samples (``lasers[k]``: the laser, as a
+    LaserOutcome without a result, and its samples), judge each by ``gate`` and
+    :func:`combine`. When no laser calibrates, the first laser's CalibrationError is raised,
+    with the others' as notes; when every one calibrates but none is plausible, the first
+    one's result is returned (its gate says why)."""
     outcomes, errors = [], []
-    for k, (frame, topic, samples) in enumerate(groups):
+    for k, (laser, samples) in enumerate(lasers):
         try:
             result = solve(k, samples)
         except CalibrationError as exc:
-            errors.append((frame, exc))
-            outcomes.append(LaserOutcome(frame, topic, None, left_out=f'{exc}'))
+            errors.append((laser.frame, exc))
+            outcomes.append(replace(laser, left_out=f'{exc}'))
             continue
-        outcomes.append(LaserOutcome(frame, topic, result, gate(result)))
+        outcomes.append(replace(laser, result=result, plausibility=gate(result)))
     joint = combine(outcomes, config)
     if joint is None:
         if errors:

@@ -130,6 +130,11 @@ class LaserSet:
                     'topics of one laser, or a driver\'s default frame): scan ignored'))
         return self.lanes[k].add_scan_message(msg)
 
+    def _laser(self, k: int, frame: str) -> LaserOutcome:
+        """Lane ``k``'s laser, before its estimate: its frame, topic and mounting."""
+        return LaserOutcome(frame, self.topics[k], None,
+                            upside_down=self.lanes[k].configs['scan'].upside_down)
+
     def _clash_text(self, k: int) -> str:
         """Why lane ``k`` has no laser of its own ('' when it has): its scans carry another
         topic's frame."""
@@ -191,10 +196,11 @@ class LaserSet:
                     queued=sum(s.queued for s in states),
                     last_stamp_ns=max(s.last_stamp_ns for s in states))
         frames = self.lane_frames()
-        outcomes = [LaserOutcome(f, t, s.result, s.plausibility, left_out=self._clash_text(k)
-                                 or ('' if s.result is not None else s.error),
-                                 upside_down=self.lanes[k].configs['scan'].upside_down)
-                    for k, (f, t, s) in enumerate(zip(frames, self.topics, states))]
+        outcomes = [dataclasses.replace(self._laser(k, f), result=s.result,
+                                        plausibility=s.plausibility,
+                                        left_out=self._clash_text(k)
+                                        or ('' if s.result is not None else s.error))
+                    for k, (f, s) in enumerate(zip(frames, states))]
         joint = combine(outcomes, self.configs['plausibility'])
         result = None if joint is None else joint_result(joint)
         errors = '; '.join(f'laser {f}: {s.error}' for f, s in zip(frames, states) if s.error)
@@ -281,7 +287,9 @@ class LaserSet:
         if not self.several:
             return self.lanes[0].final_estimate(samples, refine=refine)
         frames = self.lane_frames()
-        groups = [(f, t, [s for s in samples if s.laser == f]) for f, t in zip(frames, self.topics)]
+        lasers = [(self._laser(k, f), [s for s in samples if s.laser == f])
+                  for k, f in enumerate(frames)]
+
         def solve(k: int, mine: list[MotionSample]) -> CalibrationResult:
             try:
                 return self.lanes[k].final_estimate(mine, refine=refine)
@@ -292,14 +300,12 @@ class LaserSet:
                     f'{exc} For the laser on {self.topics[k]} that is '
                     f'scan.upside_down_lasers[{k - 1}]: true.') from exc
 
-        result = calibrate_lasers(groups, solve, self.plausibility,
+        result = calibrate_lasers(lasers, solve, self.plausibility,
                                   self.configs['plausibility'])
         if result.joint is None:
             return result
         checks = cross_check(self.still_pairs, frames, result.joint, icp=self.configs['icp'],
                              scan=self.configs['scan'], config=self.configs['cross_check'])
-        lasers = tuple(dataclasses.replace(o, upside_down=lane.configs['scan'].upside_down)
-                       for o, lane in zip(result.joint.lasers, self.lanes))
-        return dataclasses.replace(result, joint=dataclasses.replace(
-            result.joint, cross_checks=checks, lasers=lasers))
+        return dataclasses.replace(result, joint=dataclasses.replace(result.joint,
+                                                                     cross_checks=checks))
 

@@ -42,7 +42,8 @@ def _groups(rng: np.random.Generator, n: int, frames=('front', 'rear', 'top'), *
 
 
 def _solve(groups):
-    return calibrate_lasers(groups, lambda k, s: calibrate(s), gate)
+    return calibrate_lasers([(LaserOutcome(f, t, None), s) for f, t, s in groups],
+                            lambda k, s: calibrate(s), gate)
 
 
 def test_three_lasers_agree_with_the_truth_and_sharpen_the_wheels() -> None:
