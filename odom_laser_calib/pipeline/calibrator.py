@@ -250,6 +250,14 @@ class Calibrator:
         self.add_scan(laser_scan_to_data(msg))
         return ''
 
+    @_locked
+    def refuse_scan(self, reason: str, message: str) -> str:
+        """A LaserScan its caller refuses (e.g. :class:`~odom_laser_calib.pipeline.lasers.
+        LaserSet`'s frame of another topic): received, counted under ``reason``; returns
+        ``message``."""
+        self.received['scan'] += 1
+        return self._reject(reason, message)
+
     def _frame_changed(self, stream: str, frame: str, field_name: str) -> str:
         """'' while a stream keeps the frame of its first message, else why not."""
         first = self._frames.setdefault(stream, frame)

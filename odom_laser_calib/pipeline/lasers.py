@@ -121,10 +121,8 @@ class LaserSet:
             other = next((j for j, lane in enumerate(self.lanes)
                           if j != k and lane.seen_laser_frame == frame), None)
             if other is not None:
-                lane = self.lanes[k]
-                lane.received['scan'] += 1
                 self._clash[k] = frame
-                return lane._reject('scan_frame_of_other_topic', (
+                return self.lanes[k].refuse_scan('scan_frame_of_other_topic', (
                     f'LaserScan on {self.topics[k]} has frame_id {frame!r}, the frame of the '
                     f'scans on {self.topics[other]}: each laser needs its own frame_id (two '
                     'topics of one laser, or a driver\'s default frame): scan ignored'))
