@@ -52,6 +52,13 @@ def same_topic(a: str, b: str) -> bool:
     return a == b or a.endswith('/' + b) or b.endswith('/' + a)
 
 
+def matching_topics(topic: str, topics: Sequence[str]) -> list[int]:
+    """The indices of the ``topics`` that are ``topic``: those equal to it without a
+    leading '/', else those :func:`same_topic` says (one under a namespace)."""
+    exact = [k for k, t in enumerate(topics) if t.lstrip('/') == topic.lstrip('/')]
+    return exact or [k for k, t in enumerate(topics) if same_topic(topic, t)]
+
+
 class LaserSet:
     """The pipeline of ``topics`` (one lane each, in order; the first is the primary laser,
     whose frame and pose the one-laser outputs show). ``configs`` as for
@@ -142,15 +149,11 @@ class LaserSet:
         return f'its scans carry frame {frame!r}, that of another scan topic\'s laser'
 
     def _lane_of(self, topic: str) -> int | None:
-        """The lane of ``topic``: the one named so, else one :func:`same_topic` says."""
+        """The lane of ``topic`` (:func:`matching_topics`' first)."""
         if not self.several:
             return 0
-        if topic in self.topics:
-            return self.topics.index(topic)
-        for k, t in enumerate(self.topics):
-            if same_topic(topic, t):
-                return k
-        return None
+        found = matching_topics(topic, self.topics)
+        return found[0] if found else None
 
     # -- control ---------------------------------------------------------------------------
     @property

@@ -34,7 +34,7 @@ from odom_laser_calib.io.reference_file import (
 )
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
-from odom_laser_calib.pipeline.lasers import same_topic
+from odom_laser_calib.pipeline.lasers import matching_topics
 from odom_laser_calib.pipeline.live_estimate import FixedPrediction
 from odom_laser_calib.pipeline.worker import WorkerStatus
 from odom_laser_calib.session.jobs import JobThread
@@ -263,7 +263,7 @@ class LaserReference:
 def laser_references(configs: dict[str, Any], reference_doc: Mapping[str, Any], path: Path,
                      topics: Sequence[str]) -> list[LaserReference]:
     """Each of several scan ``topics`` with its laser in the reference at ``path`` (matched
-    by :func:`same_topic`). Raises ReferenceFileError naming the topics when the reference
+    by :func:`~odom_laser_calib.pipeline.lasers.matching_topics`). Raises ReferenceFileError naming the topics when the reference
     is of one laser, or has no laser on one of them."""
     documents = laser_documents(reference_doc, path)
     if not documents:
@@ -274,8 +274,7 @@ def laser_references(configs: dict[str, Any], reference_doc: Mapping[str, Any], 
     known = ', '.join(f"{d['frames']['laser']} on {t}" for t, d in documents.items())
     out = []
     for topic in topics:
-        found = [d for t, d in documents.items() if t.lstrip('/') == topic.lstrip('/')] or \
-            [d for t, d in documents.items() if same_topic(t, topic)]
+        found = [list(documents.values())[i] for i in matching_topics(topic, list(documents))]
         if len(found) != 1:
             raise ReferenceFileError(
                 f'{path} has {"no" if not found else "more than one"} calibrated laser on '
@@ -359,11 +358,10 @@ class MonitorSet:
 
     def add_scan_message(self, msg: Any, topic: str) -> str:
         """A scan of ``topic`` (one of :attr:`topics`, or it under a namespace)."""
-        session = self._by_topic.get(topic) or next(
-            (s for t, s in self._by_topic.items() if same_topic(t, topic)), None)
-        if session is None:
+        found = matching_topics(topic, self.topics)
+        if not found:
             return f'scan from {topic!r}, which is none of the scan topics {list(self.topics)}'
-        return session.add_scan_message(msg)
+        return self._by_topic[self.topics[found[0]]].add_scan_message(msg)
 
     # -- queries and commands ---------------------------------------------------------------
     def states(self) -> dict[str, DriftState | None]:
