@@ -80,12 +80,9 @@ class StillPairs:
 
     def clear(self) -> None:
         with self._lock:
-            self._clear()
-
-    def _clear(self) -> None:
-        self._latest = [None] * len(self._latest)
-        self._pending.clear()
-        self.pairs.clear()
+            self._latest = [None] * len(self._latest)
+            self._pending.clear()
+            self.pairs.clear()
 
 
 def _sweep_ns(a: LaserScanData, b: LaserScanData) -> int:

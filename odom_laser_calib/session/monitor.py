@@ -262,9 +262,10 @@ class LaserReference:
 
 def laser_references(configs: dict[str, Any], reference_doc: Mapping[str, Any], path: Path,
                      topics: Sequence[str]) -> list[LaserReference]:
-    """Each of several scan ``topics`` with its laser in the reference at ``path`` (matched
-    by :func:`~odom_laser_calib.pipeline.lasers.matching_topics`). Raises ReferenceFileError naming the topics when the reference
-    is of one laser, or has no laser on one of them."""
+    """Each of several scan ``topics`` with its laser in the reference at ``path``
+    (matched by :func:`~odom_laser_calib.pipeline.lasers.matching_topics`). Raises
+    ReferenceFileError naming the topics when the reference is of one laser, or has no
+    laser on one of them."""
     documents = laser_documents(reference_doc, path)
     if not documents:
         raise ReferenceFileError(
