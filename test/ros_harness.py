@@ -2,10 +2,11 @@
 real DDS. The driver publishes a simulated stream, paced at ``rate`` × real time."""
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator
 
 import rclpy
 from rclpy.context import Context
@@ -48,6 +49,30 @@ def node_process_env(home) -> dict[str, str]:
     env.update({'ROS_DOMAIN_ID': str(DOMAIN_ID), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
                 'HOME': str(home), 'ROS_HOME': str(home / 'ros')})
     return env
+
+@contextlib.contextmanager
+def node_from_params_file(tmp_path, replacements: dict[str, str]) -> Iterator[CalibrationNode]:
+    """A CalibrationNode started as ``ros2 run … --ros-args --params-file FILE`` does, FILE
+    the package's config/calibration.yaml with each ``old: new`` text replaced."""
+    from repo import ROOT
+
+    text = (ROOT / 'config' / 'calibration.yaml').read_text()
+    for old, new in replacements.items():
+        text = text.replace(old, new)
+    params = tmp_path / 'params.yaml'
+    params.write_text(text)
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID,
+               args=['--ros-args', '--params-file', str(params)])
+    try:
+        node = CalibrationNode(context=context)
+        try:
+            yield node
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
 
 def node_overrides(stream, directory=None, **extra: Any) -> dict[str, Any]:
     """The node's parameters for a simulated ``stream``: its nominal wheel radius and base,

@@ -17,7 +17,6 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from repo import ROOT
 from ros_harness import Harness, node_overrides
 
 from odom_laser_calib.core.likelihood import PARAM_NAMES
@@ -236,25 +235,10 @@ def test_bad_input_is_counted_and_a_failed_save_loses_nothing(tmp_path, stream):
 
 def test_params_file_is_read_as_with_ros2_run(tmp_path):
     """`ros2 run odom_laser_calib calibration_node --ros-args --params-file FILE`."""
-    import rclpy
-    from rclpy.context import Context
-    from ros_harness import DOMAIN_ID
+    from ros_harness import node_from_params_file
 
-    from odom_laser_calib.ros.node import CalibrationNode
-    text = (ROOT / 'config' / 'calibration.yaml').read_text()
-    text = text.replace('odometry.nominal_wheel_base: 0.3 ', 'odometry.nominal_wheel_base: 0.41 ')
-    params = tmp_path / 'params.yaml'
-    params.write_text(text)
-    context = Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID,
-               args=['--ros-args', '--params-file', str(params)])
-    try:
-        node = CalibrationNode(context=context)
-        try:
-            assert node.get_parameter('odometry.nominal_wheel_base').value == 0.41
-            assert node.get_parameter('scan.max_range').value == math.inf
-            assert node.describe_parameter('odometry.nominal_wheel_base').read_only
-        finally:
-            node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
+    with node_from_params_file(tmp_path, {'odometry.nominal_wheel_base: 0.3 ':
+                                          'odometry.nominal_wheel_base: 0.41 '}) as node:
+        assert node.get_parameter('odometry.nominal_wheel_base').value == 0.41
+        assert node.get_parameter('scan.max_range').value == math.inf
+        assert node.describe_parameter('odometry.nominal_wheel_base').read_only

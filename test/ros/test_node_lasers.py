@@ -19,8 +19,7 @@ import yaml
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rcl_interfaces.msg import Log
 from rclpy.qos import qos_profile_sensor_data
-from repo import ROOT
-from ros_harness import DOMAIN_ID, LATCHED, Harness, node_overrides
+from ros_harness import LATCHED, Harness, node_overrides
 from sensor_msgs.msg import LaserScan
 
 from odom_laser_calib.sim.config import SimConfig
@@ -199,37 +198,23 @@ def test_a_missing_scan_topic_is_named_by_its_topic(tmp_path):
 def test_list_parameters_from_a_params_file(tmp_path):
     """`--params-file` with scan.topics [scan, scan_rear]: typed arrays, one subscription per
     topic, the integers of initial.laser_poses read as doubles; a set is refused."""
-    import rclpy
-    from rclpy.context import Context
     from rclpy.parameter import Parameter
+    from ros_harness import node_from_params_file
 
-    from odom_laser_calib.ros.node import CalibrationNode
-    text = (ROOT / 'config' / 'calibration.yaml').read_text()
-    text = text.replace("scan.topics: ['scan']", 'scan.topics: [scan, scan_rear]')
-    text = text.replace('initial.laser_poses: [0.0, 0.0, 0.0]', 'initial.laser_poses: [-1, 0, 3]')
-    params = tmp_path / 'params.yaml'
-    params.write_text(text)
-    context = Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID,
-               args=['--ros-args', '--params-file', str(params)])
-    try:
-        node = CalibrationNode(context=context)
-        try:
-            topics = node.get_parameter('scan.topics')
-            assert topics.type_ == Parameter.Type.STRING_ARRAY
-            assert list(topics.value) == ['scan', 'scan_rear']
-            poses = node.get_parameter('initial.laser_poses')
-            assert poses.type_ == Parameter.Type.DOUBLE_ARRAY
-            assert list(poses.value) == [-1.0, 0.0, 3.0]
-            assert node.describe_parameter('initial.laser_poses').additional_constraints == \
-                'each element in [-100, 100]'
-            assert [s.topic_name for s in node._inputs.scan_subscriptions] == \
-                ['/scan', '/scan_rear']
-            assert node.session.pipeline.topics == ('scan', 'scan_rear')
-            for value in (['scan'], 'scan'):
-                result = node.set_parameters([Parameter('scan.topics', value=value)])[0]
-                assert not result.successful
-        finally:
-            node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
+    with node_from_params_file(tmp_path, {
+            "scan.topics: ['scan']": 'scan.topics: [scan, scan_rear]',
+            'initial.laser_poses: [0.0, 0.0, 0.0]': 'initial.laser_poses: [-1, 0, 3]'}) as node:
+        topics = node.get_parameter('scan.topics')
+        assert topics.type_ == Parameter.Type.STRING_ARRAY
+        assert list(topics.value) == ['scan', 'scan_rear']
+        poses = node.get_parameter('initial.laser_poses')
+        assert poses.type_ == Parameter.Type.DOUBLE_ARRAY
+        assert list(poses.value) == [-1.0, 0.0, 3.0]
+        assert node.describe_parameter('initial.laser_poses').additional_constraints == \
+            'each element in [-100, 100]'
+        assert [s.topic_name for s in node._inputs.scan_subscriptions] == \
+            ['/scan', '/scan_rear']
+        assert node.session.pipeline.topics == ('scan', 'scan_rear')
+        for value in (['scan'], 'scan'):
+            result = node.set_parameters([Parameter('scan.topics', value=value)])[0]
+            assert not result.successful
