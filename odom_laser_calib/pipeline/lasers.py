@@ -52,6 +52,15 @@ def same_topic(a: str, b: str) -> bool:
     return a == b or a.endswith('/' + b) or b.endswith('/' + a)
 
 
+def lanes_received(lanes: Sequence[Calibrator]) -> Counter[str]:
+    """Messages received by pipelines fed one odometry stream and a scan topic each: the
+    first's odometry counts (every lane counts the same), every lane's scans."""
+    out = Counter(lanes[0].received_counts())
+    for lane in lanes[1:]:
+        out['scan'] += lane.received_counts().get('scan', 0)
+    return out
+
+
 def matching_topics(topic: str, topics: Sequence[str]) -> list[int]:
     """The indices of the ``topics`` that are ``topic``: those equal to it without a
     leading '/', else those :func:`same_topic` says (one under a namespace)."""
@@ -238,10 +247,7 @@ class LaserSet:
 
     @property
     def received(self) -> Counter[str]:
-        out = Counter(self.lanes[0].received)
-        for lane in self.lanes[1:]:
-            out['scan'] += lane.received['scan']
-        return out
+        return lanes_received(self.lanes)
 
     def received_counts(self) -> dict[str, int]:
         return dict(self.received)

@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import threading
-from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -34,7 +33,7 @@ from odom_laser_calib.io.reference_file import (
 )
 from odom_laser_calib.pipeline.calibrator import Calibrator
 from odom_laser_calib.pipeline.frontend import Logger, no_log
-from odom_laser_calib.pipeline.lasers import matching_topics
+from odom_laser_calib.pipeline.lasers import lanes_received, matching_topics
 from odom_laser_calib.pipeline.live_estimate import FixedPrediction
 from odom_laser_calib.pipeline.worker import WorkerStatus
 from odom_laser_calib.session.jobs import JobThread
@@ -299,10 +298,7 @@ class MonitorPipelines:
         self.configs = self._pipelines[0].configs
 
     def received_counts(self) -> dict[str, int]:
-        out = Counter(self._pipelines[0].received_counts())
-        for pipeline in self._pipelines[1:]:
-            out['scan'] += pipeline.received_counts().get('scan', 0)
-        return dict(out)
+        return dict(lanes_received(self._pipelines))
 
     def status(self) -> WorkerStatus:
         """The first's status with every pipeline's samples and queued scans."""
