@@ -2,6 +2,7 @@
 measuring what comes out against the simulator's ground truth."""
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Callable, Iterable
 
 import numpy as np
@@ -49,3 +50,35 @@ def laser_motion_errors_m(samples, stream) -> np.ndarray:
         a, b = laser_poses(traj.pose_at(t), cfg)
         out[k] = float(np.hypot(*(s.laser_motion[:2] - se2.between(a, b)[:2])))
     return out
+
+
+def _header(stamp_ns: int, frame_id: str) -> SimpleNamespace:
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=frame_id)
+
+
+def odometry_message(ev: OdomEvent) -> SimpleNamespace:
+    """A duck-typed nav_msgs/Odometry (the pipeline reads fields, not types)."""
+    x, y, yaw = ev.pose
+    return SimpleNamespace(
+        header=_header(ev.stamp_ns, 'odom'), child_frame_id='base_link',
+        pose=SimpleNamespace(pose=SimpleNamespace(
+            position=SimpleNamespace(x=x, y=y, z=0.0),
+            orientation=SimpleNamespace(x=0.0, y=0.0, z=np.sin(yaw / 2), w=np.cos(yaw / 2)))))
+
+
+def joint_state_message(ev: JointEvent) -> SimpleNamespace:
+    """A duck-typed sensor_msgs/JointState of the default wheel joints."""
+    return SimpleNamespace(header=_header(ev.stamp_ns, ''),
+                           name=['left_wheel_joint', 'right_wheel_joint'],
+                           position=list(ev.positions_rad))
+
+
+def scan_message(ev: ScanEvent) -> SimpleNamespace:
+    """A duck-typed sensor_msgs/LaserScan."""
+    s = ev.scan
+    return SimpleNamespace(
+        header=_header(s.stamp_ns, 'laser'), angle_min=s.angle_min_rad,
+        angle_increment=s.angle_increment_rad, time_increment=s.time_increment_s,
+        scan_time=s.scan_time_s, range_min=s.range_min_m, range_max=s.range_max_m,
+        ranges=s.ranges_m)

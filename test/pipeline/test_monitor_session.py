@@ -9,7 +9,6 @@ import math
 import os
 import re
 import threading
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -28,6 +27,7 @@ from odom_laser_calib.session.monitor import MonitorSession, monitor_configs
 from odom_laser_calib.session.status import ERROR, OK
 from odom_laser_calib.sim.config import SimConfig
 from odom_laser_calib.sim.stream import OdomEvent, ScanEvent, iter_events
+from sim_feed import odometry_message, scan_message
 
 DRIVE_S = 240.0
 SIM = SimConfig(seed=4, driver='navigation')
@@ -310,31 +310,6 @@ def test_a_reference_over_the_size_limit_is_refused_before_it_is_parsed(tmp_path
         read_reference(path)
 
 
-def _header(stamp_ns: int, frame_id: str) -> SimpleNamespace:
-    return SimpleNamespace(stamp=SimpleNamespace(sec=stamp_ns // 10**9,
-                                                 nanosec=stamp_ns % 10**9), frame_id=frame_id)
-
-
-def _odometry_message(ev: OdomEvent) -> SimpleNamespace:
-    """A duck-typed nav_msgs/Odometry (the pipeline reads fields, not types)."""
-    x, y, yaw = ev.pose
-    return SimpleNamespace(header=_header(ev.stamp_ns, 'odom'), child_frame_id='base_link',
-                           pose=SimpleNamespace(pose=SimpleNamespace(
-                               position=SimpleNamespace(x=x, y=y, z=0.0),
-                               orientation=SimpleNamespace(x=0.0, y=0.0, z=math.sin(yaw / 2),
-                                                           w=math.cos(yaw / 2)))))
-
-
-def _scan_message(ev: ScanEvent) -> SimpleNamespace:
-    """A duck-typed sensor_msgs/LaserScan."""
-    scan = ev.scan
-    return SimpleNamespace(
-        header=_header(scan.stamp_ns, 'laser'), angle_min=scan.angle_min_rad,
-        angle_increment=scan.angle_increment_rad, time_increment=scan.time_increment_s,
-        scan_time=scan.scan_time_s, range_min=scan.range_min_m, range_max=scan.range_max_m,
-        ranges=list(scan.ranges_m))
-
-
 def test_driving_again_at_old_stamps_starts_a_new_epoch_that_is_tested(events, right):
     """use_sim_time and a /clock that restarts: the same stamps come again with driving.
     The pipeline would drop it all as replayed while the status stayed "no change since";
@@ -345,9 +320,9 @@ def test_driving_again_at_old_stamps_starts_a_new_epoch_that_is_tested(events, r
     for drive in range(2):
         for ev in events:
             if isinstance(ev, OdomEvent):
-                session.add_odometry_message(_odometry_message(ev))
+                session.add_odometry_message(odometry_message(ev))
             elif isinstance(ev, ScanEvent):
-                session.add_scan_message(_scan_message(ev))
+                session.add_scan_message(scan_message(ev))
         if first is None:
             first = session.state()
             assert first is not None and session.restarts == 0

@@ -5,14 +5,12 @@ from __future__ import annotations
 
 import threading
 import time
-from types import SimpleNamespace
 from typing import Any, Callable, Iterable
-
-import numpy as np
 
 from odom_laser_calib.parameters import build_configs
 from odom_laser_calib.session.live import LiveSaveResult, LiveSession, SaveRequest
 from odom_laser_calib.sim.stream import JointEvent, OdomEvent, ScanEvent
+from sim_feed import joint_state_message, odometry_message, scan_message
 
 #: How long a save, a reset or the ICP queue may take on a loaded machine [s].
 WAIT_S = 30.0
@@ -24,35 +22,6 @@ POLL_S = 0.01
 
 #: The sessions' tests' drive [s].
 DRIVE_S = 30.0
-
-def _header(stamp_ns: int, frame_id: str) -> SimpleNamespace:
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-    return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=frame_id)
-
-
-def odometry_message(ev: OdomEvent) -> SimpleNamespace:
-    x, y, yaw = ev.pose
-    return SimpleNamespace(
-        header=_header(ev.stamp_ns, 'odom'), child_frame_id='base_link',
-        pose=SimpleNamespace(pose=SimpleNamespace(
-            position=SimpleNamespace(x=x, y=y, z=0.0),
-            orientation=SimpleNamespace(x=0.0, y=0.0, z=np.sin(yaw / 2), w=np.cos(yaw / 2)))))
-
-
-def joint_state_message(ev: JointEvent) -> SimpleNamespace:
-    return SimpleNamespace(header=_header(ev.stamp_ns, ''),
-                           name=['left_wheel_joint', 'right_wheel_joint'],
-                           position=list(ev.positions_rad))
-
-
-def scan_message(ev: ScanEvent) -> SimpleNamespace:
-    s = ev.scan
-    return SimpleNamespace(
-        header=_header(s.stamp_ns, 'laser'), angle_min=s.angle_min_rad,
-        angle_increment=s.angle_increment_rad, time_increment=s.time_increment_s,
-        scan_time=s.scan_time_s, range_min=s.range_min_m, range_max=s.range_max_m,
-        ranges=s.ranges_m)
-
 
 def live_session(stream, **overrides: Any) -> LiveSession:
     """A session with the node's parameters for ``stream`` (as ``node_overrides``): its
